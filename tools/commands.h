@@ -1,0 +1,13 @@
+// Each folder contributes its subcommands to the one `anymorph` CLI through these functions.
+#pragma once
+#include <CLI/CLI.hpp>
+
+namespace anymorph::tools {
+
+// `bench` is the shared `anymorph bench` subcommand; each area adds `bench <area>` under it.
+void add_morph_commands(CLI::App& app);
+void add_sim_commands(CLI::App& app, CLI::App& bench);
+void add_policy_commands(CLI::App& app, CLI::App& bench);
+void add_rl_commands(CLI::App& app);
+
+}  // namespace anymorph::tools

@@ -1,0 +1,194 @@
+// Multi-head attention as torch.nn.MultiheadAttention (batch of independent samples, no masks,
+// no dropout): packed in-projection q|k|v, per-head softmax(q k^T / sqrt(d_h)) v, out-projection.
+// Self-attention projects q, k, v in one GEMM; cross-attention projects q from the queries and
+// k|v from the memory. The softmax weights stay in the cache: the backward needs them and
+// callers read them out (attention_mean_over_heads).
+#pragma once
+#include <cmath>
+#include <vector>
+
+#include "policy/linear.h"
+#include "policy/params.h"
+#include "policy/tensor.h"
+
+namespace anymorph::policy {
+
+template <class T>
+struct AttentionCache {
+  std::vector<T> q;    // self: q|k|v [B*Nq, 3d]; cross: q [B*Nq, d]
+  std::vector<T> kv;   // cross only: k|v [B*Nk, 2d]
+  std::vector<T> p;    // softmax weights [B, H, Nq, Nk]
+  std::vector<T> ctx;  // heads concatenated [B*Nq, d], the out-projection's input
+  int B = 0, Nq = 0, Nk = 0;
+  bool self = true;
+};
+
+// Backward scratch, shared by all attention layers of a model.
+template <class T>
+struct AttentionScratch {
+  std::vector<T> dctx;  // [B*Nq, d]
+  std::vector<T> dq;    // [B*Nq, 3d] (self) or [B*Nq, d] (cross)
+  std::vector<T> dkv;   // [B*Nk, 2d]
+  std::vector<T> ds;    // [B, H, Nq, Nk]
+};
+
+namespace detail {
+template <class T>
+void zero_resize(std::vector<T>& v, std::size_t n) {
+  v.resize(n);
+  std::fill(v.begin(), v.end(), T(0));
+}
+}  // namespace detail
+
+// ctx [B*Nq, d] = concat_h softmax(Q_h K_h^T * scale) V_h; p [B, H, Nq, Nk] keeps the weights.
+// Q rows have stride ldq, K stride ldk, V stride ldv; head h reads columns [h*dh, (h+1)*dh).
+template <class T>
+void attention_core_forward(T* ctx, T* p, const T* Q, int ldq, const T* K, int ldk, const T* V,
+                            int ldv, int B, int Nq, int Nk, int H, int dh) {
+  const T scale = T(1) / std::sqrt(static_cast<T>(dh));
+  const int d = H * dh;
+#pragma omp parallel for schedule(static) \
+    collapse(2) if (static_cast <long>(B) * H * Nq * Nk * dh > 32768)
+  for (int b = 0; b < B; ++b)
+    for (int h = 0; h < H; ++h) {
+      CSMatMap<T> q(Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh, Nq, dh,
+                    Eigen::OuterStride<>(ldq));
+      CSMatMap<T> k(K + static_cast<std::size_t>(b) * Nk * ldk + h * dh, Nk, dh,
+                    Eigen::OuterStride<>(ldk));
+      CSMatMap<T> v(V + static_cast<std::size_t>(b) * Nk * ldv + h * dh, Nk, dh,
+                    Eigen::OuterStride<>(ldv));
+      MatMap<T> s(p + (static_cast<std::size_t>(b) * H + h) * Nq * Nk, Nq, Nk);
+      s.noalias() = (q * scale) * k.transpose();
+      for (int i = 0; i < Nq; ++i) {
+        auto row = s.row(i).array();
+        row = (row - row.maxCoeff()).exp();
+        row /= row.sum();
+      }
+      SMatMap<T>(ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, Nq, dh,
+                 Eigen::OuterStride<>(d))
+          .noalias() = s * v;
+    }
+}
+
+// Given dctx [B*Nq, d]: dQ += (stride lddq), and when dK is not null dK += and dV += (strides
+// lddk, lddv). ds [B, H, Nq, Nk] is scratch.
+template <class T>
+void attention_core_backward(T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv, T* ds,
+                             const T* dctx, const T* p, const T* Q, int ldq, const T* K, int ldk,
+                             const T* V, int ldv, int B, int Nq, int Nk, int H, int dh) {
+  const T scale = T(1) / std::sqrt(static_cast<T>(dh));
+  const int d = H * dh;
+#pragma omp parallel for schedule(static) \
+    collapse(2) if (static_cast <long>(B) * H * Nq * Nk * dh > 32768)
+  for (int b = 0; b < B; ++b)
+    for (int h = 0; h < H; ++h) {
+      CSMatMap<T> q(Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh, Nq, dh,
+                    Eigen::OuterStride<>(ldq));
+      CSMatMap<T> k(K + static_cast<std::size_t>(b) * Nk * ldk + h * dh, Nk, dh,
+                    Eigen::OuterStride<>(ldk));
+      CSMatMap<T> v(V + static_cast<std::size_t>(b) * Nk * ldv + h * dh, Nk, dh,
+                    Eigen::OuterStride<>(ldv));
+      const std::size_t po = (static_cast<std::size_t>(b) * H + h) * Nq * Nk;
+      CMatMap<T> pm(p + po, Nq, Nk);
+      MatMap<T> g(ds + po, Nq, Nk);
+      CSMatMap<T> dc(dctx + static_cast<std::size_t>(b) * Nq * d + h * dh, Nq, dh,
+                     Eigen::OuterStride<>(d));
+      g.noalias() = dc * v.transpose();  // d p
+      if (dV)
+        SMatMap<T>(dV + static_cast<std::size_t>(b) * Nk * lddv + h * dh, Nk, dh,
+                   Eigen::OuterStride<>(lddv))
+            .noalias() += pm.transpose() * dc;
+      // softmax backward, with the 1/sqrt(dh) of the scores folded in
+      for (int i = 0; i < Nq; ++i) {
+        const T dot = g.row(i).dot(pm.row(i));
+        g.row(i).array() = pm.row(i).array() * (g.row(i).array() - dot) * scale;
+      }
+      SMatMap<T>(dQ + static_cast<std::size_t>(b) * Nq * lddq + h * dh, Nq, dh,
+                 Eigen::OuterStride<>(lddq))
+          .noalias() += g * k;
+      if (dK)
+        SMatMap<T>(dK + static_cast<std::size_t>(b) * Nk * lddk + h * dh, Nk, dh,
+                   Eigen::OuterStride<>(lddk))
+            .noalias() += g.transpose() * q;
+    }
+}
+
+// out [B*Nq, d] = MHA(xq [B*Nq, d], xkv [B*Nk, d]); xkv == nullptr means self-attention (Nk = Nq).
+template <class T>
+void mha_forward(T* out, AttentionCache<T>& c, const T* xq, const T* xkv, const T* P,
+                 const AttentionLayout& L, int B, int Nq, int Nk) {
+  const int d = L.d, H = L.heads, dh = d / H;
+  c.B = B;
+  c.Nq = Nq;
+  c.self = xkv == nullptr;
+  c.Nk = c.self ? Nq : Nk;
+  Nk = c.Nk;
+  const std::size_t Rq = static_cast<std::size_t>(B) * Nq, Rk = static_cast<std::size_t>(B) * Nk;
+  c.p.resize(static_cast<std::size_t>(B) * H * Nq * Nk);
+  c.ctx.resize(Rq * d);
+  if (c.self) {
+    c.q.resize(Rq * 3 * d);
+    linear_forward(c.q.data(), xq, P, L.qkv(), static_cast<int>(Rq));
+    const T* qkv = c.q.data();
+    attention_core_forward(c.ctx.data(), c.p.data(), qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d, 3 * d,
+                           B, Nq, Nk, H, dh);
+  } else {
+    c.q.resize(Rq * d);
+    c.kv.resize(Rk * 2 * d);
+    linear_forward(c.q.data(), xq, P, L.q(), static_cast<int>(Rq));
+    linear_forward(c.kv.data(), xkv, P, L.kv(), static_cast<int>(Rk));
+    const T* kv = c.kv.data();
+    attention_core_forward(c.ctx.data(), c.p.data(), c.q.data(), d, kv, 2 * d, kv + d, 2 * d, B, Nq,
+                           Nk, H, dh);
+  }
+  linear_forward(out, c.ctx.data(), P, L.out(), static_cast<int>(Rq));
+}
+
+// dxq [B*Nq, d] += d/dxq. Cross-attention: dxkv [B*Nk, d] += d/dxkv unless dxkv is null (the
+// memory's gradient is not wanted). dP (nullable) accumulates the parameter gradients.
+template <class T>
+void mha_backward(T* dxq, T* dxkv, T* dP, const T* dout, const AttentionCache<T>& c, const T* xq,
+                  const T* xkv, const T* P, const AttentionLayout& L, AttentionScratch<T>& s) {
+  const int d = L.d, H = L.heads, dh = d / H, B = c.B, Nq = c.Nq, Nk = c.Nk;
+  const std::size_t Rq = static_cast<std::size_t>(B) * Nq, Rk = static_cast<std::size_t>(B) * Nk;
+  detail::zero_resize(s.dctx, Rq * d);
+  linear_backward(s.dctx.data(), dP, dout, c.ctx.data(), P, L.out(), static_cast<int>(Rq));
+  s.ds.resize(c.p.size());
+  if (c.self) {
+    detail::zero_resize(s.dq, Rq * 3 * d);
+    T* dqkv = s.dq.data();
+    const T* qkv = c.q.data();
+    attention_core_backward(dqkv, 3 * d, dqkv + d, 3 * d, dqkv + 2 * d, 3 * d, s.ds.data(),
+                            s.dctx.data(), c.p.data(), qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d,
+                            3 * d, B, Nq, Nk, H, dh);
+    linear_backward(dxq, dP, dqkv, xq, P, L.qkv(), static_cast<int>(Rq));
+  } else {
+    const bool need_kv = dxkv != nullptr || dP != nullptr;
+    detail::zero_resize(s.dq, Rq * d);
+    if (need_kv) detail::zero_resize(s.dkv, Rk * 2 * d);
+    T* dkv = need_kv ? s.dkv.data() : nullptr;
+    const T* kv = c.kv.data();
+    attention_core_backward(s.dq.data(), d, dkv, 2 * d, dkv ? dkv + d : nullptr, 2 * d, s.ds.data(),
+                            s.dctx.data(), c.p.data(), c.q.data(), d, kv, 2 * d, kv + d, 2 * d, B,
+                            Nq, Nk, H, dh);
+    linear_backward(dxq, dP, s.dq.data(), xq, P, L.q(), static_cast<int>(Rq));
+    if (need_kv) linear_backward(dxkv, dP, dkv, xkv, P, L.kv(), static_cast<int>(Rk));
+  }
+}
+
+// out [B, Nq, Nk] = mean over heads of the softmax weights (PyTorch's need_weights=True result).
+template <class T>
+void attention_mean_over_heads(T* out, const AttentionCache<T>& c, int H) {
+  const std::size_t n = static_cast<std::size_t>(c.Nq) * c.Nk;
+  for (int b = 0; b < c.B; ++b) {
+    T* o = out + b * n;
+    for (std::size_t i = 0; i < n; ++i) o[i] = 0;
+    for (int h = 0; h < H; ++h) {
+      const T* ph = c.p.data() + (static_cast<std::size_t>(b) * H + h) * n;
+      for (std::size_t i = 0; i < n; ++i) o[i] += ph[i];
+    }
+    for (std::size_t i = 0; i < n; ++i) o[i] /= H;
+  }
+}
+
+}  // namespace anymorph::policy

@@ -1,0 +1,87 @@
+// LayerNorm over the last dimension (torch.nn.LayerNorm, eps 1e-5, biased variance).
+#pragma once
+#include <cmath>
+
+#include "policy/params.h"
+#include "policy/tensor.h"
+
+namespace anymorph::policy {
+
+inline constexpr double kLayerNormEps = 1e-5;
+
+// out [R, C] = (x - mean) * rstd * g + b; keeps mean [R], rstd [R] for the backward.
+template <class T>
+void layernorm_forward(T* out, T* mean, T* rstd, const T* x, const T* P, const LayerNormLayout& L,
+                       int R) {
+  const int C = L.dim;
+  const T* g = P + L.g;
+  const T* bb = P + L.b;
+#pragma omp parallel for schedule(static) if (static_cast <long>(R) * C >= 65536)
+  for (int r = 0; r < R; ++r) {
+    const T* xr = x + static_cast<std::size_t>(r) * C;
+    T* yr = out + static_cast<std::size_t>(r) * C;
+    T m = 0;
+    for (int c = 0; c < C; ++c) m += xr[c];
+    m /= C;
+    T v = 0;
+    for (int c = 0; c < C; ++c) v += (xr[c] - m) * (xr[c] - m);
+    const T s = T(1) / std::sqrt(v / C + T(kLayerNormEps));
+    for (int c = 0; c < C; ++c) yr[c] = (xr[c] - m) * s * g[c] + bb[c];
+    mean[r] = m;
+    rstd[r] = s;
+  }
+}
+
+// dx [R, C] += d/dx; when dP is not null, dg += sum_r dout * xhat, db += sum_r dout.
+template <class T>
+void layernorm_backward(T* dx, T* dP, const T* dout, const T* x, const T* mean, const T* rstd,
+                        const T* P, const LayerNormLayout& L, int R) {
+  const int C = L.dim;
+  const T* g = P + L.g;
+  if (dx) {
+#pragma omp parallel for schedule(static) if (static_cast <long>(R) * C >= 65536)
+    for (int r = 0; r < R; ++r) {
+      const T* xr = x + static_cast<std::size_t>(r) * C;
+      const T* dyr = dout + static_cast<std::size_t>(r) * C;
+      T* dxr = dx + static_cast<std::size_t>(r) * C;
+      const T m = mean[r], s = rstd[r];
+      T dmean = 0, dnorm_mean = 0;
+      for (int c = 0; c < C; ++c) {
+        const T dn = dyr[c] * g[c];
+        dmean += dn;
+        dnorm_mean += dn * (xr[c] - m) * s;
+      }
+      dmean /= C;
+      dnorm_mean /= C;
+      for (int c = 0; c < C; ++c)
+        dxr[c] += (dyr[c] * g[c] - dmean - (xr[c] - m) * s * dnorm_mean) * s;
+    }
+  }
+  if (dP) {
+    // Column-parallel so that each column sums rows in order (thread-count independent).
+    T* dg = dP + L.g;
+    T* db = dP + L.b;
+    constexpr int kBlock = 16;
+    const int nblocks = (C + kBlock - 1) / kBlock;
+#pragma omp parallel for schedule(static) if (static_cast <long>(R) * C >= 65536)
+    for (int blk = 0; blk < nblocks; ++blk) {
+      const int c0 = blk * kBlock, c1 = std::min(C, c0 + kBlock);
+      T pg[kBlock] = {}, pb[kBlock] = {};
+      for (int r = 0; r < R; ++r) {
+        const T* xr = x + static_cast<std::size_t>(r) * C;
+        const T* dyr = dout + static_cast<std::size_t>(r) * C;
+        const T m = mean[r], s = rstd[r];
+        for (int c = c0; c < c1; ++c) {
+          pg[c - c0] += dyr[c] * (xr[c] - m) * s;
+          pb[c - c0] += dyr[c];
+        }
+      }
+      for (int c = c0; c < c1; ++c) {
+        dg[c] += pg[c - c0];
+        db[c] += pb[c - c0];
+      }
+    }
+  }
+}
+
+}  // namespace anymorph::policy

@@ -1,0 +1,286 @@
+#include "policy/model.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+
+#include "policy/embedding.h"
+#include "policy/features.h"
+#include "policy/rng.h"
+
+namespace anymorph::policy {
+
+const char* kind_name(Kind k) {
+  return k == Kind::Actor ? "actor" : "critic";
+}
+
+void ModelConfig::validate() const {
+  auto need = [](bool ok, const char* field, int v, const char* what) {
+    if (!ok)
+      throw std::invalid_argument(std::string("model config: ") + field + " = " +
+                                  std::to_string(v) + " " + what);
+  };
+  need(V_obs > 0, "V_obs", V_obs, "must be positive");
+  need(V_act > 0, "V_act", V_act, "must be positive");
+  need(D > 0, "D", D, "must be positive");
+  need(M >= 4 && M % 2 == 0 && M <= kMaxPhiFeatures, "M", M, "must be even and in [4, 1024]");
+  need(d_model > 0, "d_model", d_model, "must be positive");
+  need(heads > 0 && d_model % std::max(heads, 1) == 0, "heads", heads,
+       "must be positive and divide d_model");
+  need(ff > 0, "ff", ff, "must be positive");
+  need(layers > 0, "layers", layers, "must be positive");
+}
+
+ModelLayout::ModelLayout(const ModelConfig& c, Kind k) : cfg(c), kind(k) {
+  cfg.validate();
+  const int d = cfg.d_model;
+  // Registration order = PyTorch's state_dict order.
+  obs_embedding = add_embedding(tensors, "obs_embedding", cfg.V_obs, cfg.D);
+  act_embedding = add_embedding(tensors, "act_embedding", cfg.V_act, cfg.D);
+  obs_proj = add_linear(tensors, "obs_proj", cfg.D + cfg.M, d);
+  act_proj = add_linear(tensors, "act_proj", cfg.D + (kind == Kind::Critic ? cfg.M : 0), d);
+  obs_norm = add_layernorm(tensors, "obs_norm", d);
+  act_norm = add_layernorm(tensors, "act_norm", d);
+  for (int l = 0; l < cfg.layers; ++l)
+    encoder.push_back(add_encoder_layer(tensors, "transformer.encoder.layers." + std::to_string(l),
+                                        d, cfg.heads, cfg.ff));
+  encoder_norm = add_layernorm(tensors, "transformer.encoder.norm", d);
+  for (int l = 0; l < cfg.layers; ++l)
+    decoder.push_back(add_decoder_layer(tensors, "transformer.decoder.layers." + std::to_string(l),
+                                        d, cfg.heads, cfg.ff));
+  decoder_norm = add_layernorm(tensors, "transformer.decoder.norm", d);
+  head = add_linear(tensors, "head", cfg.D + d, 1);
+}
+
+template <class T>
+Model<T>::Model(const ModelConfig& cfg, Kind kind)
+    : layout_(cfg, kind), params_(layout_.tensors.total()), grads_(layout_.tensors.total()) {}
+
+template <class T>
+std::span<T> Model<T>::param(std::string_view name) {
+  const TensorSpec* s = layout_.tensors.find(name);
+  if (!s) throw std::out_of_range("model has no tensor named " + std::string(name));
+  return std::span<T>(params_).subspan(s->offset, s->size);
+}
+template <class T>
+std::span<const T> Model<T>::param(std::string_view name) const {
+  return const_cast<Model*>(this)->param(name);
+}
+
+template <class T>
+void Model<T>::zero_grad() {
+  std::fill(grads_.begin(), grads_.end(), T(0));
+}
+
+template <class T>
+void Model<T>::copy_params_from(const Model& other) {
+  if (!(other.config() == config()) || other.kind() != kind())
+    throw std::invalid_argument("copy_params_from: models differ in config or kind");
+  params_ = other.params_;
+}
+
+template <class T>
+void Model<T>::init(uint64_t seed) {
+  Rng rng(seed);
+  T* P = params_.data();
+  auto uniform = [&](std::size_t off, std::size_t n, double bound) {
+    for (std::size_t i = 0; i < n; ++i) P[off + i] = static_cast<T>(rng.uniform(-bound, bound));
+  };
+  auto fill = [&](std::size_t off, std::size_t n, double v) {
+    std::fill(P + off, P + off + n, static_cast<T>(v));
+  };
+  auto linear_default = [&](const LinearLayout& l) {  // kaiming_uniform(a=sqrt 5) = U(+-1/sqrt in)
+    const double bound = 1.0 / std::sqrt(static_cast<double>(l.in));
+    uniform(l.w, static_cast<std::size_t>(l.out) * l.in, bound);
+    uniform(l.b, l.out, bound);
+  };
+  auto xavier = [&](std::size_t off, int rows, int cols) {  // fan_out = rows, fan_in = cols
+    uniform(off, static_cast<std::size_t>(rows) * cols, std::sqrt(6.0 / (rows + cols)));
+  };
+  auto norm = [&](const LayerNormLayout& l) {
+    fill(l.g, l.dim, 1.0);
+    fill(l.b, l.dim, 0.0);
+  };
+  auto attention = [&](const AttentionLayout& a) {
+    xavier(a.in_w, 3 * a.d, a.d);
+    fill(a.in_b, 3 * a.d, 0.0);
+    xavier(a.out_w, a.d, a.d);
+    fill(a.out_b, a.d, 0.0);
+  };
+  // nn.Transformer re-initialises every matrix it owns with xavier_uniform; vectors keep their
+  // module defaults (Linear bias U(+-1/sqrt in)).
+  auto ffn = [&](const LinearLayout& l1, const LinearLayout& l2) {
+    linear_default(l1);
+    linear_default(l2);
+    xavier(l1.w, l1.out, l1.in);
+    xavier(l2.w, l2.out, l2.in);
+  };
+  const ModelLayout& L = layout_;
+  for (const EmbeddingLayout& e : {L.obs_embedding, L.act_embedding})
+    for (std::size_t i = 0; i < static_cast<std::size_t>(e.vocab) * e.dim; ++i)
+      P[e.w + i] = static_cast<T>(rng.normal());
+  linear_default(L.obs_proj);
+  linear_default(L.act_proj);
+  norm(L.obs_norm);
+  norm(L.act_norm);
+  for (const auto& e : L.encoder) {
+    attention(e.self_attn);
+    ffn(e.linear1, e.linear2);
+    norm(e.norm1);
+    norm(e.norm2);
+  }
+  norm(L.encoder_norm);
+  for (const auto& e : L.decoder) {
+    attention(e.self_attn);
+    attention(e.cross_attn);
+    ffn(e.linear1, e.linear2);
+    norm(e.norm1);
+    norm(e.norm2);
+    norm(e.norm3);
+  }
+  norm(L.decoder_norm);
+  uniform(L.head.w, static_cast<std::size_t>(L.head.in), 3e-3);
+  fill(L.head.b, 1, 0.0);
+}
+
+template <class T>
+void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
+  const ModelLayout& L = layout_;
+  const ModelConfig& c = L.cfg;
+  const bool critic = L.kind == Kind::Critic;
+  const int B = in.batch, Ns = static_cast<int>(in.obs_ids.size()),
+            Na = static_cast<int>(in.act_ids.size());
+  if (B <= 0) throw std::invalid_argument("forward: batch must be positive");
+  if (Ns <= 0 || Na <= 0)
+    throw std::invalid_argument("forward: need at least one obs and act token");
+  if (!in.state) throw std::invalid_argument("forward: state is missing");
+  if (critic && !in.action) throw std::invalid_argument("forward: the critic needs the action");
+  check_ids(in.obs_ids.data(), Ns, c.V_obs, "obs_ids");
+  check_ids(in.act_ids.data(), Na, c.V_act, "act_ids");
+  const T* P = params_.data();
+  const int d = c.d_model, D = c.D, M = c.M;
+  const int Rs = B * Ns, Ra = B * Na;
+  ws.B = B;
+  ws.Ns = Ns;
+  ws.Na = Na;
+  ws.obs_ids.assign(in.obs_ids.begin(), in.obs_ids.end());
+  ws.act_ids.assign(in.act_ids.begin(), in.act_ids.end());
+
+  // encoder input: [E_obs(id) ; phi(s)] -> obs_proj -> obs_norm
+  const int wo = D + M;
+  ws.xo.resize(static_cast<std::size_t>(Rs) * wo);
+  embedding_forward(ws.xo.data(), wo, in.obs_ids.data(), Ns, B, P, L.obs_embedding);
+  phi_forward(ws.xo.data() + D, wo, in.state, Rs, M);
+  ws.src0.resize(static_cast<std::size_t>(Rs) * d);
+  linear_forward(ws.src0.data(), ws.xo.data(), P, L.obs_proj, Rs);
+  detail::norm_forward(ws.src, ws.src_m, ws.src_s, ws.src0.data(), P, L.obs_norm, Rs);
+  encoder_forward(ws.enc, ws.src.data(), P, L.encoder, L.encoder_norm, B, Ns);
+
+  // decoder input: E_act(id) (critic: [E_act ; phi(a)]) -> act_proj -> act_norm
+  const int wa = L.act_proj.in;
+  ws.xa.resize(static_cast<std::size_t>(Ra) * wa);
+  embedding_forward(ws.xa.data(), wa, in.act_ids.data(), Na, B, P, L.act_embedding);
+  if (critic) phi_forward(ws.xa.data() + D, wa, in.action, Ra, M);
+  ws.tgt0.resize(static_cast<std::size_t>(Ra) * d);
+  linear_forward(ws.tgt0.data(), ws.xa.data(), P, L.act_proj, Ra);
+  detail::norm_forward(ws.tgt, ws.tgt_m, ws.tgt_s, ws.tgt0.data(), P, L.act_norm, Ra);
+  decoder_forward(ws.dec, ws.tgt.data(), ws.enc.out.data(), P, L.decoder, L.decoder_norm, B, Na,
+                  Ns);
+
+  // head: Linear([E_act(id) ; dec_out]) -> 1 (actor: tanh)
+  const int wh = D + d;
+  ws.hin.resize(static_cast<std::size_t>(Ra) * wh);
+  embedding_forward(ws.hin.data(), wh, in.act_ids.data(), Na, B, P, L.act_embedding);
+  for (int r = 0; r < Ra; ++r)
+    std::memcpy(ws.hin.data() + static_cast<std::size_t>(r) * wh + D,
+                ws.dec.out.data() + static_cast<std::size_t>(r) * d, sizeof(T) * d);
+  ws.z.resize(Ra);
+  linear_forward(ws.z.data(), ws.hin.data(), P, L.head, Ra);
+  ws.out.resize(Ra);
+  if (critic)
+    ws.out = ws.z;
+  else
+    tanh_forward(ws.out.data(), ws.z.data(), Ra);
+  std::copy(ws.out.begin(), ws.out.end(), out);
+}
+
+template <class T>
+void Model<T>::backward(Workspace<T>& ws, const T* dout, const BackwardRequest<T>& req) {
+  const ModelLayout& L = layout_;
+  const ModelConfig& c = L.cfg;
+  const bool critic = L.kind == Kind::Critic;
+  if (ws.B == 0) throw std::logic_error("backward: no forward pass on this workspace");
+  if (req.d_action && !critic)
+    throw std::invalid_argument("backward: only the critic has d_action");
+  const T* P = params_.data();
+  T* dP = req.param_grads ? grads_.data() : nullptr;
+  const int B = ws.B, Ns = ws.Ns, Na = ws.Na, d = c.d_model, D = c.D, M = c.M;
+  const int Rs = B * Ns, Ra = B * Na;
+  // The encoder's backward is needed only for its parameters or for d(state); the critic's
+  // d(action) path stops at the decoder.
+  const bool need_encoder = req.param_grads || req.d_state != nullptr;
+
+  ws.dz.resize(Ra);
+  if (critic)
+    std::copy(dout, dout + Ra, ws.dz.begin());
+  else {
+    std::fill(ws.dz.begin(), ws.dz.end(), T(0));
+    tanh_backward(ws.dz.data(), dout, ws.out.data(), Ra);
+  }
+  const int wh = D + d;
+  detail::zero_resize(ws.dhin, static_cast<std::size_t>(Ra) * wh);
+  linear_backward(ws.dhin.data(), dP, ws.dz.data(), ws.hin.data(), P, L.head, Ra);
+  if (dP) embedding_backward(dP, ws.dhin.data(), wh, ws.act_ids.data(), Na, B, L.act_embedding);
+  // d(dec_out) is the head input's gradient past the embedding columns.
+  ws.dtgt.resize(static_cast<std::size_t>(Ra) * d);
+  for (int r = 0; r < Ra; ++r)
+    std::memcpy(ws.dtgt.data() + static_cast<std::size_t>(r) * d,
+                ws.dhin.data() + static_cast<std::size_t>(r) * wh + D, sizeof(T) * d);
+
+  detail::zero_resize(ws.dtgt0, static_cast<std::size_t>(Ra) * d);  // d(act_norm out)
+  T* dmem = nullptr;
+  if (need_encoder) {
+    detail::zero_resize(ws.dmem, static_cast<std::size_t>(Rs) * d);
+    dmem = ws.dmem.data();
+  }
+  decoder_backward(ws.dtgt0.data(), dmem, dP, ws.dtgt.data(), ws.dec, ws.tgt.data(),
+                   ws.enc.out.data(), P, L.decoder, L.decoder_norm, ws.scratch);
+  // act_norm, act_proj
+  detail::zero_resize(ws.dtgt, static_cast<std::size_t>(Ra) * d);
+  layernorm_backward(ws.dtgt.data(), dP, ws.dtgt0.data(), ws.tgt0.data(), ws.tgt_m.data(),
+                     ws.tgt_s.data(), P, L.act_norm, Ra);
+  const int wa = L.act_proj.in;
+  const bool need_dxa = dP != nullptr || req.d_action != nullptr;
+  if (need_dxa) {
+    detail::zero_resize(ws.dxa, static_cast<std::size_t>(Ra) * wa);
+    linear_backward(ws.dxa.data(), dP, ws.dtgt.data(), ws.xa.data(), P, L.act_proj, Ra);
+    if (dP) embedding_backward(dP, ws.dxa.data(), wa, ws.act_ids.data(), Na, B, L.act_embedding);
+    if (req.d_action)
+      phi_backward(req.d_action, ws.dxa.data() + D, wa, ws.xa.data() + D, wa, Ra, M);
+  }
+  if (!need_encoder) return;
+
+  detail::zero_resize(ws.dsrc, static_cast<std::size_t>(Rs) * d);
+  encoder_backward(ws.dsrc.data(), dP, ws.dmem.data(), ws.enc, ws.src.data(), P, L.encoder,
+                   L.encoder_norm, ws.scratch);
+  detail::zero_resize(ws.dsrc0, static_cast<std::size_t>(Rs) * d);
+  layernorm_backward(ws.dsrc0.data(), dP, ws.dsrc.data(), ws.src0.data(), ws.src_m.data(),
+                     ws.src_s.data(), P, L.obs_norm, Rs);
+  const int wo = D + M;
+  detail::zero_resize(ws.dxo, static_cast<std::size_t>(Rs) * wo);
+  linear_backward(ws.dxo.data(), dP, ws.dsrc0.data(), ws.xo.data(), P, L.obs_proj, Rs);
+  if (dP) embedding_backward(dP, ws.dxo.data(), wo, ws.obs_ids.data(), Ns, B, L.obs_embedding);
+  if (req.d_state) phi_backward(req.d_state, ws.dxo.data() + D, wo, ws.xo.data() + D, wo, Rs, M);
+}
+
+template <class T>
+void Model<T>::cross_attention_last(const Workspace<T>& ws, T* out) const {
+  if (ws.dec.layers.empty()) throw std::logic_error("cross_attention_last: no forward pass");
+  attention_mean_over_heads(out, ws.dec.layers.back().ca, layout_.cfg.heads);
+}
+
+template class Model<float>;
+template class Model<double>;
+
+}  // namespace anymorph::policy

@@ -1,0 +1,144 @@
+// The AnyMorph actor and token critic (ANYMORPH.md, /work/shared/tools/torch_ref.py).
+//
+//   obs tokens  [E_obs(id_i) ; phi(s_i)]                 -> obs_proj -> obs_norm -> encoder -> mem
+//   act tokens  [E_act(id_j)]  (critic: [E_act ; phi(a_j)]) -> act_proj -> act_norm -> decoder(mem)
+//   head        Linear([E_act(id_j) ; dec_out_j]) -> 1;  actor: tanh
+//
+// Usage (the RL learner):
+//   Model<float> actor(ModelConfig::paper(), Kind::Actor);  actor.init(seed);
+//   Workspace<float> ws;                                      // reused: no steady-state allocation
+//   actor.forward(ws, {obs_ids, act_ids, state, nullptr, B}, action);       // action [B, N_A]
+//   actor.zero_grad();
+//   actor.backward(ws, d_action, {});                         // grads() += d(sum(action*d_action))
+//   critic.forward(cws, {obs_ids, act_ids, state, action, B}, q);           // q [B, N_A]
+//   critic.backward(cws, dq, {.param_grads = false, .d_action = da});       // actor update: only
+//       // d(action); skips every weight gradient and the whole encoder backward.
+// A backward uses the workspace of the latest forward of the same model. Parameters and gradients
+// are each one contiguous buffer laid out by layout().tensors (PyTorch names and shapes).
+#pragma once
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "policy/params.h"
+#include "policy/transformer.h"
+
+namespace anymorph::policy {
+
+enum class Kind { Actor, Critic };
+const char* kind_name(Kind k);  // "actor" / "critic"
+
+struct ModelConfig {
+  int V_obs = 4096;   // observation-token vocabulary (rows of E_obs)
+  int V_act = 512;    // motor-token vocabulary (rows of E_act)
+  int D = 32;         // token embedding width
+  int M = 96;         // phi features per scalar (even, >= 4)
+  int d_model = 128;  // transformer width
+  int heads = 2;      // attention heads (divide d_model)
+  int ff = 256;       // feed-forward width
+  int layers = 3;     // encoder layers = decoder layers
+
+  // The paper's sizes (Table "model hyperparameters").
+  static ModelConfig paper() { return {}; }
+  // CPU-scale RL: d 64, ff 128, 2+2 layers, M 48, D 32, 2 heads. About 1/6 of the paper's FLOPs
+  // per token (half width squared, two thirds of the depth) while keeping the token vocabulary,
+  // the frequency range of phi (0.1 ... 1000, 24 frequencies) and the attention structure.
+  static ModelConfig small() { return {4096, 512, 32, 48, 64, 2, 128, 2}; }
+  void validate() const;  // throws std::invalid_argument naming the bad field
+  bool operator==(const ModelConfig&) const = default;
+};
+
+// Offsets of every tensor, built once from (config, kind); names are PyTorch's state_dict names.
+struct ModelLayout {
+  ModelLayout(const ModelConfig& cfg, Kind kind);
+  ModelConfig cfg;
+  Kind kind;
+  TensorList tensors;
+  EmbeddingLayout obs_embedding, act_embedding;
+  LinearLayout obs_proj, act_proj;
+  LayerNormLayout obs_norm, act_norm;
+  std::vector<EncoderLayerLayout> encoder;
+  LayerNormLayout encoder_norm;
+  std::vector<DecoderLayerLayout> decoder;
+  LayerNormLayout decoder_norm;
+  LinearLayout head;
+};
+
+template <class T>
+struct Inputs {
+  std::span<const int64_t> obs_ids;  // [N_S] observation tokens (shared by the batch)
+  std::span<const int64_t> act_ids;  // [N_A] motor tokens
+  const T* state = nullptr;          // [B, N_S]
+  const T* action = nullptr;         // [B, N_A], critic only
+  int batch = 0;                     // B
+};
+
+template <class T>
+struct BackwardRequest {
+  bool param_grads = true;  // accumulate d/dtheta into Model::grads()
+  T* d_state = nullptr;     // [B, N_S] accumulated (+=) when not null
+  T* d_action = nullptr;    // [B, N_A] accumulated (+=) when not null; critic only
+};
+
+// Everything one forward computes and its backward reads, plus backward scratch. Buffers grow to
+// the largest (B, N_S, N_A) seen and are then reused.
+template <class T>
+struct Workspace {
+  int B = 0, Ns = 0, Na = 0;
+  std::vector<int64_t> obs_ids, act_ids;   // [N_S], [N_A]
+  std::vector<T> xo;                       // [B*N_S, D+M] encoder input rows
+  std::vector<T> src0, src, src_m, src_s;  // obs_proj out, obs_norm out [B*N_S, d]; mean, rstd
+  EncoderCache<T> enc;                     // enc.out [B*N_S, d] is the memory
+  std::vector<T> xa;                       // [B*N_A, D (+M)]
+  std::vector<T> tgt0, tgt, tgt_m, tgt_s;  // act_proj out, act_norm out [B*N_A, d]
+  DecoderCache<T> dec;
+  std::vector<T> hin;  // [B*N_A, D+d] head input
+  std::vector<T> z;    // [B*N_A] head output (before tanh)
+  std::vector<T> out;  // [B*N_A] model output
+  // backward scratch
+  LayerScratch<T> scratch;
+  std::vector<T> dz, dhin, dtgt, dtgt0, dxa, dmem, dsrc, dsrc0, dxo;
+};
+
+template <class T>
+class Model {
+ public:
+  Model(const ModelConfig& cfg, Kind kind);
+
+  const ModelLayout& layout() const { return layout_; }
+  const ModelConfig& config() const { return layout_.cfg; }
+  Kind kind() const { return layout_.kind; }
+  const TensorList& tensors() const { return layout_.tensors; }
+
+  std::span<T> params() { return params_; }
+  std::span<const T> params() const { return params_; }
+  std::span<T> grads() { return grads_; }
+  std::span<const T> grads() const { return grads_; }
+  // The named tensor's values (throws std::out_of_range for an unknown name).
+  std::span<T> param(std::string_view name);
+  std::span<const T> param(std::string_view name) const;
+  void zero_grad();
+
+  // PyTorch's default initialisation (nn.Embedding N(0,1); nn.Linear U(+-1/sqrt(in));
+  // nn.Transformer xavier_uniform on every matrix, in/out-projection biases 0; LayerNorm 1/0; head
+  // U(+-3e-3), 0).
+  void init(uint64_t seed);
+  void copy_params_from(const Model& other);  // same config and kind required
+
+  // out [B, N_A]: tanh actions (actor) or per-motor Q values (critic). Throws on bad ids/sizes.
+  void forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const;
+  // Backward of the latest forward on ws, given dout = d(loss)/d(out) [B, N_A].
+  void backward(Workspace<T>& ws, const T* dout, const BackwardRequest<T>& req);
+  // The last decoder layer's cross-attention averaged over heads, [B, N_A, N_S], of ws's forward.
+  void cross_attention_last(const Workspace<T>& ws, T* out) const;
+
+ private:
+  ModelLayout layout_;
+  std::vector<T> params_, grads_;
+};
+
+extern template class Model<float>;
+extern template class Model<double>;
+
+}  // namespace anymorph::policy

@@ -1,0 +1,269 @@
+// Every layer's backward against central finite differences, in double.
+#include <catch2/catch.hpp>
+
+#include "fd.h"
+#include "policy/activation.h"
+#include "policy/attention.h"
+#include "policy/embedding.h"
+#include "policy/features.h"
+#include "policy/layernorm.h"
+#include "policy/linear.h"
+#include "policy/model.h"
+#include "policy/transformer.h"
+
+using namespace anymorph::policy;
+using namespace anymorph::policy::test;
+
+namespace {
+// A layer under test: parameters P (layout t), input x, loss = sum(out * cot).
+struct Setup {
+  TensorList t;
+  std::vector<double> P, x, cot;
+  std::mt19937_64 g{42};
+  void init(std::size_t nx, std::size_t nout, double pscale = 0.5) {
+    P = randn(t.total(), g, pscale);
+    x = randn(nx, g);
+    cot = randn(nout, g);
+  }
+};
+}  // namespace
+
+TEST_CASE("linear backward matches finite differences", "[layers]") {
+  Setup s;
+  const LinearLayout L = add_linear(s.t, "lin", 5, 7);
+  const int R = 4;
+  s.init(R * 5, R * 7);
+  std::vector<double> out(R * 7);
+  auto loss = [&] {
+    linear_forward(out.data(), s.x.data(), s.P.data(), L, R);
+    return dot(out, s.cot);
+  };
+  std::vector<double> dx(s.x.size(), 0.0), dP(s.P.size(), 0.0);
+  loss();
+  linear_backward(dx.data(), dP.data(), s.cot.data(), s.x.data(), s.P.data(), L, R);
+  check_gradient("linear dx", s.x, dx, loss);
+  check_gradient("linear dP", s.P, dP, loss);
+}
+
+TEST_CASE("layernorm backward matches finite differences", "[layers]") {
+  Setup s;
+  const LayerNormLayout L = add_layernorm(s.t, "ln", 6);
+  const int R = 5;
+  s.init(R * 6, R * 6);
+  std::vector<double> out(R * 6), mean(R), rstd(R);
+  auto loss = [&] {
+    layernorm_forward(out.data(), mean.data(), rstd.data(), s.x.data(), s.P.data(), L, R);
+    return dot(out, s.cot);
+  };
+  loss();
+  // the normalised rows have mean 0 and variance 1 before the affine part
+  std::vector<double> dx(s.x.size(), 0.0), dP(s.P.size(), 0.0);
+  layernorm_backward(dx.data(), dP.data(), s.cot.data(), s.x.data(), mean.data(), rstd.data(),
+                     s.P.data(), L, R);
+  check_gradient("layernorm dx", s.x, dx, loss);
+  check_gradient("layernorm dP", s.P, dP, loss);
+}
+
+TEST_CASE("embedding gathers rows and scatters gradients to the rows used", "[layers]") {
+  Setup s;
+  const EmbeddingLayout L = add_embedding(s.t, "emb", 10, 3);
+  const std::vector<int64_t> ids = {4, 1, 4};  // a repeated id must accumulate twice per sample
+  const int B = 2, N = 3;
+  s.init(0, B * N * 3);
+  std::vector<double> out(B * N * 3);
+  auto loss = [&] {
+    embedding_forward(out.data(), 3, ids.data(), N, B, s.P.data(), L);
+    return dot(out, s.cot);
+  };
+  loss();
+  CHECK(out[3 * 1 + 2] == s.P[1 * 3 + 2]);
+  std::vector<double> dP(s.P.size(), 0.0);
+  embedding_backward(dP.data(), s.cot.data(), 3, ids.data(), N, B, L);
+  for (int v : {0, 2, 3, 5, 6, 7, 8, 9})
+    for (int c = 0; c < 3; ++c) CHECK(dP[v * 3 + c] == 0.0);
+  check_gradient("embedding dP", s.P, dP, loss);
+  CHECK_THROWS_WITH(check_ids(std::vector<int64_t>{3, 10}.data(), 2, 10, "obs_ids"),
+                    Catch::Contains("obs_ids[1] = 10"));
+}
+
+TEST_CASE("relu, tanh and phi backward match finite differences", "[layers]") {
+  std::mt19937_64 g(3);
+  std::vector<double> x = randn(40, g), cot = randn(40, g), y(40);
+  auto relu_loss = [&] {
+    y = x;
+    relu_forward(y.data(), y.size());
+    return dot(y, cot);
+  };
+  relu_loss();
+  std::vector<double> dx = cot;
+  relu_backward(dx.data(), y.data(), dx.size());
+  check_gradient("relu", x, dx, relu_loss);
+
+  auto tanh_loss = [&] {
+    tanh_forward(y.data(), x.data(), x.size());
+    return dot(y, cot);
+  };
+  tanh_loss();
+  std::fill(dx.begin(), dx.end(), 0.0);
+  tanh_backward(dx.data(), cot.data(), y.data(), x.size());
+  check_gradient("tanh", x, dx, tanh_loss);
+
+  const int M = 12, R = 7;
+  std::vector<double> s = randn(R, g, 0.01), f(R * M), fc = randn(R * M, g);
+  auto phi_loss = [&] {
+    phi_forward(f.data(), M, s.data(), R, M);
+    return dot(f, fc);
+  };
+  phi_loss();
+  // k_0 = 0.1 and k_{M/2-1} = 1000: phi(s) = [cos(0.1 s), sin(0.1 s), ..., sin(1000 s)]
+  CHECK(f[0] == Approx(std::cos(0.1 * s[0])).epsilon(1e-15));
+  CHECK(f[M - 1] == Approx(std::sin(1000.0 * s[0])).epsilon(1e-12));
+  std::vector<double> ds(R, 0.0);
+  phi_backward(ds.data(), fc.data(), M, f.data(), M, R, M);
+  check_gradient("phi", s, ds, phi_loss, 1e-6, 300, 1e-7);
+}
+
+TEST_CASE("multi-head attention backward matches finite differences", "[layers]") {
+  const int d = 8, H = 2, B = 2, Nq = 3, Nk = 5;
+  SECTION("self-attention") {
+    Setup s;
+    const AttentionLayout L = add_attention(s.t, "sa", d, H);
+    s.init(B * Nq * d, B * Nq * d);
+    AttentionCache<double> c;
+    AttentionScratch<double> sc;
+    std::vector<double> out(B * Nq * d);
+    auto loss = [&] {
+      mha_forward(out.data(), c, s.x.data(), static_cast<const double*>(nullptr), s.P.data(), L, B,
+                  Nq, Nq);
+      return dot(out, s.cot);
+    };
+    loss();
+    std::vector<double> w(B * Nq * Nq);
+    attention_mean_over_heads(w.data(), c, H);
+    for (int r = 0; r < B * Nq; ++r) {  // head-averaged softmax rows sum to one
+      double sum = 0;
+      for (int k = 0; k < Nq; ++k) sum += w[r * Nq + k];
+      CHECK(sum == Approx(1.0).epsilon(1e-12));
+    }
+    std::vector<double> dx(s.x.size(), 0.0), dP(s.P.size(), 0.0);
+    mha_backward(dx.data(), static_cast<double*>(nullptr), dP.data(), s.cot.data(), c, s.x.data(),
+                 static_cast<const double*>(nullptr), s.P.data(), L, sc);
+    check_gradient("self-attention dx", s.x, dx, loss);
+    check_gradient("self-attention dP", s.P, dP, loss);
+  }
+  SECTION("cross-attention") {
+    Setup s;
+    const AttentionLayout L = add_attention(s.t, "ca", d, H);
+    s.init(B * Nq * d, B * Nq * d);
+    std::vector<double> mem = randn(B * Nk * d, s.g);
+    AttentionCache<double> c;
+    AttentionScratch<double> sc;
+    std::vector<double> out(B * Nq * d);
+    auto loss = [&] {
+      mha_forward(out.data(), c, s.x.data(), mem.data(), s.P.data(), L, B, Nq, Nk);
+      return dot(out, s.cot);
+    };
+    loss();
+    std::vector<double> dx(s.x.size(), 0.0), dm(mem.size(), 0.0), dP(s.P.size(), 0.0);
+    mha_backward(dx.data(), dm.data(), dP.data(), s.cot.data(), c, s.x.data(), mem.data(),
+                 s.P.data(), L, sc);
+    check_gradient("cross-attention dq", s.x, dx, loss);
+    check_gradient("cross-attention dmem", mem, dm, loss);
+    check_gradient("cross-attention dP", s.P, dP, loss);
+    // the query-only path (memory gradient not wanted) gives the same dq
+    std::vector<double> dx2(s.x.size(), 0.0);
+    mha_backward(dx2.data(), static_cast<double*>(nullptr), static_cast<double*>(nullptr),
+                 s.cot.data(), c, s.x.data(), mem.data(), s.P.data(), L, sc);
+    for (std::size_t i = 0; i < dx.size(); ++i) CHECK(dx2[i] == Approx(dx[i]).epsilon(1e-12));
+  }
+}
+
+TEST_CASE("encoder and decoder stacks backward match finite differences", "[layers]") {
+  const int d = 8, H = 2, ff = 12, B = 2, Ns = 4, Na = 3;
+  Setup s;
+  std::vector<EncoderLayerLayout> enc;
+  std::vector<DecoderLayerLayout> dec;
+  for (int l = 0; l < 2; ++l)
+    enc.push_back(add_encoder_layer(s.t, "e" + std::to_string(l), d, H, ff));
+  const LayerNormLayout en = add_layernorm(s.t, "en", d);
+  for (int l = 0; l < 2; ++l)
+    dec.push_back(add_decoder_layer(s.t, "d" + std::to_string(l), d, H, ff));
+  const LayerNormLayout dn = add_layernorm(s.t, "dn", d);
+  s.init(B * Ns * d, B * Na * d);
+  std::vector<double> y = randn(B * Na * d, s.g);
+  EncoderCache<double> ec;
+  DecoderCache<double> dc;
+  LayerScratch<double> sc;
+  auto loss = [&] {
+    encoder_forward(ec, s.x.data(), s.P.data(), enc, en, B, Ns);
+    decoder_forward(dc, y.data(), ec.out.data(), s.P.data(), dec, dn, B, Na, Ns);
+    return dot(dc.out, s.cot);
+  };
+  loss();
+  std::vector<double> dx(s.x.size(), 0.0), dy(y.size(), 0.0), dmem(B * Ns * d, 0.0),
+      dP(s.P.size(), 0.0);
+  decoder_backward(dy.data(), dmem.data(), dP.data(), s.cot.data(), dc, y.data(), ec.out.data(),
+                   s.P.data(), dec, dn, sc);
+  encoder_backward(dx.data(), dP.data(), dmem.data(), ec, s.x.data(), s.P.data(), enc, en, sc);
+  check_gradient("stack d(src)", s.x, dx, loss);
+  check_gradient("stack d(tgt)", y, dy, loss);
+  check_gradient("stack dP", s.P, dP, loss, 1e-6, 600);
+}
+
+TEST_CASE("actor and critic backward match finite differences", "[layers][model]") {
+  const ModelConfig cfg{20, 9, 4, 8, 8, 2, 10, 2};
+  const std::vector<int64_t> obs = {3, 7, 0, 19, 7}, act = {8, 2, 5};
+  const int B = 2;
+  for (Kind kind : {Kind::Actor, Kind::Critic}) {
+    Model<double> m(cfg, kind);
+    m.init(5);
+    std::mt19937_64 g(9);
+    // larger weights than the default init so that no path is negligible
+    for (double& p : m.params()) p += randn(1, g, 0.3)[0];
+    std::vector<double> state = randn(B * 5, g, 0.05), action = randn(B * 3, g, 0.05),
+                        cot = randn(B * 3, g), out(B * 3);
+    std::vector<double> params(m.params().begin(), m.params().end());
+    Workspace<double> ws;
+    auto loss = [&] {
+      std::copy(params.begin(), params.end(), m.params().begin());
+      m.forward(ws, {obs, act, state.data(), action.data(), B}, out.data());
+      return dot(out, cot);
+    };
+    loss();
+    m.zero_grad();
+    std::vector<double> ds(state.size(), 0.0), da(action.size(), 0.0);
+    BackwardRequest<double> req;
+    req.d_state = ds.data();
+    if (kind == Kind::Critic) req.d_action = da.data();
+    m.backward(ws, cot.data(), req);
+    const std::vector<double> dP(m.grads().begin(), m.grads().end());
+    const std::string k = kind_name(kind);
+    check_gradient(k + " d(state)", state, ds, loss, 1e-6, 300, 1e-7);
+    check_gradient(k + " dP", params, dP, loss, 1e-6, 800);
+    if (kind == Kind::Critic) {
+      check_gradient("critic d(action)", action, da, loss, 1e-6, 300, 1e-7);
+      // the actor-update path (d(action) only) must agree with the full backward
+      std::vector<double> da2(action.size(), 0.0);
+      loss();
+      m.zero_grad();
+      m.backward(ws, cot.data(), {false, nullptr, da2.data()});
+      for (std::size_t i = 0; i < da.size(); ++i) CHECK(da2[i] == Approx(da[i]).epsilon(1e-12));
+      for (double gr : m.grads()) REQUIRE(gr == 0.0);
+    }
+  }
+}
+
+TEST_CASE("model forward rejects bad inputs with a clear message", "[model]") {
+  Model<double> m(ModelConfig{20, 9, 4, 8, 8, 2, 10, 1}, Kind::Critic);
+  Workspace<double> ws;
+  std::vector<double> s(2, 0.0), a(1, 0.0), out(1);
+  const std::vector<int64_t> obs = {1, 25}, act = {0};
+  CHECK_THROWS_WITH(m.forward(ws, {obs, act, s.data(), a.data(), 1}, out.data()),
+                    Catch::Contains("obs_ids[1] = 25"));
+  CHECK_THROWS_WITH(
+      m.forward(ws, {std::vector<int64_t>{1, 2}, act, s.data(), nullptr, 1}, out.data()),
+      Catch::Contains("needs the action"));
+  CHECK_THROWS_WITH((ModelConfig{20, 9, 4, 8, 8, 3, 10, 1}.validate()),
+                    Catch::Contains("heads = 3"));
+  CHECK_THROWS_WITH((ModelConfig{20, 9, 4, 7, 8, 2, 10, 1}.validate()), Catch::Contains("M = 7"));
+}

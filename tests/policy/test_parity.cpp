@@ -1,0 +1,59 @@
+// Parity with PyTorch 1.13 (fixtures written by shared/tools/torch_ref.py): outputs, the last
+// cross-attention, input gradients and every parameter gradient of the actor and the critic.
+#include <catch2/catch.hpp>
+#include <cstdio>
+
+#include "policy/check.h"
+
+using namespace anymorph::policy;
+
+namespace {
+template <class T>
+void parity(const std::string& kind, double tol) {
+  const std::string dir = std::string(ANYMORPH_SHARED_DIR) + "/fixtures/torch_parity/";
+  const std::string w = dir + kind + "_weights.safetensors", io = dir + kind + "_io.safetensors",
+                    g = dir + kind + "_grads.safetensors";
+  const SafeTensors gs = read_safetensors(g);
+  const ParityReport r = run_parity<T>(read_safetensors(w), w, read_safetensors(io), io, &gs, g);
+  CHECK(kind_name(r.kind) == kind);
+  // every output, input gradient, attention map and all parameter gradients were compared
+  const std::size_t expected =
+      2 + 1 + (kind == "critic" ? 1 : 0) + Model<T>(r.config, r.kind).tensors().specs().size();
+  CHECK(r.entries.size() == expected);
+  for (const auto& e : r.entries) {
+    std::printf("parity %-6s %-6s %-62s max rel err %.3e\n", kind.c_str(),
+                sizeof(T) == 8 ? "double" : "float", e.name.c_str(), e.rel_error);
+    INFO(kind << " " << e.name << ": max relative error " << e.rel_error << " (tol " << tol << ")");
+    CHECK(e.rel_error < tol);
+  }
+}
+}  // namespace
+
+TEST_CASE("actor matches PyTorch in double", "[parity]") {
+  parity<double>("actor", 1e-9);
+}
+TEST_CASE("critic matches PyTorch in double", "[parity]") {
+  parity<double>("critic", 1e-9);
+}
+TEST_CASE("actor matches PyTorch in float", "[parity]") {
+  parity<float>("actor", 1e-3);
+}
+TEST_CASE("critic matches PyTorch in float", "[parity]") {
+  parity<float>("critic", 1e-3);
+}
+
+TEST_CASE("parity detects a wrong weight", "[parity]") {
+  const std::string dir = std::string(ANYMORPH_SHARED_DIR) + "/fixtures/torch_parity/";
+  SafeTensors w = read_safetensors(dir + "actor_weights.safetensors");
+  for (auto& t : w.tensors)
+    if (t.name == "transformer.encoder.layers.1.linear2.bias") {
+      double v;
+      std::memcpy(&v, t.bytes.data(), 8);
+      v += 1e-3;
+      std::memcpy(t.bytes.data(), &v, 8);
+    }
+  const ParityReport r =
+      run_parity<double>(w, "w", read_safetensors(dir + "actor_io.safetensors"), "io", nullptr, "");
+  CHECK(r.entries.front().name == "output");
+  CHECK(r.entries.front().rel_error > 1e-6);
+}

@@ -23,34 +23,34 @@ enum class Integrator { Euler, RK4 };
 struct Geom {
   std::string name;
   GeomType type = GeomType::Capsule;
-  Vec3 pos{0, 0, 0};        // centre in the body frame
-  Quat quat{1, 0, 0, 0};    // orientation in the body frame; a capsule's axis is its local z
-  double radius = 0;        // size[0]
-  double half_length = 0;   // capsule cylinder half-length; 0 for a sphere
-  double density = 1000;    // kg/m^3
+  Vec3 pos{0, 0, 0};       // centre in the body frame
+  Quat quat{1, 0, 0, 0};   // orientation in the body frame; a capsule's axis is its local z
+  double radius = 0;       // size[0]
+  double half_length = 0;  // capsule cylinder half-length; 0 for a sphere
+  double density = 1000;   // kg/m^3
   Vec3 friction{1, 0.005, 0.0001};  // sliding, torsional, rolling (MuJoCo order)
   int contype = 1;
   int conaffinity = 1;
-  double mass = 0;          // derived: density x volume
+  double mass = 0;  // derived: density x volume
 };
 
 struct Joint {
   std::string name;
   JointType type = JointType::Hinge;
-  Vec3 pos{0, 0, 0};      // anchor in the body frame
-  Vec3 axis{0, 0, 1};     // unit axis in the body frame
+  Vec3 pos{0, 0, 0};   // anchor in the body frame
+  Vec3 axis{0, 0, 1};  // unit axis in the body frame
   bool limited = false;
-  double range_lo = 0;    // radians (hinge) or metres (slide)
+  double range_lo = 0;  // radians (hinge) or metres (slide)
   double range_hi = 0;
-  double stiffness = 0;   // N m / rad, spring towards `springref` (MuJoCo: qpos_spring = ref)
-  double damping = 0;     // N m s / rad
-  double armature = 0;    // rotor inertia added to the joint's diagonal of the mass matrix
-  double ref = 0;         // reference position: the joint's value in the model's initial pose
+  double stiffness = 0;  // N m / rad, spring towards `springref` (MuJoCo: qpos_spring = ref)
+  double damping = 0;    // N m s / rad
+  double armature = 0;   // rotor inertia added to the joint's diagonal of the mass matrix
+  double ref = 0;        // reference position: the joint's value in the model's initial pose
 };
 
 struct Motor {
   std::string name;
-  std::string joint;      // name of the hinge it drives
+  std::string joint;  // name of the hinge it drives
   double gear = 1;
   bool ctrllimited = false;
   double ctrl_lo = -1;
@@ -60,16 +60,16 @@ struct Motor {
 
 struct Body {
   std::string name;
-  int parent = -1;         // index into Morphology::bodies; -1 for the root
-  Vec3 pos{0, 0, 0};       // frame origin in the parent's frame (world for the root)
-  Quat quat{1, 0, 0, 0};   // frame orientation relative to the parent
+  int parent = -1;            // index into Morphology::bodies; -1 for the root
+  Vec3 pos{0, 0, 0};          // frame origin in the parent's frame (world for the root)
+  Quat quat{1, 0, 0, 0};      // frame orientation relative to the parent
   std::vector<Joint> joints;  // root: 3 (slide x, slide z, hinge y); others: exactly 1 hinge
   std::vector<Geom> geoms;
-  int motor = -1;          // index into Morphology::motors, or -1
+  int motor = -1;  // index into Morphology::motors, or -1
   // Inertial properties, computed from the geoms as MuJoCo's inertiafromgeom does.
   double mass = 0;
-  Vec3 com{0, 0, 0};       // centre of mass in the body frame
-  Mat3 inertia{};          // inertia tensor about the centre of mass, body frame axes
+  Vec3 com{0, 0, 0};  // centre of mass in the body frame
+  Mat3 inertia{};     // inertia tensor about the centre of mass, body frame axes
   // Where this body sits in its family's template (for tokens and the limb-type one-hot).
   int template_index = 0;  // pre-order index of the body in the family template
   int limb_type = -1;      // 0..3 per BENCHMARK.md section 5; -1 for "all zeros"
@@ -90,9 +90,9 @@ struct Floor {
 // A whole robot. `bodies` is in pre-order of the tree (parents before children, children in file
 // order), bodies[0] is the root. `motors` is in actuator order of the source file.
 struct Morphology {
-  std::string name;        // e.g. "cheetah_3_balanced"
-  std::string family;      // "cheetah", "walker", "humanoid", "hopper" or "custom"
-  std::string source;      // file it came from, or the recipe that generated it
+  std::string name;    // e.g. "cheetah_3_balanced"
+  std::string family;  // "cheetah", "walker", "humanoid", "hopper" or "custom"
+  std::string source;  // file it came from, or the recipe that generated it
   Option option;
   Floor floor;
   std::vector<Body> bodies;

@@ -1,0 +1,53 @@
+// The benchmark's morphologies: the four embedded family templates, the 32 named variants as
+// recipes (BENCHMARK.md section 2), random variants, and name-or-path resolution.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "morphologies/error.h"
+#include "morphologies/morphology.h"
+#include "morphologies/variants.h"
+
+namespace anymorph::morph {
+
+// The families in token order (tokens.h): cheetah, walker, humanoid, hopper, custom.
+const std::vector<std::string>& family_names();
+// The template names, one per real family, in family order (cheetah_7_full, walker_7_main,
+// humanoid_2d_9_full, hopper_5).
+const std::vector<std::string>& template_names();
+// The parsed template of a real family (embedded in the library; no file access).
+const Morphology& family_template(const std::string& family);
+// The embedded MJCF text of a template.
+const std::string& template_xml(const std::string& template_name);
+
+struct Recipe {
+  std::string name;
+  std::string template_name;
+  std::vector<Operation> ops;
+};
+// The 32 benchmark recipes, templates first then in BENCHMARK.md table order.
+const std::vector<Recipe>& benchmark_recipes();
+// The 32 benchmark names, in benchmark_recipes() order.
+std::vector<std::string> benchmark_names();
+// Builds a benchmark morphology; unknown names throw morph::Error listing the valid ones.
+Morphology make_benchmark(const std::string& name);
+// Applies `ops` to the template `template_name` and names the result.
+Morphology make_variant(const std::string& template_name, const std::vector<Operation>& ops,
+                        const std::string& name);
+// A benchmark name, or a path to an MJCF file (anything containing '/' or ending in .xml).
+Morphology resolve_morphology(const std::string& name_or_path);
+
+// Sets family, template_index and limb_type from the body names: if the bodies are a subset of
+// exactly one template's bodies (and each motor drives a body the template also drives), the
+// model belongs to that family; otherwise it is "custom", indexed by pre-order / actuator order.
+void identify_family(Morphology& m);
+
+// `count` random valid variants of a family's template (random prunes and splices, then limb
+// lengths scaled by U(0.8, 1.2), then lowered/raised so the lowest point matches the template's).
+// Each keeps at least one motor, names are "<family>_rand<seed>_<k>", and the same seed gives the
+// same variants on every platform (std::mt19937_64 with our own uniform draws).
+std::vector<Morphology> random_variants(const std::string& family, int count, uint64_t seed);
+
+}  // namespace anymorph::morph

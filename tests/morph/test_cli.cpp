@@ -1,0 +1,90 @@
+// Smoke runs of the real `anymorph morph ...` binary.
+#include <catch2/catch.hpp>
+
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+#include <string>
+
+namespace {
+
+struct Run {
+  int code = -1;
+  std::string out;  // stdout and stderr together
+};
+
+Run run(const std::string& args) {
+  const std::string cmd = std::string(ANYMORPH_BIN) + " " + args + " 2>&1";
+  Run r;
+  FILE* p = popen(cmd.c_str(), "r");
+  REQUIRE(p != nullptr);
+  std::array<char, 4096> buf{};
+  size_t n = 0;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+int count_lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+}  // namespace
+
+TEST_CASE("cli: morph list prints the 32 morphologies", "[cli]") {
+  const Run r = run("morph list");
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK(count_lines(r.out) == 33);  // header + 32 rows
+  CHECK(r.out.find("hopper_3 ") != std::string::npos);
+  CHECK(r.out.find("humanoid_2d_9_full") != std::string::npos);
+  const Run t = run("morph list --task walkers");
+  REQUIRE(t.code == 0);
+  CHECK(count_lines(t.out) == 7);
+  CHECK(t.out.find("walker_6_main") != std::string::npos);
+}
+
+TEST_CASE("cli: bad input exits non-zero with a clear message", "[cli]") {
+  Run r = run("morph show walker_9_main");
+  CHECK(r.code != 0);
+  CHECK(r.out.find("anymorph: error: unknown morphology 'walker_9_main'") != std::string::npos);
+  r = run("morph list --task ants");
+  CHECK(r.code != 0);
+  CHECK(r.out.find("unknown task 'ants'") != std::string::npos);
+  const auto dir = std::filesystem::temp_directory_path() / "anymorph_cli_bad";
+  r = run("morph generate --template hopper_5 --prune knee --name x --out " + dir.string());
+  CHECK(r.code != 0);
+  CHECK(r.out.find("no body named 'knee'") != std::string::npos);
+}
+
+TEST_CASE("cli: generate then show the produced file", "[cli]") {
+  const auto dir = std::filesystem::temp_directory_path() / "anymorph_cli_generate";
+  std::filesystem::remove_all(dir);
+  Run r =
+      run("morph generate --template hopper_5 --splice leg --prune foot --name my_hopper "
+          "--out " +
+          dir.string());
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  const auto file = dir / "my_hopper.xml";
+  REQUIRE(std::filesystem::exists(file));
+  r = run("morph show " + file.string());
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("my_hopper  (family hopper, 3 bodies, 2 motors") != std::string::npos);
+  r = run("morph show --json " + file.string());
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("\"action_tokens\": [20, 22]") != std::string::npos);
+  r = run("morph random --family walker --count 5 --seed 3 --out " + dir.string());
+  REQUIRE(r.code == 0);
+  CHECK(std::filesystem::exists(dir / "walker_rand3_4.xml"));
+  r = run("morph export --task hoppers --out " + dir.string());
+  REQUIRE(r.code == 0);
+  CHECK(std::filesystem::exists(dir / "hopper_4.xml"));
+  std::filesystem::remove_all(dir);
+}

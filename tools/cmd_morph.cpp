@@ -138,9 +138,9 @@ void print_show_text(const mo::Morphology& m) {
   const std::vector<int> act = mo::action_tokens(m);
   for (size_t k = 0; k < m.motors.size(); ++k) {
     const mo::Motor& x = m.motors[k];
-    std::printf("  %-18s joint %-18s gear %-6g ctrl [%g, %g]%s  token %d\n", x.name.c_str(),
-                x.joint.c_str(), x.gear, x.ctrl_lo, x.ctrl_hi, x.ctrllimited ? "" : " (unlimited)",
-                act[k]);
+    std::printf("  %-18s joint %-18s gear %-6g ctrl [%g, %g]%s  token %d\n",
+                x.name.empty() ? "(unnamed)" : x.name.c_str(), x.joint.c_str(), x.gear, x.ctrl_lo,
+                x.ctrl_hi, x.ctrllimited ? "" : " (unlimited)", act[k]);
   }
   const std::vector<int> obs = mo::observation_tokens(m);
   std::printf("\nobservation tokens (19 per body):\n");

@@ -1,5 +1,160 @@
+// `anymorph sim run`: roll out a zero or random policy and report episodes.
+// `anymorph bench sim`: environment steps per second, one thread, per morphology.
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
 #include "commands.h"
+#include "morphologies/library.h"
+#include "sim/env.h"
 
 namespace anymorph::tools {
-void add_sim_commands(CLI::App& /*app*/, CLI::App& /*bench*/) {}
+namespace {
+
+// Uniform actions in [-1, 1]: the same stream on every platform.
+struct UniformActions {
+  std::mt19937_64 rng;
+  explicit UniformActions(uint64_t seed) : rng(seed) {}
+  void fill(std::vector<double>& a) {
+    for (double& x : a) x = 2 * (static_cast<double>(rng() >> 11) * 0x1.0p-53) - 1;
+  }
+};
+
+struct RunOptions {
+  std::string morph;
+  long steps = 1000;
+  std::string policy = "zero";
+  uint64_t seed = 0;
+};
+
+void sim_run(const RunOptions& o) {
+  if (o.steps < 1)
+    throw std::invalid_argument("--steps must be >= 1, got " + std::to_string(o.steps));
+  sim::Env env(morph::resolve_morphology(o.morph));
+  const sim::Model& md = env.model();
+  std::printf("morph %s (%s): obs %d, act %d, dt %g s (timestep %g x %d), limits: %s\n",
+              md.name.c_str(), md.family.c_str(), env.obs_size(), env.act_size(), md.rules.dt(),
+              md.rules.timestep, md.rules.frame_skip, md.rules.limits_source.c_str());
+  UniformActions policy(o.seed);
+  std::vector<double> a(env.act_size(), 0.0);
+  sim::StepResult r;
+  uint64_t episode = 0;
+  env.reset(o.seed);
+  double ret = 0, sum_ret = 0, sum_len = 0;
+  int len = 0, finished = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (long i = 0; i < o.steps; ++i) {
+    if (o.policy == "random") policy.fill(a);
+    env.step(a, r);
+    ret += r.reward;
+    ++len;
+    if (r.terminated || r.truncated) {
+      std::printf("episode %llu: return %.3f, length %d, %s: %s\n",
+                  static_cast<unsigned long long>(episode), ret, len,
+                  r.terminated ? "terminated" : "truncated", r.reason.c_str());
+      sum_ret += ret;
+      sum_len += len;
+      ++finished;
+      ret = 0;
+      len = 0;
+      env.reset(o.seed + ++episode);
+    }
+  }
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (len > 0)
+    std::printf("episode %llu: return %.3f, length %d, unfinished at the step limit\n",
+                static_cast<unsigned long long>(episode), ret, len);
+  if (finished > 0)
+    std::printf("finished episodes: %d, mean return %.3f, mean length %.1f\n", finished,
+                sum_ret / finished, sum_len / finished);
+  std::fprintf(stderr, "%ld env steps in %.3f s\n", o.steps, s);
+}
+
+struct BenchOptions {
+  std::string morph;
+  bool all = false;
+  long steps = 4000;
+  bool json = false;
+};
+
+void bench_sim(const BenchOptions& o) {
+  if (o.steps < 1)
+    throw std::invalid_argument("--steps must be >= 1, got " + std::to_string(o.steps));
+  if (o.all && !o.morph.empty()) throw std::invalid_argument("give --morph or --all, not both");
+  std::vector<std::string> names;
+  if (o.all)
+    names = morph::benchmark_names();
+  else if (!o.morph.empty())
+    names = {o.morph};
+  else
+    names = morph::template_names();
+  if (!o.json)
+    std::printf("%-28s %10s %14s %16s\n", "morph", "timestep", "env_steps/s", "physics_steps/s");
+  for (const std::string& name : names) {
+    sim::Env env(morph::resolve_morphology(name));
+    UniformActions policy(1);
+    std::vector<double> a(env.act_size());
+    sim::StepResult r;
+    uint64_t episode = 0;
+    env.reset(episode);
+    // Warm-up: first contacts and allocations are not what a long run pays per step.
+    for (int i = 0; i < 50; ++i) {
+      policy.fill(a);
+      env.step(a, r);
+      if (r.terminated || r.truncated) env.reset(++episode);
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    for (long i = 0; i < o.steps; ++i) {
+      policy.fill(a);
+      env.step(a, r);
+      if (r.terminated || r.truncated) env.reset(++episode);
+    }
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double eps = o.steps / s;
+    const double pps = eps * env.model().rules.frame_skip;
+    if (o.json)
+      std::printf(
+          "{\"morph\":\"%s\",\"family\":\"%s\",\"env_steps_per_s\":%.1f,"
+          "\"physics_steps_per_s\":%.1f,\"timestep\":%g,\"frame_skip\":%d,\"steps\":%ld,"
+          "\"threads\":1}\n",
+          env.name().c_str(), env.model().family.c_str(), eps, pps, env.model().rules.timestep,
+          env.model().rules.frame_skip, o.steps);
+    else
+      std::printf("%-28s %10g %14.0f %16.0f\n", env.name().c_str(), env.model().rules.timestep, eps,
+                  pps);
+    std::fflush(stdout);
+  }
+}
+
+}  // namespace
+
+void add_sim_commands(CLI::App& app, CLI::App& bench) {
+  CLI::App* sim = app.add_subcommand("sim", "Simulate morphologies");
+  sim->require_subcommand(1);
+  auto run_opt = std::make_shared<RunOptions>();
+  CLI::App* run = sim->add_subcommand("run", "Roll out a zero or random policy and print episodes");
+  run->add_option("--morph", run_opt->morph, "benchmark name or MJCF path")->required();
+  run->add_option("--steps", run_opt->steps, "environment steps in all")->capture_default_str();
+  run->add_option("--policy", run_opt->policy, "zero or random")
+      ->check(CLI::IsMember({"zero", "random"}))
+      ->capture_default_str();
+  run->add_option("--seed", run_opt->seed, "reset and policy seed")->capture_default_str();
+  run->callback([run_opt] { sim_run(*run_opt); });
+
+  auto bench_opt = std::make_shared<BenchOptions>();
+  CLI::App* b =
+      bench.add_subcommand("sim", "Environment steps per second, one thread, per morphology");
+  b->add_option("--morph", bench_opt->morph,
+                "benchmark name or MJCF path (default: the four templates)");
+  b->add_flag("--all", bench_opt->all, "all 32 benchmark morphologies");
+  b->add_option("--steps", bench_opt->steps, "timed environment steps per morphology")
+      ->capture_default_str();
+  b->add_flag("--json", bench_opt->json, "one JSON object per morphology");
+  b->callback([bench_opt] { bench_sim(*bench_opt); });
+}
+
 }  // namespace anymorph::tools

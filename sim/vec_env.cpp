@@ -1,0 +1,67 @@
+#include "sim/vec_env.h"
+
+#include <exception>
+#include <stdexcept>
+#include <string>
+
+namespace anymorph::sim {
+namespace {
+
+uint64_t splitmix64(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+
+// Runs f(i) for i in [0, n) on `threads` threads; rethrows the exception of the lowest i.
+template <class F>
+void parallel_for(int n, int threads, F&& f) {
+  std::vector<std::exception_ptr> errors(n);
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (int i = 0; i < n; ++i) {
+    try {
+      f(i);
+    } catch (...) {
+      errors[i] = std::current_exception();
+    }
+  }
+  for (auto& e : errors)
+    if (e) std::rethrow_exception(e);
+}
+
+}  // namespace
+
+VecEnv::VecEnv(const std::vector<morph::Morphology>& morphs, int threads, uint64_t seed)
+    : threads_(threads), seed_(seed) {
+  if (threads < 1)
+    throw std::invalid_argument("VecEnv: threads must be >= 1, got " + std::to_string(threads));
+  if (morphs.empty()) throw std::invalid_argument("VecEnv: no morphologies");
+  envs_.reserve(morphs.size());
+  for (const auto& m : morphs) envs_.emplace_back(m);
+  episodes_.assign(morphs.size(), 0);
+  reset();
+}
+
+uint64_t VecEnv::episode_seed(int i, uint64_t k) const {
+  return splitmix64(splitmix64(seed_ ^ splitmix64(static_cast<uint64_t>(i))) + k);
+}
+
+void VecEnv::reset() {
+  parallel_for(size(), threads_, [&](int i) { envs_[i].reset(episode_seed(i, episodes_[i]++)); });
+}
+
+void VecEnv::step(const std::vector<std::vector<double>>& actions,
+                  std::vector<StepResult>& results) {
+  if (actions.size() != envs_.size())
+    throw std::invalid_argument("VecEnv::step: " + std::to_string(actions.size()) +
+                                " actions for " + std::to_string(envs_.size()) + " environments");
+  results.resize(envs_.size());
+  parallel_for(size(), threads_, [&](int i) {
+    Env& e = envs_[i];
+    e.step(actions[i], results[i]);
+    if (results[i].terminated || results[i].truncated) e.reset(episode_seed(i, episodes_[i]++));
+  });
+}
+
+}  // namespace anymorph::sim

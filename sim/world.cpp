@@ -1,0 +1,409 @@
+#include "sim/world.h"
+
+#include <BulletDynamics/Featherstone/btMultiBody.h>
+#include <BulletDynamics/Featherstone/btMultiBodyConstraint.h>
+#include <BulletDynamics/Featherstone/btMultiBodyConstraintSolver.h>
+#include <BulletDynamics/Featherstone/btMultiBodyDynamicsWorld.h>
+#include <BulletDynamics/Featherstone/btMultiBodyLinkCollider.h>
+#include <btBulletDynamicsCommon.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace anymorph::sim {
+namespace {
+
+constexpr int kFloorGroup = 1;
+constexpr int kRobotGroup = 2;
+// Solver sweeps per step: contacts of a planar chain on a plane converge in a few (see
+// sim/README.md for the measurement behind this number).
+constexpr int kSolverIterations = 10;
+
+btVector3 bt(const Eigen::Vector3d& v) {
+  return {v.x(), v.y(), v.z()};
+}
+btQuaternion bt(const Eigen::Quaterniond& q) {
+  return {q.x(), q.y(), q.z(), q.w()};
+}
+Eigen::Vector3d eig(const btVector3& v) {
+  return {v.x(), v.y(), v.z()};
+}
+Eigen::Quaterniond eig(const btQuaternion& q) {
+  return {q.w(), q.x(), q.y(), q.z()};
+}
+Eigen::Matrix3d rot_y(double a) {
+  return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitY()).matrix();
+}
+
+// A hinge range as two unilateral rows, made speculative. Bullet's btMultiBodyJointLimitConstraint
+// adds its rows only once the range is already violated and, with split impulses on, never
+// pulls the joint back (the multibody solver drops the positional term): a fast joint overshoots
+// by its velocity times the step and stays there. Here a row is added as soon as the joint can
+// reach the bound within this step; it lets the joint arrive exactly at the bound and pushes a
+// violated joint back by a fraction kLimitErp of the violation per step.
+class HingeLimit final : public btMultiBodyConstraint {
+ public:
+  static constexpr double kLimitErp = 0.2;
+  // rad: rows exist before they are needed, so that an impulse from a contact solved in the
+  // same step (which the velocity test below cannot foresee) meets the limit too.
+  static constexpr double kMargin = 0.1;
+
+  HingeLimit(btMultiBody* body, int link, double lo, double hi)
+      : btMultiBodyConstraint(body, body, link, body->getLink(link).m_parent, 2, true,
+                              MULTIBODY_CONSTRAINT_LIMIT),
+        lo_(lo),
+        hi_(hi) {}
+
+  void finalizeMultiDof() override {
+    allocateJacobiansMultiDof();
+    const int offset = 6 + m_bodyA->getLink(m_linkA).m_dofOffset;
+    jacobianA(0)[offset] = 1;   // row 0: q - lo >= 0
+    jacobianB(1)[offset] = -1;  // row 1: hi - q >= 0
+    m_numDofsFinalized = m_jacSizeBoth;
+  }
+  int getIslandIdA() const override { return island(); }
+  int getIslandIdB() const override { return island(); }
+  void debugDraw(btIDebugDraw*) override {}
+
+  void createConstraintRows(btMultiBodyConstraintArray& rows, btMultiBodyJacobianData& data,
+                            const btContactSolverInfo& info) override {
+    if (m_numDofsFinalized != m_jacSizeBoth) finalizeMultiDof();
+    const double q = m_bodyA->getJointPos(m_linkA);
+    const double qd = m_bodyA->getJointVel(m_linkA);
+    const double h = info.m_timeStep;
+    const btVector3 zero(0, 0, 0);
+    for (int r = 0; r < 2; ++r) {
+      const double dist = r == 0 ? q - lo_ : hi_ - q;
+      const double rate = r == 0 ? qd : -qd;  // d(dist)/dt
+      if (dist + h * std::min(rate, 0.0) > kMargin) continue;
+      btMultiBodySolverConstraint& row = rows.expandNonInitializing();
+      row.m_orgConstraint = this;
+      row.m_orgDofIndex = r;
+      row.m_multiBodyA = m_bodyA;
+      row.m_multiBodyB = m_bodyB;
+      const double rel_vel =
+          fillMultiBodyConstraint(row, data, jacobianA(r), jacobianB(r), zero, zero, zero, zero, 0,
+                                  info, 0, m_maxAppliedImpulse);
+      const btVector3 axis =
+          (r == 0 ? 1.0 : -1.0) *
+          quatRotate(m_bodyA->getLink(m_linkA).m_cachedWorldTransform.getRotation(),
+                     m_bodyA->getLink(m_linkA).m_axes[0].m_topVec);
+      row.m_contactNormal1.setZero();
+      row.m_contactNormal2.setZero();
+      row.m_relpos1CrossNormal = axis;
+      row.m_relpos2CrossNormal = -axis;
+      // The row's rate after the solve must be at least `target`.
+      const double target = dist >= 0 ? -dist / h : -kLimitErp * dist / h;
+      row.m_rhs = (target - rel_vel) * row.m_jacDiagABInv;
+      row.m_rhsPenetration = 0;
+    }
+  }
+
+ private:
+  int island() const {
+    // The whole robot is one island: any of its colliders names it.
+    if (const btMultiBodyLinkCollider* c = m_bodyA->getLink(m_linkA).m_collider)
+      return c->getIslandTag();
+    for (int i = 0; i < m_bodyA->getNumLinks(); ++i)
+      if (const btMultiBodyLinkCollider* c = m_bodyA->getLink(i).m_collider)
+        return c->getIslandTag();
+    return -1;
+  }
+  double lo_, hi_;
+};
+
+}  // namespace
+
+struct World::Bullet {
+  btDefaultCollisionConfiguration config;
+  btCollisionDispatcher dispatcher{&config};
+  btSimpleBroadphase broadphase;
+  btMultiBodyConstraintSolver solver;
+  btMultiBodyDynamicsWorld world{&dispatcher, &broadphase, &solver, &config};
+
+  btStaticPlaneShape floor_shape{btVector3(0, 0, 1), 0};
+  btCollisionObject floor;
+  std::vector<std::unique_ptr<btCollisionShape>> shapes;
+  std::vector<std::unique_ptr<btCompoundShape>> compounds;
+  std::unique_ptr<btMultiBody> body;
+  std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
+  std::vector<std::unique_ptr<HingeLimit>> limits;
+
+  // Root mapping between MuJoCo's (x, z, angle) and Bullet's planar (angle, t1, t2).
+  Eigen::Vector3d r0;      // root anchor -> root COM, world, model pose
+  btVector3 base_pos;      // the fixed base (world), restored with every state
+  Eigen::Vector3d B1, B2;  // planar translation axes in world
+  // Per body: the body frame origin in the link (COM principal) frame.
+  std::vector<btVector3> origin_in_link;
+  std::vector<btQuaternion> link_to_body;  // conj(principal)
+  // Damping after the implicit correction, per dof (nq): d / (1 + h d / I).
+  std::vector<double> damping_eff;
+
+  // Scratch, sized once.
+  btAlignedObjectArray<btQuaternion> world_to_local;
+  btAlignedObjectArray<btVector3> local_origin;
+  std::vector<btVector3> omega, vel;
+
+  ~Bullet() {
+    for (auto& c : limits) world.removeMultiBodyConstraint(c.get());
+    for (auto& c : colliders) world.removeCollisionObject(c.get());
+    if (body) world.removeMultiBody(body.get());
+    world.removeCollisionObject(&floor);
+  }
+};
+
+World::World(const Model& model) : model_(model), bt_(std::make_unique<Bullet>()) {
+  Bullet& b = *bt_;
+  const Model& m = model_;
+  const int nb = m.nbody;
+  const double h = m.rules.timestep;
+  b.world.setGravity(bt(m.gravity));
+  b.world.getSolverInfo().m_numIterations = kSolverIterations;
+
+  b.floor.setCollisionShape(&b.floor_shape);
+  // Bullet multiplies the two friction coefficients: the robot's colliders carry the combined
+  // value, so the floor's is 1.
+  b.floor.setFriction(1);
+  b.floor.setRestitution(0);
+  b.world.addCollisionObject(&b.floor, kFloorGroup, kRobotGroup);
+
+  // Model-pose world frames.
+  std::vector<Eigen::Quaterniond> wq(nb);
+  std::vector<Eigen::Vector3d> wp(nb);
+  for (int i = 0; i < nb; ++i) {
+    const int p = m.parent[i];
+    wq[i] = p < 0 ? m.body_quat[i] : wq[p] * m.body_quat[i];
+    wp[i] = p < 0 ? m.body_pos[i] : wp[p] + wq[p] * m.body_pos[i];
+  }
+
+  // Link 0: the planar root about the torso COM; the base is fixed at that COM's model pose.
+  b.body = std::make_unique<btMultiBody>(nb, 0.0, btVector3(0, 0, 0), true, false);
+  btMultiBody& mb = *b.body;
+  const LinkFrame& root = m.link[0];
+  const Eigen::Quaterniond root_link_q = wq[0] * root.principal;
+  const Eigen::Vector3d root_com = wp[0] + wq[0] * root.com;
+  b.base_pos = bt(root_com);
+  mb.setBasePos(b.base_pos);
+  mb.setWorldToBaseRot(btQuaternion(0, 0, 0, 1));
+  const btQuaternion Z = bt(root_link_q.conjugate());
+  const btVector3 n_this = quatRotate(Z, btVector3(0, 1, 0));
+  mb.setupPlanar(0, root.mass, bt(root.inertia), -1, Z, n_this, btVector3(0, 0, 0), true);
+  b.r0 = wq[0] * (root.com - m.joint_anchor[0]);
+  b.B1 = eig(quatRotate(Z.inverse(), mb.getLink(0).getAxisBottom(1)));
+  b.B2 = eig(quatRotate(Z.inverse(), mb.getLink(0).getAxisBottom(2)));
+
+  for (int i = 1; i < nb; ++i) {
+    const int p = m.parent[i];
+    const LinkFrame& lf = m.link[i];
+    const LinkFrame& pf = m.link[p];
+    // This link's orientation relative to the parent link's, both in principal frames.
+    const Eigen::Quaterniond rel = pf.principal.conjugate() * m.body_quat[i] * lf.principal;
+    const Eigen::Vector3d anchor_in_parent = m.body_pos[i] + m.body_quat[i] * m.joint_anchor[i];
+    const Eigen::Vector3d pivot_from_parent_com =
+        pf.principal.conjugate() * (anchor_in_parent - pf.com);
+    const Eigen::Vector3d com_from_pivot = lf.principal.conjugate() * (lf.com - m.joint_anchor[i]);
+    const Eigen::Vector3d axis = lf.principal.conjugate() * m.joint_axis[i];
+    mb.setupRevolute(i, lf.mass, bt(lf.inertia), p, bt(rel.conjugate()), bt(axis),
+                     bt(pivot_from_parent_com), bt(com_from_pivot), true);
+  }
+  mb.finalizeMultiDof();
+  mb.setLinearDamping(0);
+  mb.setAngularDamping(0);
+  mb.setMaxCoordinateVelocity(1e9);
+  mb.setUseGyroTerm(true);
+  mb.setHasSelfCollision(false);
+  mb.setCanSleep(false);
+  b.world.addMultiBody(&mb, kRobotGroup, kFloorGroup);
+
+  b.origin_in_link.resize(nb);
+  b.link_to_body.resize(nb);
+  for (int i = 0; i < nb; ++i) {
+    const Eigen::Quaterniond inv = m.link[i].principal.conjugate();
+    b.origin_in_link[i] = bt(Eigen::Vector3d(inv * (-m.link[i].com)));
+    b.link_to_body[i] = bt(inv);
+  }
+
+  // Colliders: one compound per body in its link frame, floor contacts only.
+  b.world_to_local.resize(nb + 1);
+  b.local_origin.resize(nb + 1);
+  mb.forwardKinematics(b.world_to_local, b.local_origin);
+  for (int i = 0; i < nb; ++i) {
+    if (m.geoms[i].empty()) continue;
+    auto compound = std::make_unique<btCompoundShape>(false, static_cast<int>(m.geoms[i].size()));
+    double friction = 0;
+    for (const ColliderGeom& g : m.geoms[i]) {
+      std::unique_ptr<btCollisionShape> s;
+      if (g.type == morph::GeomType::Sphere)
+        s = std::make_unique<btSphereShape>(g.radius);
+      else
+        s = std::make_unique<btCapsuleShapeZ>(g.radius, 2 * g.half_length);
+      const Eigen::Quaterniond inv = m.link[i].principal.conjugate();
+      btTransform local(bt(Eigen::Quaterniond(inv * g.quat)),
+                        bt(Eigen::Vector3d(inv * (g.pos - m.link[i].com))));
+      compound->addChildShape(local, s.get());
+      b.shapes.push_back(std::move(s));
+      // Bullet has one friction per collider: take the body's largest (they agree in practice).
+      friction = std::max(friction, g.friction);
+    }
+    auto col = std::make_unique<btMultiBodyLinkCollider>(&mb, i);
+    col->setCollisionShape(compound.get());
+    col->setWorldTransform(mb.getLink(i).m_cachedWorldTransform);
+    col->setFriction(friction);
+    col->setRestitution(0);
+    col->setActivationState(DISABLE_DEACTIVATION);
+    b.world.addCollisionObject(col.get(), kRobotGroup, kFloorGroup);
+    mb.getLink(i).m_collider = col.get();
+    b.compounds.push_back(std::move(compound));
+    b.colliders.push_back(std::move(col));
+  }
+
+  for (int i = 1; i < nb; ++i) {
+    const int d = i + 2;
+    if (!m.limited[d]) continue;
+    auto c = std::make_unique<HingeLimit>(&mb, i, m.range_lo[d] - m.qpos0[d],
+                                          m.range_hi[d] - m.qpos0[d]);
+    c->setMaxAppliedImpulse(1e6);
+    b.world.addMultiBodyConstraint(c.get());
+    b.limits.push_back(std::move(c));
+  }
+
+  b.damping_eff.resize(m.nq);
+  for (int d = 0; d < m.nq; ++d) {
+    const double I = m.dof_inertia[d];
+    b.damping_eff[d] = I > 0 ? m.damping[d] / (1 + h * m.damping[d] / I) : m.damping[d];
+  }
+  b.omega.resize(nb + 1);
+  b.vel.resize(nb + 1);
+
+  std::vector<double> qvel(m.nq, 0.0);
+  set_state(m.qpos0, qvel);
+}
+
+World::~World() = default;
+
+void World::set_state(std::span<const double> q, std::span<const double> qdot) {
+  const Model& m = model_;
+  if (q.size() != static_cast<size_t>(m.nq) || qdot.size() != static_cast<size_t>(m.nq))
+    throw std::invalid_argument("World::set_state: expected " + std::to_string(m.nq) + " values");
+  Bullet& b = *bt_;
+  btMultiBody& mb = *b.body;
+  const double s = m.root_axis_sign;
+  const double th = s * (q[2] - m.qpos0[2]);
+  const double thd = s * qdot[2];
+  const Eigen::Matrix3d R = rot_y(th);
+  const Eigen::Vector3d t = Eigen::Vector3d(q[0] - m.qpos0[0], 0, q[1] - m.qpos0[1]) +
+                            (R - Eigen::Matrix3d::Identity()) * b.r0;
+  const Eigen::Vector3d td =
+      Eigen::Vector3d(qdot[0], 0, qdot[1]) + thd * Eigen::Vector3d::UnitY().cross(R * b.r0);
+  const Eigen::Vector3d tl = R.transpose() * td;
+  const double rp[3] = {th, b.B1.dot(t), b.B2.dot(t)};
+  const double rv[3] = {thd, b.B1.dot(tl), b.B2.dot(tl)};
+  // A non-finite step can leave NaN in the fixed base too (0 x inf): restore it as well.
+  mb.setBasePos(b.base_pos);
+  mb.setWorldToBaseRot(btQuaternion(0, 0, 0, 1));
+  mb.setBaseVel(btVector3(0, 0, 0));
+  mb.setBaseOmega(btVector3(0, 0, 0));
+  mb.setJointPosMultiDof(0, rp);
+  mb.setJointVelMultiDof(0, rv);
+  for (int i = 1; i < m.nbody; ++i) {
+    mb.setJointPos(i, q[i + 2] - m.qpos0[i + 2]);
+    mb.setJointVel(i, qdot[i + 2]);
+  }
+  mb.clearForcesAndTorques();
+  mb.clearConstraintForces();
+  mb.forwardKinematics(b.world_to_local, b.local_origin);
+  mb.updateCollisionObjectWorldTransforms(b.world_to_local, b.local_origin);
+  // Contact manifolds from the previous episode would warm-start the solver with stale points.
+  btOverlappingPairCache* pairs = b.world.getBroadphase()->getOverlappingPairCache();
+  for (auto& c : b.colliders) {
+    if (c->getBroadphaseHandle())
+      pairs->cleanProxyFromPairs(c->getBroadphaseHandle(), &b.dispatcher);
+  }
+  b.world.updateAabbs();
+}
+
+void World::get_state(std::span<double> q, std::span<double> qdot) const {
+  const Model& m = model_;
+  if (q.size() != static_cast<size_t>(m.nq) || qdot.size() != static_cast<size_t>(m.nq))
+    throw std::invalid_argument("World::get_state: expected " + std::to_string(m.nq) + " values");
+  const Bullet& b = *bt_;
+  const btMultiBody& mb = *b.body;
+  const double* rp = mb.getJointPosMultiDof(0);
+  const double* rv = mb.getJointVelMultiDof(0);
+  const double th = rp[0], thd = rv[0];
+  const Eigen::Matrix3d R = rot_y(th);
+  const Eigen::Vector3d t = rp[1] * b.B1 + rp[2] * b.B2;
+  const Eigen::Vector3d d = t - (R - Eigen::Matrix3d::Identity()) * b.r0;
+  const Eigen::Vector3d td = R * (rv[1] * b.B1 + rv[2] * b.B2);
+  const Eigen::Vector3d dd = td - thd * Eigen::Vector3d::UnitY().cross(R * b.r0);
+  const double s = m.root_axis_sign;
+  q[0] = m.qpos0[0] + d.x();
+  q[1] = m.qpos0[1] + d.z();
+  q[2] = m.qpos0[2] + s * th;
+  qdot[0] = dd.x();
+  qdot[1] = dd.z();
+  qdot[2] = s * thd;
+  for (int i = 1; i < m.nbody; ++i) {
+    q[i + 2] = m.qpos0[i + 2] + mb.getJointPos(i);
+    qdot[i + 2] = mb.getJointVel(i);
+  }
+}
+
+bool World::step(std::span<const double> ctrl) {
+  const Model& m = model_;
+  Bullet& b = *bt_;
+  btMultiBody& mb = *b.body;
+  // Passive forces (MuJoCo: spring to qpos 0, viscous damper) on the hinges; Bullet clears joint
+  // torques after every internal step, so they are set anew each call.
+  for (int i = 1; i < m.nbody; ++i) {
+    const int d = i + 2;
+    const double q = mb.getJointPos(i) + m.qpos0[d];
+    const double qd = mb.getJointVel(i);
+    mb.addJointTorque(i, -m.stiffness[d] * q - b.damping_eff[d] * qd);
+  }
+  for (int u = 0; u < m.nu; ++u) mb.addJointTorque(m.motor_dof[u] - 2, m.gear[u] * ctrl[u]);
+  b.world.stepSimulation(m.rules.timestep, 0, m.rules.timestep);
+
+  bool finite = true;
+  for (int k = 0; k < 3; ++k)
+    finite = finite && std::isfinite(mb.getJointPosMultiDof(0)[k]) &&
+             std::isfinite(mb.getJointVelMultiDof(0)[k]);
+  for (int i = 1; i < m.nbody; ++i)
+    finite = finite && std::isfinite(mb.getJointPos(i)) && std::isfinite(mb.getJointVel(i));
+  return finite;
+}
+
+void World::kinematics(std::vector<BodyKinematics>& out) {
+  const Model& m = model_;
+  Bullet& b = *bt_;
+  btMultiBody& mb = *b.body;
+  mb.forwardKinematics(b.world_to_local, b.local_origin);
+  mb.compTreeLinkVelocities(b.omega.data(), b.vel.data());
+  out.resize(m.nbody);
+  for (int i = 0; i < m.nbody; ++i) {
+    const btQuaternion link_q = b.world_to_local[i + 1].inverse();
+    const btVector3& com = b.local_origin[i + 1];
+    const btVector3& w = b.omega[i + 1];
+    const btVector3 v = b.vel[i + 1] + w.cross(b.origin_in_link[i]);
+    BodyKinematics& k = out[i];
+    k.pos = eig(com + quatRotate(link_q, b.origin_in_link[i]));
+    k.linvel = eig(quatRotate(link_q, v));
+    k.angvel = eig(quatRotate(link_q, w));
+    k.quat = eig(link_q * b.link_to_body[i]).normalized();
+  }
+}
+
+int World::num_contacts() const {
+  const Bullet& b = *bt_;
+  int n = 0;
+  const int manifolds = b.dispatcher.getNumManifolds();
+  for (int i = 0; i < manifolds; ++i) {
+    const btPersistentManifold* pm = b.dispatcher.getManifoldByIndexInternal(i);
+    for (int c = 0; c < pm->getNumContacts(); ++c)
+      if (pm->getContactPoint(c).getDistance() <= 0) ++n;
+  }
+  return n;
+}
+
+}  // namespace anymorph::sim

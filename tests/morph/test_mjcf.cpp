@@ -8,7 +8,6 @@
 #include <fstream>
 #include <iostream>
 #include <map>
-#include <regex>
 #include <sstream>
 
 #include "morphologies/geometry.h"
@@ -38,10 +37,15 @@ std::map<std::string, std::vector<std::pair<std::string, double>>> reference_mas
     REQUIRE(at != std::string::npos);
     const size_t end = json.find("total_mass", at);
     const std::string block = json.substr(at, end - at);
-    const std::regex re("\"name\":\\s*\"(\\w+)\",\\s*\"mass\":\\s*([0-9.eE+-]+)");
-    for (auto it = std::sregex_iterator(block.begin(), block.end(), re);
-         it != std::sregex_iterator(); ++it)
-      out[t].push_back({(*it)[1], std::stod((*it)[2])});
+    for (size_t p = block.find("\"name\""); p != std::string::npos;
+         p = block.find("\"name\"", p + 1)) {
+      const size_t q1 = block.find('"', block.find(':', p) + 1);
+      const size_t q2 = block.find('"', q1 + 1);
+      const size_t mass = block.find("\"mass\"", q2);
+      REQUIRE(mass != std::string::npos);
+      out[t].push_back(
+          {block.substr(q1 + 1, q2 - q1 - 1), std::stod(block.substr(block.find(':', mass) + 1))});
+    }
   }
   return out;
 }

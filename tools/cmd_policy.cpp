@@ -1,5 +1,123 @@
+// `anymorph policy check`: parity of a model with reference outputs (PyTorch fixtures);
+// `anymorph bench policy`: actor and TD3-update timings.
+#include <cstdio>
+#include <memory>
+#include <stdexcept>
+#include <string>
+
 #include "commands.h"
+#include "policy/bench.h"
+#include "policy/check.h"
 
 namespace anymorph::tools {
-void add_policy_commands(CLI::App& /*app*/, CLI::App& /*bench*/) {}
+
+namespace {
+
+struct CheckArgs {
+  std::string weights, io, grads, precision = "double";
+  double tol = 1e-9;
+};
+
+void run_check(const CheckArgs& a) {
+  using namespace anymorph::policy;
+  const SafeTensors w = read_safetensors(a.weights), io = read_safetensors(a.io);
+  std::unique_ptr<SafeTensors> g;
+  if (!a.grads.empty()) g = std::make_unique<SafeTensors>(read_safetensors(a.grads));
+  const ParityReport r = a.precision == "float"
+                             ? run_parity<float>(w, a.weights, io, a.io, g.get(), a.grads)
+                             : run_parity<double>(w, a.weights, io, a.io, g.get(), a.grads);
+  const ModelConfig& c = r.config;
+  std::printf("%s: %s V_obs=%d V_act=%d D=%d M=%d d=%d heads=%d ff=%d layers=%d, %s\n",
+              a.weights.c_str(), kind_name(r.kind), c.V_obs, c.V_act, c.D, c.M, c.d_model, c.heads,
+              c.ff, c.layers, a.precision.c_str());
+  int bad = 0;
+  for (const auto& e : r.entries) {
+    const bool ok = e.rel_error < a.tol;
+    bad += !ok;
+    std::printf("  %-64s max rel err %.3e  %s\n", e.name.c_str(), e.rel_error, ok ? "ok" : "FAIL");
+  }
+  std::printf("worst %.3e, tolerance %.1e: %d of %zu above\n", r.worst(), a.tol, bad,
+              r.entries.size());
+  if (bad)
+    throw std::runtime_error("policy check failed: " + std::to_string(bad) + " of " +
+                             std::to_string(r.entries.size()) +
+                             " compared tensors exceed the tolerance " + std::to_string(a.tol));
+}
+
+struct BenchArgs {
+  int threads = 0, reps = 5;
+  bool json = false, no_td3 = false;
+  std::string size = "paper";
+};
+
+void run_bench(const BenchArgs& a) {
+  using namespace anymorph::policy;
+  PolicyBenchOptions o;
+  o.config = a.size == "small" ? ModelConfig::small() : ModelConfig::paper();
+  o.threads = a.threads;
+  o.reps = a.reps;
+  o.td3 = !a.no_td3;
+  const PolicyBenchResult r = run_policy_bench(o);
+  auto gflops = [](double flops, double ms) { return ms > 0 ? flops / (ms * 1e6) : 0.0; };
+  if (a.json) {
+    std::printf(
+        "{\"bench\": \"policy\", \"size\": \"%s\", \"threads\": %d, \"n_obs\": %d, \"n_act\": %d, "
+        "\"batch\": %d, \"actor_fwd_b100_ms\": %.3f, \"actor_fwdbwd_b100_ms\": %.3f, "
+        "\"actor_fwd_b1_ms\": %.4f, \"td3_unit_ms\": %.2f, \"actor_fwd_b100_gflops\": %.1f, "
+        "\"actor_fwdbwd_b100_gflops\": %.1f, \"actor_fwd_b1_gflops\": %.1f, "
+        "\"td3_unit_gflops\": %.1f}\n",
+        a.size.c_str(), r.threads, o.n_obs, o.n_act, o.batch, r.actor_fwd_b100_ms,
+        r.actor_fwdbwd_b100_ms, r.actor_fwd_b1_ms, r.td3_unit_ms,
+        gflops(r.actor_fwd_flops, r.actor_fwd_b100_ms),
+        gflops(r.actor_fwdbwd_flops, r.actor_fwdbwd_b100_ms),
+        gflops(r.actor_fwd_b1_flops, r.actor_fwd_b1_ms), gflops(r.td3_unit_flops, r.td3_unit_ms));
+    return;
+  }
+  std::printf("policy bench: %s model, float, N_S=%d N_A=%d, threads=%d (medians)\n",
+              a.size.c_str(), o.n_obs, o.n_act, r.threads);
+  auto row = [&](const char* what, double ms, double flops) {
+    std::printf("  %-48s %10.3f ms  %7.1f GFLOP/s\n", what, ms, gflops(flops, ms));
+  };
+  row("actor forward, batch 100", r.actor_fwd_b100_ms, r.actor_fwd_flops);
+  row("actor forward+backward, batch 100", r.actor_fwdbwd_b100_ms, r.actor_fwdbwd_flops);
+  row("actor forward, batch 1", r.actor_fwd_b1_ms, r.actor_fwd_b1_flops);
+  if (o.td3)
+    row("TD3 unit (2 critic + 1 actor update), batch 100", r.td3_unit_ms, r.td3_unit_flops);
+}
+
+}  // namespace
+
+void add_policy_commands(CLI::App& app, CLI::App& bench) {
+  CLI::App* policy = app.add_subcommand("policy", "The neural-network policy: checks");
+  policy->require_subcommand(1);
+  auto check_args = std::make_shared<CheckArgs>();
+  CLI::App* check = policy->add_subcommand("check",
+                                           "Compare a model's outputs and gradients with reference "
+                                           "values (PyTorch fixtures); exit 1 above the tolerance");
+  check->add_option("--weights", check_args->weights, "model weights (.safetensors)")->required();
+  check
+      ->add_option("--io", check_args->io,
+                   "inputs and reference outputs: obs_ids, act_ids, state, [action], output, "
+                   "[cotangent, grad_state, grad_action, cross_attention_last]")
+      ->required();
+  check->add_option("--grads", check_args->grads, "reference parameter gradients (.safetensors)");
+  check->add_option("--tol", check_args->tol, "largest accepted relative error (default 1e-9)");
+  check->add_option("--precision", check_args->precision, "double (default) or float")
+      ->check(CLI::IsMember({"double", "float"}));
+  check->callback([check_args] { run_check(*check_args); });
+
+  auto bench_args = std::make_shared<BenchArgs>();
+  CLI::App* b = bench.add_subcommand(
+      "policy", "Time the actor (batch 100 and 1) and one TD3 unit at N_S=133, N_A=6, float");
+  b->add_option("--threads", bench_args->threads, "OpenMP threads (default: all cores)")
+      ->check(CLI::NonNegativeNumber);
+  b->add_option("--reps", bench_args->reps, "timed repetitions (median reported)")
+      ->check(CLI::PositiveNumber);
+  b->add_flag("--json", bench_args->json, "print one JSON line");
+  b->add_flag("--no-td3", bench_args->no_td3, "skip the TD3 unit");
+  b->add_option("--size", bench_args->size, "paper (default) or small")
+      ->check(CLI::IsMember({"paper", "small"}));
+  b->callback([bench_args] { run_bench(*bench_args); });
+}
+
 }  // namespace anymorph::tools

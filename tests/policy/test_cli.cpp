@@ -1,2 +1,94 @@
+// `anymorph policy check` and `anymorph bench policy` through the real binary.
+#include <sys/wait.h>
+
 #include <catch2/catch.hpp>
-int dummy_cli;
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "policy/safetensors.h"
+
+using namespace anymorph::policy;
+
+namespace {
+struct Run {
+  int code;
+  std::string out;
+};
+Run run(const std::string& args) {
+  const std::string log =
+      (std::filesystem::temp_directory_path() / "anymorph_policy_cli.log").string();
+  const int st =
+      std::system((std::string(ANYMORPH_BIN) + " " + args + " > " + log + " 2>&1").c_str());
+  std::ifstream f(log);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, ss.str()};
+}
+const std::string kDir = std::string(ANYMORPH_SHARED_DIR) + "/fixtures/torch_parity/";
+std::string fixture_args(const std::string& kind, bool grads = true) {
+  return "--weights " + kDir + kind + "_weights.safetensors --io " + kDir + kind +
+         "_io.safetensors" + (grads ? " --grads " + kDir + kind + "_grads.safetensors" : "");
+}
+}  // namespace
+
+TEST_CASE("policy check passes on the PyTorch fixtures", "[cli]") {
+  for (const char* kind : {"actor", "critic"}) {
+    const Run r = run("policy check " + fixture_args(kind));
+    INFO(r.out);
+    CHECK(r.code == 0);
+    CHECK_THAT(r.out, Catch::Contains(std::string(kind) + " V_obs=64"));
+    CHECK_THAT(r.out,
+               Catch::Contains("grad:transformer.decoder.layers.1.multihead_attn.in_proj_weight"));
+    CHECK_THAT(r.out, Catch::Contains(" 0 of "));
+  }
+  const Run f = run("policy check --precision float --tol 1e-3 " + fixture_args("critic"));
+  INFO(f.out);
+  CHECK(f.code == 0);
+}
+
+TEST_CASE("policy check fails on a tolerance of zero and on perturbed references", "[cli]") {
+  const Run zero = run("policy check --tol 0 " + fixture_args("actor", false));
+  CHECK(zero.code == 1);
+  CHECK_THAT(zero.out,
+             Catch::Contains("FAIL") && Catch::Contains("anymorph: error: policy check failed"));
+
+  // a reference output off by 1e-6 relative must be caught at the default tolerance
+  SafeTensors io = read_safetensors(kDir + "critic_io.safetensors");
+  for (auto& t : io.tensors)
+    if (t.name == "output") {
+      double v;
+      std::memcpy(&v, t.bytes.data() + 8, 8);
+      v *= 1 + 1e-6;
+      std::memcpy(t.bytes.data() + 8, &v, 8);
+    }
+  const std::string p =
+      (std::filesystem::temp_directory_path() / "anymorph_policy_perturbed_io.safetensors")
+          .string();
+  write_safetensors(p, io);
+  const Run pert = run("policy check --weights " + kDir + "critic_weights.safetensors --io " + p);
+  INFO(pert.out);
+  CHECK(pert.code == 1);
+  CHECK_THAT(pert.out, Catch::Contains("output") && Catch::Contains("FAIL"));
+
+  // a corrupt weights file is an error naming the file, not a crash
+  std::filesystem::copy_file(kDir + "actor_weights.safetensors", p,
+                             std::filesystem::copy_options::overwrite_existing);
+  std::filesystem::resize_file(p, 5000);
+  const Run bad = run("policy check --weights " + p + " --io " + kDir + "actor_io.safetensors");
+  CHECK(bad.code == 1);
+  CHECK_THAT(bad.out, Catch::Contains("anymorph: error: " + p));
+  std::filesystem::remove(p);
+}
+
+TEST_CASE("bench policy prints one JSON line with the timings", "[cli]") {
+  const Run r = run("bench policy --size small --reps 1 --threads 1 --json --no-td3");
+  INFO(r.out);
+  CHECK(r.code == 0);
+  for (const char* key :
+       {"actor_fwd_b100_ms", "actor_fwdbwd_b100_ms", "actor_fwd_b1_ms", "\"threads\": 1"})
+    CHECK_THAT(r.out, Catch::Contains(key));
+  CHECK(std::count(r.out.begin(), r.out.end(), '\n') == 1);
+}

@@ -184,10 +184,10 @@ TEST_CASE("encoder and decoder stacks backward match finite differences", "[laye
   std::vector<EncoderLayerLayout> enc;
   std::vector<DecoderLayerLayout> dec;
   for (int l = 0; l < 2; ++l)
-    enc.push_back(add_encoder_layer(s.t, "e" + std::to_string(l), d, H, ff));
+    enc.push_back(add_encoder_layer(s.t, std::string(1, 'e').append(std::to_string(l)), d, H, ff));
   const LayerNormLayout en = add_layernorm(s.t, "en", d);
   for (int l = 0; l < 2; ++l)
-    dec.push_back(add_decoder_layer(s.t, "d" + std::to_string(l), d, H, ff));
+    dec.push_back(add_decoder_layer(s.t, std::string(1, 'd').append(std::to_string(l)), d, H, ff));
   const LayerNormLayout dn = add_layernorm(s.t, "dn", d);
   s.init(B * Ns * d, B * Na * d);
   std::vector<double> y = randn(B * Na * d, s.g);
@@ -238,8 +238,11 @@ TEST_CASE("actor and critic backward match finite differences", "[layers][model]
     m.backward(ws, cot.data(), req);
     const std::vector<double> dP(m.grads().begin(), m.grads().end());
     const std::string k = kind_name(kind);
-    check_gradient(k + " d(state)", state, ds, loss, 1e-6, 300, 1e-7);
-    check_gradient(k + " dP", params, dP, loss, 1e-6, 800);
+    std::string ds_name = k, dp_name = k;  // (not k + "...": GCC 12 -Wrestrict false positive)
+    ds_name += " d(state)";
+    dp_name += " dP";
+    check_gradient(ds_name, state, ds, loss, 1e-6, 300, 1e-7);
+    check_gradient(dp_name, params, dP, loss, 1e-6, 800);
     if (kind == Kind::Critic) {
       check_gradient("critic d(action)", action, da, loss, 1e-6, 300, 1e-7);
       // the actor-update path (d(action) only) must agree with the full backward

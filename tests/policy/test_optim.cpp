@@ -1,2 +1,69 @@
+// Adam, clip_grad_norm and Polyak averaging against PyTorch's formulas, evaluated by hand.
 #include <catch2/catch.hpp>
-int dummy_optim;
+#include <cmath>
+#include <vector>
+
+#include "policy/optim.h"
+
+using namespace anymorph::policy;
+
+TEST_CASE("Adam follows torch.optim.Adam step by step", "[optim]") {
+  const AdamConfig cfg{1e-2, 0.9, 0.999, 1e-8, 0.1};
+  std::vector<double> p = {1.0, -2.0, 0.5}, g(3);
+  Adam<double> opt(p.size(), cfg);
+  // reference: PyTorch 1.13 _single_tensor_adam written out
+  std::vector<double> rp = p, m(3, 0.0), v(3, 0.0);
+  const std::vector<std::vector<double>> grads = {
+      {0.3, -1.0, 2.0}, {0.1, 0.4, -3.0}, {-0.5, 0.0, 1.0}};
+  for (int t = 1; t <= 3; ++t) {
+    g = grads[t - 1];
+    for (int i = 0; i < 3; ++i) {
+      const double gi = g[i] + cfg.weight_decay * rp[i];
+      m[i] = m[i] * 0.9 + 0.1 * gi;
+      v[i] = v[i] * 0.999 + 0.001 * gi * gi;
+      const double bc1 = 1 - std::pow(0.9, t), bc2 = 1 - std::pow(0.999, t);
+      rp[i] -= cfg.lr / bc1 * m[i] / (std::sqrt(v[i]) / std::sqrt(bc2) + cfg.eps);
+    }
+    opt.step({{std::span<double>(p), std::span<const double>(g)}});
+    for (int i = 0; i < 3; ++i) CHECK(p[i] == Approx(rp[i]).epsilon(1e-14));
+  }
+  CHECK(opt.steps() == 3);
+}
+
+TEST_CASE("Adam's first step moves each parameter by lr against its gradient", "[optim]") {
+  std::vector<float> p = {0.f, 1.f}, g = {4.f, -1e-3f};
+  Adam<float> opt(2, AdamConfig{5e-5});
+  opt.step({{std::span<float>(p), std::span<const float>(g)}});
+  CHECK(p[0] == Approx(-5e-5).epsilon(1e-5));
+  CHECK(p[1] == Approx(1.0 + 5e-5 * (1e-3 / (1e-3 + 1e-8))).epsilon(1e-7));
+  // one group across two buffers: sizes are checked
+  std::vector<float> q(3), gq(3);
+  CHECK_THROWS_WITH(opt.step({{std::span<float>(q), std::span<const float>(gq)}}),
+                    Catch::Contains("built for 2"));
+}
+
+TEST_CASE("clip_grad_norm scales the whole group like torch.nn.utils.clip_grad_norm_", "[optim]") {
+  std::vector<double> a = {3.0, 4.0}, b = {12.0};
+  const double total = clip_grad_norm<double>({std::span<double>(a), std::span<double>(b)}, 1.3);
+  CHECK(total == Approx(13.0).epsilon(1e-15));
+  const double coef = 1.3 / (13.0 + 1e-6);
+  CHECK(a[0] == Approx(3.0 * coef).epsilon(1e-15));
+  CHECK(b[0] == Approx(12.0 * coef).epsilon(1e-15));
+  // the clipped norm is max_norm up to the 1e-6 eps
+  CHECK(std::sqrt(a[0] * a[0] + a[1] * a[1] + b[0] * b[0]) == Approx(1.3 * 13.0 / (13.0 + 1e-6)));
+  // below the limit: untouched
+  std::vector<double> c = {0.03, 0.04};
+  CHECK(clip_grad_norm<double>({std::span<double>(c)}, 0.1) == Approx(0.05));
+  CHECK(c[0] == 0.03);
+}
+
+TEST_CASE("Polyak averaging moves the target by tau towards the source", "[optim]") {
+  std::vector<float> t = {1.f, -1.f}, s = {3.f, 1.f};
+  polyak_update<float>(t, s, 0.25);
+  CHECK(t[0] == Approx(1.5f));
+  CHECK(t[1] == Approx(-0.5f));
+  for (int i = 0; i < 400; ++i) polyak_update<float>(t, s, 0.046);
+  CHECK(t[0] == Approx(3.f).margin(1e-6));
+  std::vector<float> wrong(3);
+  CHECK_THROWS(polyak_update<float>(wrong, s, 0.1));
+}

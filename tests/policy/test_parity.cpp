@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <cstdio>
 
+#include "policy/bench.h"
 #include "policy/check.h"
 
 using namespace anymorph::policy;
@@ -56,4 +57,18 @@ TEST_CASE("parity detects a wrong weight", "[parity]") {
       run_parity<double>(w, "w", read_safetensors(dir + "actor_io.safetensors"), "io", nullptr, "");
   CHECK(r.entries.front().name == "output");
   CHECK(r.entries.front().rel_error > 1e-6);
+}
+
+TEST_CASE("the benchmark's TD3 unit runs end to end on a tiny model", "[bench]") {
+  PolicyBenchOptions o;
+  o.config = ModelConfig{40, 8, 4, 8, 8, 2, 12, 1};
+  o.n_obs = 10;
+  o.n_act = 3;
+  o.batch = 4;
+  o.reps = 1;
+  o.threads = 1;
+  const PolicyBenchResult r = run_policy_bench(o);
+  CHECK(r.td3_unit_ms > 0);
+  CHECK(r.actor_fwd_b1_ms > 0);
+  CHECK(r.td3_unit_flops > r.actor_fwdbwd_flops);
 }

@@ -82,6 +82,9 @@ Rules rules_for(const morph::Morphology& m) {
   const std::string& f = m.family;
   if (f == "cheetah") {
     r.timestep = 0.01;
+    // Speed matters most here (MuJoCo's Euler at 0.01 s is the fastest anchor) and 4 sweeps
+    // rest and limit the cheetah like 10 do (sim/README.md).
+    r.solver_iterations = 4;
     r.ctrl_cost = 0.1;
     r.alive_bonus = 0;
     r.q_noise = 0.1;

@@ -12,11 +12,12 @@
 namespace anymorph::sim {
 
 struct Rules {
-  double timestep = 0.002;   // s, one physics step
-  int frame_skip = 4;        // physics steps per environment step
-  double ctrl_cost = 0.001;  // weight of |a|^2 in the reward
-  double alive_bonus = 1;    // added every step that does not terminate
-  int max_steps = 1000;      // time limit (truncation, not termination)
+  double timestep = 0.002;    // s, one physics step
+  int frame_skip = 4;         // physics steps per environment step
+  double ctrl_cost = 0.001;   // weight of |a|^2 in the reward
+  double alive_bonus = 1;     // added every step that does not terminate
+  int max_steps = 1000;       // time limit (truncation, not termination)
+  int solver_iterations = 8;  // Bullet constraint solver sweeps per physics step
   // Termination: the episode ends when a condition fails. z is root slide z (starts at its ref),
   // ang the root hinge angle.
   double z_lo = -std::numeric_limits<double>::infinity();

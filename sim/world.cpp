@@ -16,9 +16,6 @@ namespace {
 
 constexpr int kFloorGroup = 1;
 constexpr int kRobotGroup = 2;
-// Solver sweeps per step: contacts of a planar chain on a plane converge in a few (see
-// sim/README.md for the measurement behind this number).
-constexpr int kSolverIterations = 10;
 
 btVector3 bt(const Eigen::Vector3d& v) {
   return {v.x(), v.y(), v.z()};
@@ -159,7 +156,7 @@ World::World(const Model& model) : model_(model), bt_(std::make_unique<Bullet>()
   const int nb = m.nbody;
   const double h = m.rules.timestep;
   b.world.setGravity(bt(m.gravity));
-  b.world.getSolverInfo().m_numIterations = kSolverIterations;
+  b.world.getSolverInfo().m_numIterations = m.rules.solver_iterations;
 
   b.floor.setCollisionShape(&b.floor_shape);
   // Bullet multiplies the two friction coefficients: the robot's colliders carry the combined

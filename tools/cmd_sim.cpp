@@ -46,7 +46,6 @@ void sim_run(const RunOptions& o) {
   env.reset(o.seed);
   double ret = 0, sum_ret = 0, sum_len = 0;
   int len = 0, finished = 0;
-  const auto t0 = std::chrono::steady_clock::now();
   for (long i = 0; i < o.steps; ++i) {
     if (o.policy == "random") policy.fill(a);
     env.step(a, r);
@@ -64,14 +63,12 @@ void sim_run(const RunOptions& o) {
       env.reset(o.seed + ++episode);
     }
   }
-  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (len > 0)
     std::printf("episode %llu: return %.3f, length %d, unfinished at the step limit\n",
                 static_cast<unsigned long long>(episode), ret, len);
   if (finished > 0)
     std::printf("finished episodes: %d, mean return %.3f, mean length %.1f\n", finished,
                 sum_ret / finished, sum_len / finished);
-  std::fprintf(stderr, "%ld env steps in %.3f s\n", o.steps, s);
 }
 
 struct BenchOptions {

@@ -135,14 +135,26 @@ void print_show_text(const mo::Morphology& m) {
     }
   }
   std::printf("\nmotors:\n");
-  const std::vector<int> act = mo::action_tokens(m);
+  // A robot too large for the custom token range can still be inspected.
+  std::vector<int> act, obs;
+  std::string no_tokens;
+  try {
+    act = mo::action_tokens(m);
+    obs = mo::observation_tokens(m);
+  } catch (const mo::Error& e) {
+    no_tokens = e.what();
+    act.assign(m.motors.size(), -1);
+  }
   for (size_t k = 0; k < m.motors.size(); ++k) {
     const mo::Motor& x = m.motors[k];
     std::printf("  %-18s joint %-18s gear %-6g ctrl [%g, %g]%s  token %d\n",
                 x.name.empty() ? "(unnamed)" : x.name.c_str(), x.joint.c_str(), x.gear, x.ctrl_lo,
                 x.ctrl_hi, x.ctrllimited ? "" : " (unlimited)", act[k]);
   }
-  const std::vector<int> obs = mo::observation_tokens(m);
+  if (!no_tokens.empty()) {
+    std::printf("\nno tokens: %s\n", no_tokens.c_str());
+    return;
+  }
   std::printf("\nobservation tokens (19 per body):\n");
   for (size_t i = 0; i < m.bodies.size(); ++i)
     std::printf("  %-20s %d..%d\n", m.bodies[i].name.c_str(), obs[i * mo::kObsPerBody],
@@ -196,8 +208,15 @@ void print_show_json(const mo::Morphology& m) {
       << "], \"template_index\": " << x.template_index << "}"
       << (k + 1 < m.motors.size() ? "," : "") << "\n";
   }
-  o << "  ],\n  \"observation_tokens\": " << json_ints(mo::observation_tokens(m))
-    << ",\n  \"action_tokens\": " << json_ints(mo::action_tokens(m)) << "\n}\n";
+  o << "  ],\n";
+  try {
+    const std::string obs = json_ints(mo::observation_tokens(m));
+    const std::string act = json_ints(mo::action_tokens(m));
+    o << "  \"observation_tokens\": " << obs << ",\n  \"action_tokens\": " << act << "\n}\n";
+  } catch (const mo::Error& e) {
+    o << "  \"observation_tokens\": null,\n  \"action_tokens\": null,\n  \"tokens_error\": "
+      << json_str(e.what()) << "\n}\n";
+  }
   std::cout << o.str();
 }
 

@@ -39,8 +39,12 @@ ZLimits derived(const morph::Morphology& m, ZLimits t) {
 }  // namespace
 
 ZLimits derive_z_limits(ZLimits template_limits, double template_stand, double variant_stand) {
-  const double shift = template_stand - variant_stand;
-  return {template_limits.lo - shift, template_limits.hi - shift};
+  if (!(template_stand > 0) || !(variant_stand > 0))
+    throw std::invalid_argument("termination limits: stand heights must be > 0 (template " +
+                                std::to_string(template_stand) + ", variant " +
+                                std::to_string(variant_stand) + ")");
+  const double lo = template_limits.lo * variant_stand / template_stand;
+  return {lo, lo + (template_limits.hi - template_limits.lo)};
 }
 
 double step_reward(const Rules& r, double x_before, double x_after,
@@ -106,7 +110,7 @@ Rules rules_for(const morph::Morphology& m) {
       r.limits_source = "benchmark table";
     } else {
       z = derived(m, walker_table().at("walker_7_main"));
-      r.limits_source = "derived from walker_7_main by stand height";
+      r.limits_source = "derived from walker_7_main by stand height ratio";
     }
     r.z_lo = z.lo;
     r.z_hi = z.hi;
@@ -123,7 +127,7 @@ Rules rules_for(const morph::Morphology& m) {
       r.limits_source = "benchmark table";
     } else {
       r.z_lo = derived(m, {hopper_table().at("hopper_5"), 0}).lo;
-      r.limits_source = "derived from hopper_5 by stand height";
+      r.limits_source = "derived from hopper_5 by stand height ratio";
     }
   } else {
     // A hand-written robot: the file's own timestep, walker-style reward, and an episode that

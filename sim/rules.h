@@ -46,9 +46,9 @@ std::string termination_reason(const Rules& r, std::span<const double> q,
 // derived from their geometry (rules.cpp, sim/README.md).
 Rules rules_for(const morph::Morphology& m);
 
-// The derivation rule for a variant not in the table: keep how far the root may sink relative
-// to how high it stands. `stand` is root z at reset minus the lowest geom point in the model
-// pose; both limits move down by (template stand - variant stand).
+// The derivation rule for a variant not in the table: the lower limit scales with how high the
+// root stands (root z at reset minus the lowest geom point in the model pose) relative to the
+// template, the window (hi - lo) stays the template's. sim/README.md shows it against the table.
 struct ZLimits {
   double lo, hi;
 };

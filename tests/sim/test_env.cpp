@@ -5,6 +5,7 @@
 #include <numbers>
 
 #include "helpers.h"
+#include "morphologies/geometry.h"
 #include "sim/observation.h"
 #include "sim/vec_env.h"
 
@@ -265,10 +266,24 @@ TEST_CASE("terminations on scripted states") {
   CHECK(r.reason.find("bounded") != std::string::npos);
 }
 
-TEST_CASE("the derivation rule for new variants moves both limits with the stand height") {
+TEST_CASE("the derivation rule for new variants scales the lower limit with the stand height") {
   const ZLimits z = derive_z_limits({0.8, 2.0}, 1.2, 0.9);
-  CHECK(z.lo == Approx(0.5));
-  CHECK(z.hi == Approx(1.7));
+  CHECK(z.lo == Approx(0.6));
+  CHECK(z.hi == Approx(1.8));
+  CHECK_THROWS_WITH(derive_z_limits({0.8, 2.0}, 1.2, -0.1), Catch::Contains("stand heights"));
+  // Against the benchmark's own constants, applied to the table's variants (README: within 0.13).
+  for (const char* name : {"walker_2_main", "walker_3_main", "walker_4_main", "walker_5_main"}) {
+    const morph::Morphology v = morph::make_benchmark(name);
+    const morph::Morphology& t = morph::family_template("walker");
+    const auto stand = [](const morph::Morphology& m) {
+      return m.bodies[0].joints[1].ref - morph::lowest_point(m);
+    };
+    const ZLimits d = derive_z_limits({0.8, 2.0}, stand(t), stand(v));
+    const Rules r = rules_for(v);
+    INFO(name << " derived " << d.lo << " table " << r.z_lo);
+    CHECK(std::abs(d.lo - r.z_lo) < 0.13);
+    CHECK(d.hi - d.lo == Approx(r.z_hi - r.z_lo));
+  }
   // A random walker variant gets derived limits; the template's own are the table's.
   const auto variants = morph::random_variants("walker", 3, 5);
   for (const auto& v : variants) {

@@ -100,6 +100,18 @@ TEST_CASE("splice keeps the foot on the ground and lowers the rest", "[library][
   CHECK(anchor[2] == Approx(0.1));
   const Geom& lg = h4.bodies[leg].geoms[0];
   CHECK(w[leg].pos[2] + lg.pos[2] - lg.half_length == Approx(0.1));
+  // The benchmark's own hopper_4 file: thigh capsule from z 1.05 to 0.6, leg from 0.6 to 0.1.
+  const auto z_span = [&](const char* body) {
+    const size_t i = static_cast<size_t>(body_index(h4, body));
+    const Geom& g = h4.bodies[i].geoms[0];
+    const Vec3 c = add(w[i].pos, quat_rotate(w[i].quat, g.pos));
+    const double dz = quat_rotate(quat_mul(w[i].quat, g.quat), {0, 0, 1})[2] * g.half_length;
+    return std::pair{std::max(c[2] + dz, c[2] - dz), std::min(c[2] + dz, c[2] - dz)};
+  };
+  CHECK(z_span("thigh").first == Approx(1.05));
+  CHECK(z_span("thigh").second == Approx(0.6));
+  CHECK(z_span("leg").first == Approx(0.6));
+  CHECK(z_span("leg").second == Approx(0.1));
   CHECK(h4.motors.size() == 3);
   CHECK(h4.motors[2].joint == "foot_joint");
   CHECK(h4.motors[2].template_index == 3);

@@ -15,10 +15,10 @@ namespace anymorph::policy {
 
 template <class T>
 struct AttentionCache {
-  std::vector<T> q;    // self: q|k|v [B*Nq, 3d]; cross: q [B*Nq, d]
-  std::vector<T> kv;   // cross only: k|v [B*Nk, 2d]
-  std::vector<T> p;    // softmax weights [B, H, Nq, Nk]
-  std::vector<T> ctx;  // heads concatenated [B*Nq, d], the out-projection's input
+  Buffer<T> q;    // self: q|k|v [B*Nq, 3d]; cross: q [B*Nq, d]
+  Buffer<T> kv;   // cross only: k|v [B*Nk, 2d]
+  Buffer<T> p;    // softmax weights [B, H, Nq, Nk]
+  Buffer<T> ctx;  // heads concatenated [B*Nq, d], the out-projection's input
   int B = 0, Nq = 0, Nk = 0;
   bool self = true;
 };
@@ -26,17 +26,17 @@ struct AttentionCache {
 // Backward scratch, shared by all attention layers of a model.
 template <class T>
 struct AttentionScratch {
-  std::vector<T> dctx;  // [B*Nq, d]
-  std::vector<T> dq;    // [B*Nq, 3d] (self) or [B*Nq, d] (cross)
-  std::vector<T> dkv;   // [B*Nk, 2d]
-  std::vector<T> ds;    // [B, H, Nq, Nk]
+  Buffer<T> dctx;  // [B*Nq, d]
+  Buffer<T> dq;    // [B*Nq, 3d] (self) or [B*Nq, d] (cross)
+  Buffer<T> dkv;   // [B*Nk, 2d]
+  Buffer<T> ds;    // [B, H, Nq, Nk]
 };
 
 namespace detail {
-template <class T>
-void zero_resize(std::vector<T>& v, std::size_t n) {
+template <class V>
+void zero_resize(V& v, std::size_t n) {
   v.resize(n);
-  std::fill(v.begin(), v.end(), T(0));
+  std::fill(v.begin(), v.end(), typename V::value_type(0));
 }
 }  // namespace detail
 

@@ -1,5 +1,7 @@
 #include "policy/model.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -146,18 +148,79 @@ void Model<T>::init(uint64_t seed) {
 
 template <class T>
 void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
+  const int B = in.batch;
+  if (B <= 0) throw std::invalid_argument("forward: batch must be positive");
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  const int slices = B >= 2 * threads ? threads : 1;
+  ws.B = B;
+  ws.begin.resize(slices + 1);
+  for (int c = 0; c <= slices; ++c)
+    ws.begin[c] = static_cast<int>(static_cast<long>(B) * c / slices);
+  ws.parts.resize(slices);
+  if (slices == 1) {
+    forward_pass(ws.parts[0], in, out);
+    return;
+  }
+  // Validate once, outside the parallel region (exceptions must not cross it).
+  forward_pass(ws.parts[0], {in.obs_ids, in.act_ids, in.state, in.action, 0}, out);
+  const std::size_t Ns = in.obs_ids.size(), Na = in.act_ids.size();
+#pragma omp parallel for schedule(static, 1) num_threads(slices)
+  for (int c = 0; c < slices; ++c) {
+    const int b0 = ws.begin[c];
+    forward_pass(ws.parts[c],
+                 {in.obs_ids, in.act_ids, in.state + b0 * Ns,
+                  in.action ? in.action + b0 * Na : nullptr, ws.begin[c + 1] - b0},
+                 out + b0 * Na);
+  }
+}
+
+template <class T>
+void Model<T>::backward(Workspace<T>& ws, const T* dout, const BackwardRequest<T>& req) {
+  if (ws.B == 0 || ws.parts.empty())
+    throw std::logic_error("backward: no forward pass on this workspace");
+  if (req.d_action && kind() != Kind::Critic)
+    throw std::invalid_argument("backward: only the critic has d_action");
+  T* dP = req.param_grads ? grads_.data() : nullptr;
+  const int slices = static_cast<int>(ws.parts.size());
+  if (slices == 1) {
+    backward_pass(ws.parts[0], dout, req, dP);
+    return;
+  }
+  const std::size_t Ns = ws.parts[0].Ns, Na = ws.parts[0].Na;
+  if (dP) {
+    ws.dparts.resize(slices - 1);
+    for (auto& g : ws.dparts) detail::zero_resize(g, grads_.size());
+  }
+#pragma omp parallel for schedule(static, 1) num_threads(slices)
+  for (int c = 0; c < slices; ++c) {
+    const int b0 = ws.begin[c];
+    BackwardRequest<T> r = req;
+    if (r.d_state) r.d_state += b0 * Ns;
+    if (r.d_action) r.d_action += b0 * Na;
+    backward_pass(ws.parts[c], dout + b0 * Na, r, dP && c > 0 ? ws.dparts[c - 1].data() : dP);
+  }
+  if (dP) {
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(grads_.size());
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t i = 0; i < n; ++i)
+      for (int c = 0; c + 1 < slices; ++c) dP[i] += ws.dparts[c][i];
+  }
+}
+
+template <class T>
+void Model<T>::forward_pass(Pass<T>& ws, const Inputs<T>& in, T* out) const {
   const ModelLayout& L = layout_;
   const ModelConfig& c = L.cfg;
   const bool critic = L.kind == Kind::Critic;
   const int B = in.batch, Ns = static_cast<int>(in.obs_ids.size()),
             Na = static_cast<int>(in.act_ids.size());
-  if (B <= 0) throw std::invalid_argument("forward: batch must be positive");
   if (Ns <= 0 || Na <= 0)
     throw std::invalid_argument("forward: need at least one obs and act token");
   if (!in.state) throw std::invalid_argument("forward: state is missing");
   if (critic && !in.action) throw std::invalid_argument("forward: the critic needs the action");
   check_ids(in.obs_ids.data(), Ns, c.V_obs, "obs_ids");
   check_ids(in.act_ids.data(), Na, c.V_act, "act_ids");
+  if (B == 0) return;  // validation only
   const T* P = params_.data();
   const int d = c.d_model, D = c.D, M = c.M;
   const int Rs = B * Ns, Ra = B * Na;
@@ -206,20 +269,17 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
 }
 
 template <class T>
-void Model<T>::backward(Workspace<T>& ws, const T* dout, const BackwardRequest<T>& req) {
+void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T>& req,
+                             T* dP) const {
   const ModelLayout& L = layout_;
   const ModelConfig& c = L.cfg;
   const bool critic = L.kind == Kind::Critic;
-  if (ws.B == 0) throw std::logic_error("backward: no forward pass on this workspace");
-  if (req.d_action && !critic)
-    throw std::invalid_argument("backward: only the critic has d_action");
   const T* P = params_.data();
-  T* dP = req.param_grads ? grads_.data() : nullptr;
   const int B = ws.B, Ns = ws.Ns, Na = ws.Na, d = c.d_model, D = c.D, M = c.M;
   const int Rs = B * Ns, Ra = B * Na;
   // The encoder's backward is needed only for its parameters or for d(state); the critic's
   // d(action) path stops at the decoder.
-  const bool need_encoder = req.param_grads || req.d_state != nullptr;
+  const bool need_encoder = dP != nullptr || req.d_state != nullptr;
 
   ws.dz.resize(Ra);
   if (critic)
@@ -276,8 +336,12 @@ void Model<T>::backward(Workspace<T>& ws, const T* dout, const BackwardRequest<T
 
 template <class T>
 void Model<T>::cross_attention_last(const Workspace<T>& ws, T* out) const {
-  if (ws.dec.layers.empty()) throw std::logic_error("cross_attention_last: no forward pass");
-  attention_mean_over_heads(out, ws.dec.layers.back().ca, layout_.cfg.heads);
+  if (ws.parts.empty() || ws.parts[0].dec.layers.empty())
+    throw std::logic_error("cross_attention_last: no forward pass");
+  for (const Pass<T>& p : ws.parts) {
+    attention_mean_over_heads(out, p.dec.layers.back().ca, layout_.cfg.heads);
+    out += static_cast<std::size_t>(p.B) * p.Na * p.Ns;
+  }
 }
 
 template class Model<float>;

@@ -81,24 +81,37 @@ struct BackwardRequest {
   T* d_action = nullptr;    // [B, N_A] accumulated (+=) when not null; critic only
 };
 
-// Everything one forward computes and its backward reads, plus backward scratch. Buffers grow to
-// the largest (B, N_S, N_A) seen and are then reused.
+// Everything one forward over a slice of the batch computes and its backward reads, plus backward
+// scratch. Buffers grow to the largest (B, N_S, N_A) seen and are then reused.
 template <class T>
-struct Workspace {
+struct Pass {
   int B = 0, Ns = 0, Na = 0;
-  std::vector<int64_t> obs_ids, act_ids;   // [N_S], [N_A]
-  std::vector<T> xo;                       // [B*N_S, D+M] encoder input rows
-  std::vector<T> src0, src, src_m, src_s;  // obs_proj out, obs_norm out [B*N_S, d]; mean, rstd
-  EncoderCache<T> enc;                     // enc.out [B*N_S, d] is the memory
-  std::vector<T> xa;                       // [B*N_A, D (+M)]
-  std::vector<T> tgt0, tgt, tgt_m, tgt_s;  // act_proj out, act_norm out [B*N_A, d]
+  std::vector<int64_t> obs_ids, act_ids;  // [N_S], [N_A]
+  Buffer<T> xo;                           // [B*N_S, D+M] encoder input rows
+  Buffer<T> src0, src, src_m, src_s;      // obs_proj out, obs_norm out [B*N_S, d]; mean, rstd
+  EncoderCache<T> enc;                    // enc.out [B*N_S, d] is the memory
+  Buffer<T> xa;                           // [B*N_A, D (+M)]
+  Buffer<T> tgt0, tgt, tgt_m, tgt_s;      // act_proj out, act_norm out [B*N_A, d]
   DecoderCache<T> dec;
-  std::vector<T> hin;  // [B*N_A, D+d] head input
-  std::vector<T> z;    // [B*N_A] head output (before tanh)
-  std::vector<T> out;  // [B*N_A] model output
+  Buffer<T> hin;  // [B*N_A, D+d] head input
+  Buffer<T> z;    // [B*N_A] head output (before tanh)
+  Buffer<T> out;  // [B*N_A] model output
   // backward scratch
   LayerScratch<T> scratch;
-  std::vector<T> dz, dhin, dtgt, dtgt0, dxa, dmem, dsrc, dsrc0, dxo;
+  Buffer<T> dz, dhin, dtgt, dtgt0, dxa, dmem, dsrc, dsrc0, dxo;
+};
+
+// The state of one model's latest forward. With several OpenMP threads and batch >= 2*threads
+// the batch is cut into one slice per thread, each run through the whole network by its thread
+// with single-threaded GEMMs (samples are independent; one synchronisation per pass instead of
+// one per GEMM). Parameter gradients of slice c > 0 go to a private buffer and are added to the
+// model's gradients in slice order: results depend on the thread count, never on timing.
+template <class T>
+struct Workspace {
+  int B = 0;
+  std::vector<int> begin;         // [slices + 1] first sample of each slice
+  std::vector<Pass<T>> parts;     // [slices]
+  std::vector<Buffer<T>> dparts;  // [slices - 1] gradients of slices 1..
 };
 
 template <class T>
@@ -134,8 +147,11 @@ class Model {
   void cross_attention_last(const Workspace<T>& ws, T* out) const;
 
  private:
+  void forward_pass(Pass<T>& ws, const Inputs<T>& in, T* out) const;
+  void backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T>& req, T* dP) const;
+
   ModelLayout layout_;
-  std::vector<T> params_, grads_;
+  Buffer<T> params_, grads_;
 };
 
 extern template class Model<float>;

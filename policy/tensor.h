@@ -2,9 +2,17 @@
 // plain array, and these maps give the GEMMs and reductions without copies.
 #pragma once
 #include <Eigen/Core>
+#include <algorithm>
 #include <cstddef>
+#include <vector>
 
 namespace anymorph::policy {
+
+// Activation and parameter storage, 64-byte aligned: Eigen's vectorised reductions peel to the
+// first aligned element, so with arbitrary alignment the summation order (and the last bits of
+// the result) would change from one allocation to the next.
+template <class T>
+using Buffer = std::vector<T, Eigen::aligned_allocator<T>>;
 
 template <class T>
 using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;

@@ -18,29 +18,29 @@ namespace anymorph::policy {
 template <class T>
 struct EncoderLayerCache {
   AttentionCache<T> sa;
-  std::vector<T> r1, x1;      // [R, d] norm1 input (residual sum) and output
-  std::vector<T> m1, s1;      // [R] norm1 mean, rstd
-  std::vector<T> h;           // [R, ff] relu(linear1(x1))
-  std::vector<T> r2, m2, s2;  // norm2 input [R, d], mean, rstd [R]
-  std::vector<T> out;         // [R, d]
+  Buffer<T> r1, x1;      // [R, d] norm1 input (residual sum) and output
+  Buffer<T> m1, s1;      // [R] norm1 mean, rstd
+  Buffer<T> h;           // [R, ff] relu(linear1(x1))
+  Buffer<T> r2, m2, s2;  // norm2 input [R, d], mean, rstd [R]
+  Buffer<T> out;         // [R, d]
 };
 
 template <class T>
 struct DecoderLayerCache {
   AttentionCache<T> sa, ca;
-  std::vector<T> r1, x1, m1, s1;  // norm1
-  std::vector<T> r2, x2, m2, s2;  // norm2
-  std::vector<T> h;               // [R, ff]
-  std::vector<T> r3, m3, s3;      // norm3
-  std::vector<T> out;             // [R, d]
+  Buffer<T> r1, x1, m1, s1;  // norm1
+  Buffer<T> r2, x2, m2, s2;  // norm2
+  Buffer<T> h;               // [R, ff]
+  Buffer<T> r3, m3, s3;      // norm3
+  Buffer<T> out;             // [R, d]
 };
 
 // Backward scratch shared by all layers of a model.
 template <class T>
 struct LayerScratch {
   AttentionScratch<T> attn;
-  std::vector<T> dr, dx, dh;  // [R, d], [R, d], [R, ff]
-  std::vector<T> g0, g1;      // stack-level ping-pong gradients [R, d]
+  Buffer<T> dr, dx, dh;  // [R, d], [R, d], [R, ff]
+  Buffer<T> g0, g1;      // stack-level ping-pong gradients [R, d]
 };
 
 namespace detail {
@@ -50,7 +50,7 @@ void add_into(T* y, const T* x, std::size_t n) {
   for (std::size_t i = 0; i < n; ++i) y[i] += x[i];
 }
 template <class T>
-void feed_forward(T* out, std::vector<T>& h, const T* x, const T* P, const LinearLayout& l1,
+void feed_forward(T* out, Buffer<T>& h, const T* x, const T* P, const LinearLayout& l1,
                   const LinearLayout& l2, int R) {
   h.resize(static_cast<std::size_t>(R) * l1.out);
   linear_forward(h.data(), x, P, l1, R);
@@ -59,16 +59,15 @@ void feed_forward(T* out, std::vector<T>& h, const T* x, const T* P, const Linea
 }
 // dx += d/dx of FF at x given dout; dh is scratch.
 template <class T>
-void feed_forward_backward(T* dx, T* dP, const T* dout, const std::vector<T>& h, const T* x,
-                           const T* P, const LinearLayout& l1, const LinearLayout& l2, int R,
-                           std::vector<T>& dh) {
+void feed_forward_backward(T* dx, T* dP, const T* dout, const Buffer<T>& h, const T* x, const T* P,
+                           const LinearLayout& l1, const LinearLayout& l2, int R, Buffer<T>& dh) {
   zero_resize(dh, h.size());
   linear_backward(dh.data(), dP, dout, h.data(), P, l2, R);
   relu_backward(dh.data(), h.data(), h.size());
   linear_backward(dx, dP, dh.data(), x, P, l1, R);
 }
 template <class T>
-void norm_forward(std::vector<T>& out, std::vector<T>& m, std::vector<T>& s, const T* x, const T* P,
+void norm_forward(Buffer<T>& out, Buffer<T>& m, Buffer<T>& s, const T* x, const T* P,
                   const LayerNormLayout& L, int R) {
   out.resize(static_cast<std::size_t>(R) * L.dim);
   m.resize(R);
@@ -161,12 +160,12 @@ void decoder_layer_backward(T* dy, T* dmem, T* dP, const T* dout, const DecoderL
 template <class T>
 struct EncoderCache {
   std::vector<EncoderLayerCache<T>> layers;
-  std::vector<T> mean, rstd, out;  // final norm: [R], [R], [R, d]
+  Buffer<T> mean, rstd, out;  // final norm: [R], [R], [R, d]
 };
 template <class T>
 struct DecoderCache {
   std::vector<DecoderLayerCache<T>> layers;
-  std::vector<T> mean, rstd, out;
+  Buffer<T> mean, rstd, out;
 };
 
 // c.out [B*N, d] = norm(layers(x [B*N, d])).

@@ -1,4 +1,6 @@
 // Every layer's backward against central finite differences, in double.
+#include <omp.h>
+
 #include <catch2/catch.hpp>
 
 #include "fd.h"
@@ -269,4 +271,45 @@ TEST_CASE("model forward rejects bad inputs with a clear message", "[model]") {
   CHECK_THROWS_WITH((ModelConfig{20, 9, 4, 8, 8, 3, 10, 1}.validate()),
                     Catch::Contains("heads = 3"));
   CHECK_THROWS_WITH((ModelConfig{20, 9, 4, 7, 8, 2, 10, 1}.validate()), Catch::Contains("M = 7"));
+}
+
+TEST_CASE("batch slicing over threads is exact and deterministic", "[model]") {
+  const ModelConfig cfg{20, 9, 4, 8, 8, 2, 10, 2};
+  const std::vector<int64_t> obs = {3, 7, 0, 19}, act = {8, 2};
+  const int B = 7;  // uneven slices
+  Model<double> m(cfg, Kind::Critic);
+  m.init(2);
+  std::mt19937_64 g(1);
+  const std::vector<double> state = randn(B * 4, g), action = randn(B * 2, g, 0.3),
+                            cot = randn(B * 2, g);
+  struct Result {
+    std::vector<double> out, grads, ds, da, attn;
+  };
+  auto run = [&](int threads) {
+    omp_set_num_threads(threads);
+    Result r;
+    r.out.resize(B * 2);
+    r.ds.assign(B * 4, 0.0);
+    r.da.assign(B * 2, 0.0);
+    r.attn.resize(B * 2 * 4);
+    Workspace<double> ws;
+    m.forward(ws, {obs, act, state.data(), action.data(), B}, r.out.data());
+    m.cross_attention_last(ws, r.attn.data());
+    m.zero_grad();
+    m.backward(ws, cot.data(), {true, r.ds.data(), r.da.data()});
+    r.grads.assign(m.grads().begin(), m.grads().end());
+    return r;
+  };
+  const int saved = omp_get_max_threads();
+  const Result one = run(1), two = run(2), two_again = run(2), three = run(3);
+  omp_set_num_threads(saved);
+  CHECK(two.out == two_again.out);  // bit-identical for a given thread count
+  CHECK(two.grads == two_again.grads);
+  for (const Result* r : {&two, &three}) {
+    CHECK(max_abs_diff(r->out, one.out) < 1e-12);
+    CHECK(max_abs_diff(r->attn, one.attn) < 1e-12);
+    CHECK(max_abs_diff(r->grads, one.grads) < 1e-12);
+    CHECK(max_abs_diff(r->ds, one.ds) < 1e-12);
+    CHECK(max_abs_diff(r->da, one.da) < 1e-12);
+  }
 }

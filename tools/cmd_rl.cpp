@@ -1,5 +1,205 @@
+// anymorph train / eval / act: the training run, zero-shot evaluation and inference on any body.
+#include <omp.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <type_traits>
+
 #include "commands.h"
+#include "morphologies/library.h"
+#include "morphologies/tasks.h"
+#include "policy/safetensors.h"
+#include "rl/evaluate.h"
+#include "rl/run_io.h"
+#include "rl/trainer.h"
 
 namespace anymorph::tools {
-void add_rl_commands(CLI::App& /*app*/) {}
+
+namespace {
+
+std::string flag_name(const char* field) {
+  std::string s = field;
+  for (char& c : s)
+    if (c == '_') c = '-';
+  return "--" + s;
+}
+
+// Hyperparameter flags generated from Td3Config's field list; a flag given on the command line
+// overrides the config file, which overrides the defaults.
+struct ConfigFlags {
+  std::map<std::string, CLI::Option*> opts;
+  std::string config_file;
+
+  void add(CLI::App& cmd) {
+    rl::Td3Config defaults;
+    rl::visit_fields(defaults, [&](const char* name, const auto& v, const char* help) {
+      using T = std::decay_t<decltype(v)>;
+      std::string h = help;
+      if constexpr (std::is_same_v<T, std::vector<std::string>>) {
+        opts[name] = cmd.add_option(flag_name(name))->description(h)->delimiter(',');
+      } else {
+        std::ostringstream d;
+        d << std::boolalpha << v;
+        opts[name] = cmd.add_option(flag_name(name))->description(h + " (default " + d.str() + ")");
+      }
+    });
+    cmd.add_option("--config", config_file, "read hyperparameters from a key = value file "
+                   "(a run's config.toml); flags given here override it")
+        ->check(CLI::ExistingFile);
+  }
+
+  rl::Td3Config resolve() const {
+    rl::Td3Config cfg;
+    if (!config_file.empty()) {
+      std::ifstream f(config_file);
+      std::stringstream ss;
+      ss << f.rdbuf();
+      cfg = rl::parse_config_toml(ss.str(), config_file);
+    }
+    rl::visit_fields(cfg, [&](const char* name, auto& v, const char*) {
+      using T = std::decay_t<decltype(v)>;
+      const CLI::Option* o = opts.at(name);
+      if (o->count() > 0) v = o->as<T>();
+    });
+    return cfg;
+  }
+};
+
+std::vector<morph::Morphology> split_morphologies(const rl::Td3Config& cfg,
+                                                  const std::string& split) {
+  if (split == "train") return rl::training_morphologies(cfg);
+  if (split != "test") throw std::invalid_argument("--split must be train or test, not '" + split + "'");
+  if (!cfg.morphs.empty())
+    throw std::invalid_argument("this run trained on --morphs, not a task: it has no test split "
+                                "(use --morph-list to name held-out bodies)");
+  const auto& task = morph::find_task(cfg.task);
+  if (task.test.empty())
+    throw std::invalid_argument("task " + cfg.task + " has no held-out morphologies");
+  std::vector<morph::Morphology> out;
+  for (const auto& n : task.test) out.push_back(morph::resolve_morphology(n));
+  return out;
+}
+
+}  // namespace
+
+void add_rl_commands(CLI::App& app) {
+  // --- train ---
+  {
+    CLI::App* cmd = app.add_subcommand("train", "Train an AnyMorph policy with TD3 on many bodies");
+    auto flags = std::make_shared<ConfigFlags>();
+    auto out = std::make_shared<std::string>();
+    auto resume = std::make_shared<bool>(false);
+    auto quiet = std::make_shared<bool>(false);
+    flags->add(*cmd);
+    cmd->add_option("--out", *out, "run directory (runs/NAME)")->required();
+    cmd->add_flag("--resume", *resume, "continue the run in --out from its last checkpoint");
+    cmd->add_flag("--quiet", *quiet, "no progress line");
+    cmd->callback([=]() {
+      rl::Td3Config cfg = flags->resolve();
+      if (*resume && !flags->config_file.empty())
+        throw std::invalid_argument("--resume reads the run's own config; drop --config");
+      if (*resume) {
+        // The run's saved configuration, with a new step budget if one is given.
+        rl::Td3Config saved = rl::read_run_config(*out);
+        if (flags->opts.at("steps")->count() > 0) saved.total_steps = cfg.total_steps;
+        cfg = saved;
+      }
+      rl::TrainOptions opt;
+      opt.out_dir = *out;
+      opt.resume = *resume;
+      opt.quiet = *quiet;
+      const auto s = rl::train(cfg, opt);
+      std::printf("trained %lld environment steps, %lld updates, %lld rounds -> %s\n",
+                  (long long)s.env_steps, (long long)s.updates, (long long)s.rounds, out->c_str());
+    });
+  }
+  // --- eval ---
+  {
+    CLI::App* cmd = app.add_subcommand(
+        "eval", "Evaluate a run: deterministic episodes, mean return and 95% CI per morphology");
+    struct Args {
+      std::string run, split = "test", policy = "actor";
+      int episodes = 10, threads = 2;
+      bool json = false;
+      uint64_t seed = 1'000'003;
+    };
+    auto a = std::make_shared<Args>();
+    cmd->add_option("--run", a->run, "run directory")->required();
+    cmd->add_option("--split", a->split, "train or test (held-out, zero-shot)")->capture_default_str();
+    cmd->add_option("--episodes", a->episodes, "episodes per morphology")->capture_default_str();
+    cmd->add_option("--policy", a->policy, "actor, or a random / zero baseline")->capture_default_str()
+        ->check(CLI::IsMember({"actor", "random", "zero"}));
+    cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
+    cmd->add_option("--seed", a->seed, "episode seed base")->capture_default_str();
+    cmd->add_flag("--json", a->json, "print JSON instead of the table");
+    cmd->callback([a]() {
+      const rl::Td3Config cfg = rl::read_run_config(a->run);
+      omp_set_num_threads(a->threads);
+      std::unique_ptr<policy::Model<float>> actor;
+      if (a->policy == "actor") actor = std::make_unique<policy::Model<float>>(rl::load_actor(a->run));
+      rl::EvalOptions opt;
+      opt.policy = a->policy;
+      opt.episodes = a->episodes;
+      opt.seed = a->seed;
+      opt.threads = a->threads;
+      opt.max_episode_steps = cfg.max_episode_steps;
+      rl::EvalResult r = rl::evaluate(actor.get(), split_morphologies(cfg, a->split), opt);
+      r.split = a->split;
+      const std::string json = rl::eval_json(r);
+      rl::write_text_file(a->run + "/eval_" + a->split + "_" + a->policy + ".json", json + "\n");
+      if (a->json) {
+        std::printf("%s\n", json.c_str());
+      } else {
+        std::printf("%s split, %s policy, %d episodes each (%s)\n%s", a->split.c_str(),
+                    a->policy.c_str(), a->episodes, a->run.c_str(), rl::eval_table(r).c_str());
+      }
+    });
+  }
+  // --- act ---
+  {
+    CLI::App* cmd = app.add_subcommand(
+        "act", "Run exported actor weights (safetensors) on any morphology, name or MJCF path");
+    struct Args {
+      std::string weights, run, morph;
+      int episodes = 1, threads = 2;
+      bool json = false;
+    };
+    auto a = std::make_shared<Args>();
+    auto* w = cmd->add_option("--weights", a->weights, "actor.safetensors (PyTorch names)");
+    auto* r = cmd->add_option("--run", a->run, "run directory (uses its actor.safetensors)");
+    w->excludes(r);
+    cmd->add_option("--morph", a->morph, "morphology name or MJCF path")->required();
+    cmd->add_option("--episodes", a->episodes, "deterministic episodes")->capture_default_str();
+    cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
+    cmd->add_flag("--json", a->json, "print JSON");
+    cmd->callback([a]() {
+      if (a->weights.empty() && a->run.empty())
+        throw std::invalid_argument("act needs --weights FILE or --run DIR");
+      omp_set_num_threads(a->threads);
+      std::unique_ptr<policy::Model<float>> actor;
+      if (!a->run.empty()) {
+        actor = std::make_unique<policy::Model<float>>(rl::load_actor(a->run));
+      } else {
+        const auto st = policy::read_safetensors(a->weights);
+        const auto [mcfg, kind] = policy::checkpoint_config(st, a->weights);
+        if (kind != policy::Kind::Actor)
+          throw std::invalid_argument(a->weights + " holds a critic, not an actor");
+        actor = std::make_unique<policy::Model<float>>(mcfg, kind);
+        policy::load_model(st, a->weights, *actor);
+      }
+      rl::EvalOptions opt;
+      opt.episodes = a->episodes;
+      opt.threads = a->threads;
+      rl::EvalResult res = rl::evaluate(actor.get(), {morph::resolve_morphology(a->morph)}, opt);
+      res.split = "act";
+      if (a->json) std::printf("%s\n", rl::eval_json(res).c_str());
+      else std::printf("%s", rl::eval_table(res).c_str());
+    });
+  }
+}
+
 }  // namespace anymorph::tools

@@ -1,0 +1,118 @@
+#include "rl/evaluate.h"
+
+#include <omp.h>
+
+#include <cstdio>
+#include <stdexcept>
+
+#include "policy/rng.h"
+#include "rl/run_io.h"
+#include "sim/env.h"
+
+namespace anymorph::rl {
+
+EvalResult evaluate(const policy::Model<float>* actor, const std::vector<morph::Morphology>& morphs,
+                    const EvalOptions& opt) {
+  if (opt.policy != "actor" && opt.policy != "random" && opt.policy != "zero")
+    throw std::invalid_argument("unknown policy '" + opt.policy + "' (actor, random or zero)");
+  if (opt.policy == "actor" && !actor) throw std::invalid_argument("evaluate: no actor given");
+  if (opt.episodes < 1) throw std::invalid_argument("--episodes must be at least 1");
+  EvalResult res;
+  res.policy = opt.policy;
+  policy::Workspace<float> ws;
+  for (std::size_t mi = 0; mi < morphs.size(); ++mi) {
+    const int E = opt.episodes;
+    std::vector<sim::Env> envs;
+    for (int e = 0; e < E; ++e) envs.emplace_back(morphs[mi]);
+    const MorphSpec spec = spec_of(envs[0]);
+    const int S = spec.obs_dim(), A = spec.act_dim();
+    MorphEval me;
+    me.name = envs[0].name();
+    me.returns.assign(E, 0.0);
+    me.lengths.assign(E, 0);
+    std::vector<char> alive(E, 1);
+    for (int e = 0; e < E; ++e) envs[e].reset(opt.seed + 7919 * mi + e);
+    std::vector<int> idx;
+    std::vector<float> state, act;
+    std::vector<std::vector<double>> action(E, std::vector<double>(A, 0.0));
+    std::vector<sim::StepResult> out(E);
+    policy::Rng rng(opt.seed ^ (0xA5A5ull << 32) ^ mi);
+    while (true) {
+      idx.clear();
+      for (int e = 0; e < E; ++e)
+        if (alive[e]) idx.push_back(e);
+      if (idx.empty()) break;
+      const int B = int(idx.size());
+      // The episodes still running share one batched forward pass.
+      if (opt.policy == "actor") {
+        state.resize(std::size_t(B) * S);
+        act.resize(std::size_t(B) * A);
+        for (int b = 0; b < B; ++b) {
+          const auto& o = envs[idx[b]].observation();
+          for (int s = 0; s < S; ++s) state[std::size_t(b) * S + s] = float(o[s]);
+        }
+        actor->forward(ws, {spec.obs_ids, spec.act_ids, state.data(), nullptr, B}, act.data());
+        for (int b = 0; b < B; ++b)
+          for (int j = 0; j < A; ++j) action[idx[b]][j] = act[std::size_t(b) * A + j];
+      } else if (opt.policy == "random") {
+        for (int e : idx)
+          for (int j = 0; j < A; ++j) action[e][j] = rng.uniform(-1.0, 1.0);
+      }
+#pragma omp parallel for schedule(dynamic, 1) num_threads(opt.threads)
+      for (int b = 0; b < B; ++b) {
+        const int e = idx[b];
+        envs[e].step(action[e], out[e]);
+        me.returns[e] += out[e].reward;
+        ++me.lengths[e];
+        if (out[e].terminated || out[e].truncated || me.lengths[e] >= opt.max_episode_steps)
+          alive[e] = 0;
+      }
+    }
+    me.ret = mean_ci95(me.returns);
+    res.morphs.push_back(std::move(me));
+  }
+  std::vector<double> means;
+  for (const auto& m : res.morphs) means.push_back(m.ret.mean);
+  res.overall = mean_ci95(means);
+  return res;
+}
+
+std::string eval_table(const EvalResult& r) {
+  std::string out;
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "%-28s %10s %10s %9s %8s\n", "morphology", "mean", "95% CI",
+                "episodes", "length");
+  out += buf;
+  for (const auto& m : r.morphs) {
+    double len = 0;
+    for (int l : m.lengths) len += double(l) / double(m.lengths.size());
+    std::snprintf(buf, sizeof buf, "%-28s %10.1f %10.1f %9d %8.0f\n", m.name.c_str(), m.ret.mean,
+                  m.ret.half_width, m.ret.n, len);
+    out += buf;
+  }
+  std::snprintf(buf, sizeof buf, "%-28s %10.1f %10.1f %9d\n", "overall (mean of means)",
+                r.overall.mean, r.overall.half_width, r.overall.n);
+  out += buf;
+  return out;
+}
+
+std::string eval_json(const EvalResult& r) {
+  std::string out = "{\"split\":\"" + r.split + "\",\"policy\":\"" + r.policy + "\",\"morphs\":[";
+  char buf[256];
+  for (std::size_t i = 0; i < r.morphs.size(); ++i) {
+    const auto& m = r.morphs[i];
+    std::snprintf(buf, sizeof buf, "%s{\"morph\":\"%s\",\"mean_return\":%.6g,\"ci95\":%.6g,\"returns\":[",
+                  i ? "," : "", m.name.c_str(), m.ret.mean, m.ret.half_width);
+    out += buf;
+    for (std::size_t e = 0; e < m.returns.size(); ++e) {
+      std::snprintf(buf, sizeof buf, "%s%.6g", e ? "," : "", m.returns[e]);
+      out += buf;
+    }
+    out += "]}";
+  }
+  std::snprintf(buf, sizeof buf, "],\"overall_mean_return\":%.6g,\"overall_ci95\":%.6g}",
+                r.overall.mean, r.overall.half_width);
+  return out + buf;
+}
+
+}  // namespace anymorph::rl

@@ -1,0 +1,44 @@
+// Evaluation: deterministic episodes of a policy on given morphologies, batched over the episodes
+// of one body, with per-morphology means and 95% confidence intervals.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "morphologies/morphology.h"
+#include "policy/model.h"
+#include "rl/stats.h"
+
+namespace anymorph::rl {
+
+struct EvalOptions {
+  std::string policy = "actor";  // "actor" (deterministic, no noise), "random" or "zero"
+  int episodes = 10;             // per morphology
+  uint64_t seed = 1'000'003;     // episode seeds: distinct from any training seed stream
+  int threads = 2;
+  int max_episode_steps = 1000;
+};
+
+struct MorphEval {
+  std::string name;
+  std::vector<double> returns;  // per episode
+  std::vector<int> lengths;
+  MeanCI ret;
+};
+
+struct EvalResult {
+  std::string split;
+  std::string policy;
+  std::vector<MorphEval> morphs;
+  MeanCI overall;  // mean over morphologies of their mean return; CI over those means
+};
+
+// `actor` may be null for the random and zero policies.
+EvalResult evaluate(const policy::Model<float>* actor, const std::vector<morph::Morphology>& morphs,
+                    const EvalOptions& opt);
+
+std::string eval_table(const EvalResult& r);
+std::string eval_json(const EvalResult& r);
+
+}  // namespace anymorph::rl

@@ -1,0 +1,263 @@
+#include "rl/run_io.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <type_traits>
+
+#include "policy/safetensors.h"
+#include "rl/checkpoint.h"
+
+namespace anymorph::rl {
+
+namespace fs = std::filesystem;
+
+MorphSpec spec_of(const sim::Env& env) {
+  MorphSpec s;
+  s.name = env.name();
+  s.obs_ids.assign(env.obs_tokens().begin(), env.obs_tokens().end());
+  s.act_ids.assign(env.act_tokens().begin(), env.act_tokens().end());
+  return s;
+}
+
+namespace {
+
+std::string quote(const std::string& s) {
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
+  }
+  return out + "\"";
+}
+
+template <class T>
+std::string value_text(const T& v) {
+  if constexpr (std::is_same_v<T, std::string>) {
+    return quote(v);
+  } else if constexpr (std::is_same_v<T, std::vector<std::string>>) {
+    std::string out = "[";
+    for (std::size_t i = 0; i < v.size(); ++i) out += (i ? ", " : "") + quote(v[i]);
+    return out + "]";
+  } else if constexpr (std::is_same_v<T, bool>) {
+    return v ? "true" : "false";
+  } else if constexpr (std::is_floating_point_v<T>) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.17g", v);
+    return buf;
+  } else {
+    return std::to_string(v);
+  }
+}
+
+// Reads one quoted string starting at s[i] == '"'; advances i past it.
+std::string read_quoted(const std::string& s, std::size_t& i, const std::string& where) {
+  if (i >= s.size() || s[i] != '"') throw std::runtime_error(where + ": expected a quoted string");
+  std::string out;
+  for (++i; i < s.size() && s[i] != '"'; ++i) {
+    if (s[i] == '\\' && i + 1 < s.size()) ++i;
+    out += s[i];
+  }
+  if (i >= s.size()) throw std::runtime_error(where + ": unterminated string");
+  ++i;
+  return out;
+}
+
+template <class T>
+void parse_value(const std::string& text, T& out, const std::string& where) {
+  std::size_t i = 0;
+  if constexpr (std::is_same_v<T, std::string>) {
+    out = read_quoted(text, i, where);
+  } else if constexpr (std::is_same_v<T, std::vector<std::string>>) {
+    out.clear();
+    if (text.empty() || text[0] != '[') throw std::runtime_error(where + ": expected a list [...]");
+    i = 1;
+    while (true) {
+      while (i < text.size() && (text[i] == ' ' || text[i] == ',')) ++i;
+      if (i < text.size() && text[i] == ']') break;
+      out.push_back(read_quoted(text, i, where));
+    }
+  } else if constexpr (std::is_same_v<T, bool>) {
+    if (text == "true") out = true;
+    else if (text == "false") out = false;
+    else throw std::runtime_error(where + ": expected true or false, got '" + text + "'");
+  } else {
+    std::istringstream is(text);
+    T v{};
+    if (!(is >> v) || !is.eof()) throw std::runtime_error(where + ": cannot parse '" + text + "'");
+    if constexpr (std::is_floating_point_v<T>)
+      if (!std::isfinite(v)) throw std::runtime_error(where + ": value must be finite");
+    out = v;
+  }
+}
+
+std::string trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t\r");
+  if (b == std::string::npos) return "";
+  return s.substr(b, s.find_last_not_of(" \t\r") - b + 1);
+}
+
+}  // namespace
+
+std::string config_to_toml(const Td3Config& cfg) {
+  std::string out = "# anymorph training configuration\n";
+  visit_fields(cfg, [&](const char* name, const auto& v, const char* help) {
+    out += std::string("# ") + help + "\n" + name + " = " + value_text(v) + "\n";
+  });
+  return out;
+}
+
+std::string config_to_json(const Td3Config& cfg) {
+  std::string out = "{";
+  bool first = true;
+  visit_fields(cfg, [&](const char* name, const auto& v, const char*) {
+    out += std::string(first ? "\n  " : ",\n  ") + quote(name) + ": " + value_text(v);
+    first = false;
+  });
+  return out + "\n}\n";
+}
+
+Td3Config parse_config_toml(const std::string& text, const std::string& source) {
+  Td3Config cfg;
+  std::istringstream is(text);
+  std::string line;
+  int lineno = 0;
+  while (std::getline(is, line)) {
+    ++lineno;
+    line = trim(line);
+    if (line.empty() || line[0] == '#') continue;
+    const auto eq = line.find('=');
+    const std::string where = source + ":" + std::to_string(lineno);
+    if (eq == std::string::npos) throw std::runtime_error(where + ": expected key = value");
+    const std::string key = trim(line.substr(0, eq)), value = trim(line.substr(eq + 1));
+    bool found = false;
+    visit_fields(cfg, [&](const char* name, auto& v, const char*) {
+      if (key == name) {
+        parse_value(value, v, where + ": " + key);
+        found = true;
+      }
+    });
+    if (!found) throw std::runtime_error(where + ": unknown key '" + key + "'");
+  }
+  return cfg;
+}
+
+Td3Config read_run_config(const std::string& run_dir) {
+  if (!fs::is_directory(run_dir))
+    throw std::runtime_error("run directory " + run_dir + " does not exist");
+  const std::string path = run_dir + "/config.toml";
+  std::ifstream f(path);
+  if (!f) throw std::runtime_error(run_dir + " is not a complete run: " + path + " is missing");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return parse_config_toml(ss.str(), path);
+}
+
+void write_text_file(const std::string& path, const std::string& text) {
+  write_file_atomic(path, text);
+}
+
+void save_actor(const std::string& run_dir, const policy::Model<float>& actor,
+                const std::vector<morph::Morphology>&) {
+  const std::string path = run_dir + "/actor.safetensors";
+  const std::string tmp = path + ".tmp";
+  policy::save_model(tmp, actor, policy::DType::F32);
+  fs::rename(tmp, path);
+}
+
+policy::Model<float> load_actor(const std::string& run_dir) {
+  const std::string path = run_dir + "/actor.safetensors";
+  if (!fs::exists(path))
+    throw std::runtime_error(run_dir + " is not a complete run: " + path +
+                             " is missing (has the run reached its first checkpoint?)");
+  const auto st = policy::read_safetensors(path);
+  const auto [mcfg, kind] = policy::checkpoint_config(st, path);
+  if (kind != policy::Kind::Actor) throw std::runtime_error(path + " holds a critic, not an actor");
+  policy::Model<float> m(mcfg, kind);
+  policy::load_model(st, path, m);
+  return m;
+}
+
+CsvLog::CsvLog(const std::string& path, const std::vector<MorphSpec>& specs, bool append)
+    : path_(path) {
+  if (append && fs::exists(path)) return;
+  std::ofstream f(path, std::ios::trunc);
+  if (!f) throw std::runtime_error("cannot write " + path);
+  f << "step";
+  for (const auto& s : specs) f << ",return/" << s.name;
+  for (const auto& s : specs) f << ",length/" << s.name;
+  f << ",mean_return,critic_loss,actor_loss,q_mean,env_steps_per_s,updates_per_s,wall_s\n";
+}
+
+void CsvLog::write(const LogRow& r) {
+  std::ofstream f(path_, std::ios::app);
+  if (!f) throw std::runtime_error("cannot append to " + path_);
+  char buf[64];
+  auto num = [&](double v) {
+    std::snprintf(buf, sizeof buf, "%.6g", v);
+    return std::string(buf);
+  };
+  f << r.step;
+  double mean = 0;
+  for (double x : r.returns) {
+    f << ',' << num(x);
+    mean += x / double(r.returns.size());
+  }
+  for (int l : r.lengths) f << ',' << l;
+  f << ',' << num(mean) << ',' << num(r.critic_loss) << ',' << num(r.actor_loss) << ','
+    << num(r.q_mean) << ',' << num(r.env_steps_per_s) << ',' << num(r.updates_per_s) << ','
+    << num(r.wall_s) << '\n';
+}
+
+void truncate_log(const std::string& path, int64_t step) {
+  std::ifstream f(path);
+  if (!f) return;
+  std::string line, out;
+  bool header = true;
+  while (std::getline(f, line)) {
+    if (header || (!line.empty() && std::stoll(line.substr(0, line.find(','))) <= step))
+      out += line + "\n";
+    header = false;
+  }
+  f.close();
+  write_file_atomic(path, out);
+}
+
+int LogTable::column(const std::string& name) const {
+  for (std::size_t i = 0; i < header.size(); ++i)
+    if (header[i] == name) return int(i);
+  return -1;
+}
+
+LogTable read_log(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw std::runtime_error("cannot read training log " + path);
+  LogTable t;
+  std::string line;
+  if (!std::getline(f, line)) throw std::runtime_error(path + " is empty");
+  {
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) t.header.push_back(cell);
+  }
+  int lineno = 1;
+  while (std::getline(f, line)) {
+    ++lineno;
+    if (line.empty()) continue;
+    std::stringstream ss(line);
+    std::string cell;
+    std::vector<double> row;
+    while (std::getline(ss, cell, ',')) row.push_back(std::strtod(cell.c_str(), nullptr));
+    if (row.size() != t.header.size())
+      throw std::runtime_error(path + ":" + std::to_string(lineno) + ": expected " +
+                               std::to_string(t.header.size()) + " columns, found " +
+                               std::to_string(row.size()));
+    t.rows.push_back(std::move(row));
+  }
+  return t;
+}
+
+}  // namespace anymorph::rl

@@ -1,0 +1,60 @@
+// A run directory's files: config (TOML-style key = value, and JSON), the CSV log, the exported
+// actor. Shared by train, eval and the experiment commands.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "morphologies/morphology.h"
+#include "policy/model.h"
+#include "rl/td3.h"
+#include "sim/env.h"
+
+namespace anymorph::rl {
+
+MorphSpec spec_of(const sim::Env& env);
+
+std::string config_to_toml(const Td3Config& cfg);
+std::string config_to_json(const Td3Config& cfg);
+// Parses config_to_toml's format; `source` names the file in errors (line and key).
+Td3Config parse_config_toml(const std::string& text, const std::string& source);
+// `run_dir`/config.toml; a clear error when the directory or the file is missing.
+Td3Config read_run_config(const std::string& run_dir);
+
+void write_text_file(const std::string& path, const std::string& text);  // atomic
+
+// The actor as safetensors with PyTorch names (actor.safetensors), written atomically.
+void save_actor(const std::string& run_dir, const policy::Model<float>& actor,
+                const std::vector<morph::Morphology>& morphs);
+// Loads `run_dir`/actor.safetensors into a model of the size its metadata gives.
+policy::Model<float> load_actor(const std::string& run_dir);
+
+struct LogRow {
+  int64_t step = 0;
+  std::vector<double> returns;  // per training morphology
+  std::vector<int> lengths;
+  double critic_loss = 0, actor_loss = 0, q_mean = 0;
+  double env_steps_per_s = 0, updates_per_s = 0, wall_s = 0;
+};
+
+// log.csv: step, return/<morph>..., length/<morph>..., mean_return, losses, Q, rates, wall time.
+class CsvLog {
+ public:
+  CsvLog(const std::string& path, const std::vector<MorphSpec>& specs, bool append);
+  void write(const LogRow& row);
+
+ private:
+  std::string path_;
+};
+
+// Drops rows with step > `step` (rows written after the checkpoint a run resumes from).
+void truncate_log(const std::string& path, int64_t step);
+
+struct LogTable {
+  std::vector<std::string> header;
+  std::vector<std::vector<double>> rows;
+  int column(const std::string& name) const;  // -1 if absent
+};
+LogTable read_log(const std::string& path);
+
+}  // namespace anymorph::rl

@@ -1,0 +1,201 @@
+// TD3 for AnyMorph, read top to bottom: networks, critic update, actor update.
+// The collection schedule that calls train() lives in rl/trainer.cpp.
+#include "rl/td3.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+namespace anymorph::rl {
+
+using policy::Model;
+
+policy::ModelConfig model_config_for(const Td3Config& cfg) {
+  if (cfg.preset == "paper") return policy::ModelConfig::paper();
+  if (cfg.preset == "small") return policy::ModelConfig::small();
+  if (cfg.preset == "tiny") {
+    // For tests and smoke runs only: every code path of the paper model at a negligible cost.
+    policy::ModelConfig c = policy::ModelConfig::small();
+    c.D = 8, c.M = 8, c.d_model = 16, c.heads = 2, c.ff = 32, c.layers = 1;
+    return c;
+  }
+  throw std::invalid_argument("unknown preset '" + cfg.preset + "' (expected paper, small or tiny)");
+}
+
+// --- networks -----------------------------------------------------------------------------------
+// Actor pi(s) -> a in [-1, 1]^N_A; twin critics Q_i(s, a) -> one value per motor; a target copy of
+// each, initialised equal to it.
+Td3Learner::Td3Learner(const Td3Config& cfg, const policy::ModelConfig& mcfg)
+    : cfg_(cfg),
+      actor_(mcfg, policy::Kind::Actor),
+      actor_target_(mcfg, policy::Kind::Actor),
+      critic1_(mcfg, policy::Kind::Critic),
+      critic2_(mcfg, policy::Kind::Critic),
+      critic1_target_(mcfg, policy::Kind::Critic),
+      critic2_target_(mcfg, policy::Kind::Critic),
+      actor_opt_(actor_.params().size(), {.lr = cfg.lr}),
+      critic_opt_(critic1_.params().size() + critic2_.params().size(), {.lr = cfg.lr}),
+      sample_rng_(cfg.seed * 0x9E3779B97F4A7C15ull + 11),
+      noise_rng_(cfg.seed * 0x9E3779B97F4A7C15ull + 12) {
+  actor_.init(cfg.seed * 4 + 1);
+  critic1_.init(cfg.seed * 4 + 2);
+  critic2_.init(cfg.seed * 4 + 3);
+  actor_target_.copy_params_from(actor_);
+  critic1_target_.copy_params_from(critic1_);
+  critic2_target_.copy_params_from(critic2_);
+}
+
+void Td3Learner::act(const MorphSpec& spec, const float* state, int batch, float* action) {
+  actor_.forward(ws_actor_, {spec.obs_ids, spec.act_ids, state, nullptr, batch}, action);
+}
+
+// --- one critic update ----------------------------------------------------------------------------
+//   a'  = clip(pi_target(s') + clip(N(0, policy_noise), +-noise_clip), -1, 1)
+//   y_j = r + discount * not_done * min(Q1_target(s', a')_j, Q2_target(s', a')_j)   per motor j
+//   L   = mean_bj (Q1(s, a)_bj - y_bj)^2 + mean_bj (Q2(s, a)_bj - y_bj)^2
+void Td3Learner::critic_update(const MorphSpec& spec, const Batch& b, UpdateStats& stats) {
+  const int B = b.size, A = spec.act_dim();
+  const std::size_t n = std::size_t(B) * A;
+  next_action_.resize(n);
+  q1t_.resize(n), q2t_.resize(n), y_.resize(n), q1_.resize(n), q2_.resize(n);
+  dq1_.resize(n), dq2_.resize(n);
+
+  actor_target_.forward(ws_target_actor_, {spec.obs_ids, spec.act_ids, b.next_obs.data(), nullptr, B},
+                        next_action_.data());
+  for (std::size_t i = 0; i < n; ++i) {
+    const double eps = std::clamp(cfg_.policy_noise * noise_rng_.normal(), -cfg_.noise_clip,
+                                  cfg_.noise_clip);
+    next_action_[i] = float(std::clamp(double(next_action_[i]) + eps, -1.0, 1.0));
+  }
+  critic1_target_.forward(ws_q1t_, {spec.obs_ids, spec.act_ids, b.next_obs.data(),
+                                    next_action_.data(), B}, q1t_.data());
+  critic2_target_.forward(ws_q2t_, {spec.obs_ids, spec.act_ids, b.next_obs.data(),
+                                    next_action_.data(), B}, q2t_.data());
+  for (int i = 0; i < B; ++i)
+    for (int j = 0; j < A; ++j) {
+      const std::size_t k = std::size_t(i) * A + j;
+      y_[k] = b.reward[i] + float(cfg_.discount) * b.not_done[i] * std::min(q1t_[k], q2t_[k]);
+    }
+
+  critic1_.forward(ws_q1_, {spec.obs_ids, spec.act_ids, b.obs.data(), b.act.data(), B}, q1_.data());
+  critic2_.forward(ws_q2_, {spec.obs_ids, spec.act_ids, b.obs.data(), b.act.data(), B}, q2_.data());
+  double loss = 0, qsum = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double e1 = double(q1_[k]) - y_[k], e2 = double(q2_[k]) - y_[k];
+    loss += e1 * e1 + e2 * e2;
+    qsum += q1_[k];
+    dq1_[k] = float(2 * e1 / double(n));
+    dq2_[k] = float(2 * e2 / double(n));
+  }
+  critic1_.zero_grad();
+  critic2_.zero_grad();
+  critic1_.backward(ws_q1_, dq1_.data(), {});
+  critic2_.backward(ws_q2_, dq2_.data(), {});
+  // Both critics are one parameter group, as torch's clip_grad_norm_(q1 + q2) and one Adam.
+  if (cfg_.grad_clip > 0) policy::clip_grad_norm<float>({critic1_.grads(), critic2_.grads()}, cfg_.grad_clip);
+  critic_opt_.step({{critic1_.params(), critic1_.grads()}, {critic2_.params(), critic2_.grads()}});
+
+  stats.critic_loss += loss / double(n);
+  stats.q_mean += qsum / double(n);
+  ++stats.critic_updates;
+  ++critic_updates_;
+}
+
+// --- one actor update -------------------------------------------------------------------------------
+//   L = -mean_bj Q1(s, pi(s))_bj ; the gradient reaches pi through d(Q1)/d(a) only, so the critic
+//   computes no weight gradients and no backward through its encoder (which never sees a).
+//   Then every target moves towards its network: theta' = (1 - tau) theta' + tau theta.
+void Td3Learner::actor_update(const MorphSpec& spec, const Batch& b, UpdateStats& stats) {
+  const int B = b.size, A = spec.act_dim();
+  const std::size_t n = std::size_t(B) * A;
+  pi_.resize(n), q1_.resize(n), dq1_.resize(n), dpi_.resize(n);
+
+  actor_.forward(ws_actor_, {spec.obs_ids, spec.act_ids, b.obs.data(), nullptr, B}, pi_.data());
+  critic1_.forward(ws_q1_, {spec.obs_ids, spec.act_ids, b.obs.data(), pi_.data(), B}, q1_.data());
+  double q = 0;
+  for (std::size_t k = 0; k < n; ++k) q += q1_[k];
+  std::fill(dq1_.begin(), dq1_.end(), float(-1.0 / double(n)));
+  std::fill(dpi_.begin(), dpi_.end(), 0.f);
+  critic1_.backward(ws_q1_, dq1_.data(), {.param_grads = false, .d_action = dpi_.data()});
+  actor_.zero_grad();
+  actor_.backward(ws_actor_, dpi_.data(), {});
+  if (cfg_.grad_clip > 0) policy::clip_grad_norm<float>({actor_.grads()}, cfg_.grad_clip);
+  actor_opt_.step({{actor_.params(), actor_.grads()}});
+
+  policy::polyak_update<float>(actor_target_.params(), actor_.params(), cfg_.tau);
+  policy::polyak_update<float>(critic1_target_.params(), critic1_.params(), cfg_.tau);
+  policy::polyak_update<float>(critic2_target_.params(), critic2_.params(), cfg_.tau);
+
+  stats.actor_loss += -q / double(n);
+  ++stats.actor_updates;
+}
+
+void Td3Learner::train(const MorphSpec& spec, const ReplayBuffer& buffer, int64_t n,
+                       UpdateStats& stats) {
+  if (buffer.obs_dim() != spec.obs_dim() || buffer.act_dim() != spec.act_dim())
+    throw std::logic_error("Td3Learner::train: buffer and morphology sizes differ for " + spec.name);
+  for (int64_t it = 0; it < n; ++it) {
+    buffer.sample(cfg_.batch_size, sample_rng_, batch_);
+    critic_update(spec, batch_, stats);
+    if (critic_updates_ % cfg_.policy_freq == 0) actor_update(spec, batch_, stats);
+  }
+}
+
+// --- checkpoint state ---------------------------------------------------------------------------------
+namespace {
+template <class T>
+void put_span(std::ostream& os, std::span<const T> s) {
+  const uint64_t n = s.size();
+  os.write(reinterpret_cast<const char*>(&n), sizeof n);
+  os.write(reinterpret_cast<const char*>(s.data()), std::streamsize(n * sizeof(T)));
+}
+template <class T>
+void get_span(std::istream& is, std::span<T> s, const char* what) {
+  uint64_t n = 0;
+  if (!is.read(reinterpret_cast<char*>(&n), sizeof n) || n != s.size())
+    throw std::runtime_error(std::string("learner state: ") + what + " has " + std::to_string(n) +
+                             " values, expected " + std::to_string(s.size()));
+  if (!is.read(reinterpret_cast<char*>(s.data()), std::streamsize(n * sizeof(T))))
+    throw std::runtime_error(std::string("learner state: ") + what + " is truncated");
+}
+}  // namespace
+
+std::string Td3Learner::serialize() const {
+  std::ostringstream os(std::ios::binary);
+  for (const Model<float>* m :
+       {&actor_, &actor_target_, &critic1_, &critic2_, &critic1_target_, &critic2_target_})
+    put_span<float>(os, m->params());
+  for (const policy::Adam<float>* o : {&actor_opt_, &critic_opt_}) {
+    put_span<float>(os, o->exp_avg());
+    put_span<float>(os, o->exp_avg_sq());
+    const int64_t t = o->steps();
+    os.write(reinterpret_cast<const char*>(&t), sizeof t);
+  }
+  os.write(reinterpret_cast<const char*>(&critic_updates_), sizeof critic_updates_);
+  os << sample_rng_ << '\n' << noise_rng_.engine() << '\n';
+  return os.str();
+}
+
+void Td3Learner::deserialize(const std::string& bytes) {
+  std::istringstream is(bytes, std::ios::binary);
+  const char* names[] = {"actor", "actor_target", "critic1", "critic2", "critic1_target",
+                         "critic2_target"};
+  int i = 0;
+  for (Model<float>* m :
+       {&actor_, &actor_target_, &critic1_, &critic2_, &critic1_target_, &critic2_target_})
+    get_span<float>(is, m->params(), names[i++]);
+  for (policy::Adam<float>* o : {&actor_opt_, &critic_opt_}) {
+    get_span<float>(is, o->exp_avg_mut(), "adam exp_avg");
+    get_span<float>(is, o->exp_avg_sq_mut(), "adam exp_avg_sq");
+    int64_t t = 0;
+    if (!is.read(reinterpret_cast<char*>(&t), sizeof t)) throw std::runtime_error("learner state: truncated");
+    o->set_steps(t);
+  }
+  if (!is.read(reinterpret_cast<char*>(&critic_updates_), sizeof critic_updates_))
+    throw std::runtime_error("learner state: truncated counters");
+  is >> sample_rng_ >> noise_rng_.engine();
+  if (!is) throw std::runtime_error("learner state: bad random-number state");
+}
+
+}  // namespace anymorph::rl

@@ -1,0 +1,36 @@
+// The training run: lockstep collection of one episode per training morphology, then the
+// AnyMorph update schedule, with checkpoints, CSV logs and a progress line.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "morphologies/morphology.h"
+#include "rl/run_io.h"
+#include "rl/td3.h"
+
+namespace anymorph::rl {
+
+// The training morphologies of a config: cfg.morphs (names or MJCF paths) if set, else the
+// task's train split.
+std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg);
+
+struct TrainOptions {
+  std::string out_dir;   // runs/NAME: checkpoint.bin, actor.safetensors, log.csv, config.*
+  bool resume = false;   // continue from out_dir/checkpoint.bin
+  bool quiet = false;    // no progress line
+  // Called after each checkpoint with the environment step count (tests use it to stop a run).
+  std::function<void(int64_t)> on_checkpoint;
+};
+
+struct TrainSummary {
+  int64_t env_steps = 0;
+  int64_t updates = 0;
+  int64_t rounds = 0;
+  std::vector<double> last_returns;  // per training morphology, last round
+};
+
+TrainSummary train(const Td3Config& cfg, const TrainOptions& opt);
+
+}  // namespace anymorph::rl

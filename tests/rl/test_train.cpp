@@ -1,0 +1,158 @@
+// Smoke runs of the real training loop on tiny settings, and the kill-and-resume test.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <catch2/catch.hpp>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "policy/safetensors.h"
+#include "rl/checkpoint.h"
+#include "rl/run_io.h"
+#include "rl/trainer.h"
+
+namespace fs = std::filesystem;
+using namespace anymorph;
+
+static rl::Td3Config tiny_config() {
+  rl::Td3Config c;
+  c.morphs = {"cheetah_2_back"};
+  c.preset = "tiny";
+  c.total_steps = 300;
+  c.start_steps = 100;
+  c.max_episode_steps = 50;
+  c.checkpoint_every = 100;
+  c.batch_size = 16;
+  c.threads = 1;
+  c.seed = 3;
+  return c;
+}
+
+static fs::path fresh_dir(const std::string& name) {
+  auto p = fs::temp_directory_path() / ("anymorph_rl_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p;
+}
+
+static std::string slurp(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+TEST_CASE("a short training run has finite losses and moves the weights") {
+  const auto dir = fresh_dir("smoke");
+  rl::Td3Config cfg = tiny_config();
+  // The initial actor, as the learner builds it from the seed.
+  rl::Td3Learner fresh(cfg, rl::model_config_for(cfg));
+  std::vector<float> before(fresh.actor().params().begin(), fresh.actor().params().end());
+
+  rl::TrainOptions opt;
+  opt.out_dir = dir.string();
+  opt.quiet = true;
+  const auto s = rl::train(cfg, opt);
+  CHECK(s.env_steps == 300);
+  CHECK(s.rounds == 6);  // 50-step episodes of one body
+  CHECK(s.updates == 300);
+
+  const auto log = rl::read_log((dir / "log.csv").string());
+  REQUIRE(log.rows.size() == 6);
+  const int cl = log.column("critic_loss"), al = log.column("actor_loss");
+  REQUIRE(cl >= 0);
+  for (const auto& r : log.rows) {
+    CHECK(std::isfinite(r[cl]));
+    CHECK(std::isfinite(r[al]));
+  }
+  auto actor = rl::load_actor(dir.string());
+  double moved = 0;
+  for (std::size_t i = 0; i < before.size(); ++i) moved = std::max(moved, double(std::abs(actor.params()[i] - before[i])));
+  CHECK(moved > 1e-4);
+  // The run directory is complete: a config that reads back to the same configuration.
+  CHECK(rl::config_to_toml(rl::read_run_config(dir.string())) == rl::config_to_toml(cfg));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("training refuses to overwrite a run and rejects a changed config on resume") {
+  const auto dir = fresh_dir("guard");
+  rl::Td3Config cfg = tiny_config();
+  cfg.total_steps = 100;
+  rl::TrainOptions opt;
+  opt.out_dir = dir.string();
+  opt.quiet = true;
+  rl::train(cfg, opt);
+  CHECK_THROWS_WITH(rl::train(cfg, opt), Catch::Contains("already holds a run"));
+  opt.resume = true;
+  rl::Td3Config other = cfg;
+  other.lr = 1e-3;
+  CHECK_THROWS_WITH(rl::train(other, opt), Catch::Contains("another configuration"));
+  // A corrupt checkpoint is reported, not trusted.
+  {
+    std::fstream f(dir / "checkpoint.bin", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(40);
+    f.put('\x7f');
+  }
+  CHECK_THROWS_WITH(rl::train(cfg, opt), Catch::Contains("checksum mismatch"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a run killed mid-way resumes from its checkpoint to the same weights") {
+  const auto a = fresh_dir("straight"), b = fresh_dir("killed");
+  const std::string bin = ANYMORPH_BIN;
+  const std::string common =
+      " --morphs cheetah_2_back --preset tiny --steps 600 --start-steps 100"
+      " --max-episode-steps 50 --checkpoint-every 100 --batch-size 16 --threads 1 --seed 5 --quiet";
+  REQUIRE(std::system((bin + " train" + common + " --out " + a.string() + " > /dev/null").c_str()) == 0);
+
+  // Start the same run, kill it (SIGKILL, no cleanup) once its first checkpoint exists.
+  const pid_t pid = fork();
+  REQUIRE(pid >= 0);
+  if (pid == 0) {
+    const std::string cmd = "exec " + bin + " train" + common + " --out " + b.string() + " > /dev/null";
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  const auto ck = b / "checkpoint.bin";
+  std::string first_counters;
+  for (int i = 0; i < 2000; ++i) {
+    if (fs::exists(ck)) {
+      // The checkpoint exists: read its counters, then kill the run wherever it is.
+      ::kill(pid, SIGKILL);
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  REQUIRE(fs::exists(ck));
+  const auto killed = rl::Checkpoint::load(ck.string());
+  std::istringstream cs(killed.get("counters"));
+  int64_t at_kill = 0;
+  cs >> at_kill;
+  INFO("killed run's last checkpoint at step " << at_kill);
+  CHECK(at_kill >= 100);
+  REQUIRE(std::system((bin + " train --resume --out " + b.string() + " --quiet > /dev/null").c_str()) == 0);
+
+  // Same counters and bit-identical weights, optimiser state and random-number state.
+  const auto ca = rl::Checkpoint::load((a / "checkpoint.bin").string());
+  const auto cb = rl::Checkpoint::load(ck.string());
+  std::istringstream sa(ca.get("counters")), sb(cb.get("counters"));
+  int64_t steps_a, rounds_a, updates_a, steps_b, rounds_b, updates_b;
+  sa >> steps_a >> rounds_a >> updates_a;
+  sb >> steps_b >> rounds_b >> updates_b;
+  CHECK(steps_a == 600);
+  CHECK(steps_a == steps_b);
+  CHECK(rounds_a == rounds_b);
+  CHECK(updates_a == updates_b);
+  CHECK(ca.get("learner") == cb.get("learner"));
+  CHECK(slurp(a / "actor.safetensors") == slurp(b / "actor.safetensors"));
+  // The log has one row per round, none duplicated by the resume.
+  CHECK(rl::read_log((b / "log.csv").string()).rows.size() == std::size_t(rounds_b));
+  fs::remove_all(a);
+  fs::remove_all(b);
+}

@@ -6,6 +6,7 @@
 
 #include "helpers.h"
 #include "morphologies/geometry.h"
+#include "morphologies/mjcf.h"
 #include "sim/observation.h"
 #include "sim/vec_env.h"
 
@@ -382,4 +383,39 @@ TEST_CASE("VecEnv is deterministic for a seed whatever the thread count") {
   std::vector<std::vector<double>> bad(3);
   std::vector<StepResult> res;
   CHECK_THROWS_WITH(v.step(bad, res), Catch::Contains("3 actions for 4"));
+}
+
+TEST_CASE("a custom MJCF robot gets the custom rules") {
+  const std::string xml = R"(<mujoco model="two_link">
+  <compiler angle="radian" inertiafromgeom="true"/>
+  <option timestep="0.005"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="10 10 1" conaffinity="1"/>
+    <body name="base" pos="0 0 0.5">
+      <joint name="rx" type="slide" axis="1 0 0" limited="false"/>
+      <joint name="rz" type="slide" axis="0 0 1" limited="false"/>
+      <joint name="ry" type="hinge" axis="0 1 0" limited="false"/>
+      <geom name="b" type="capsule" fromto="-0.3 0 0 0.3 0 0" size="0.05" conaffinity="0"/>
+      <body name="leg" pos="0.3 0 0">
+        <joint name="knee" type="hinge" axis="0 1 0" range="-1 1" limited="true" damping="1"/>
+        <geom name="l" type="capsule" fromto="0 0 0 0 0 -0.4" size="0.04" conaffinity="0"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="knee" gear="20" ctrlrange="-1 1" ctrllimited="true"/></actuator>
+</mujoco>)";
+  Env env(morph::parse_mjcf(xml, "two_link.xml", "."));
+  CHECK(env.model().family == "custom");
+  CHECK(env.model().rules.timestep == 0.005);
+  CHECK(env.model().rules.limits_source.find("custom") != std::string::npos);
+  CHECK(env.obs_size() == 38);
+  CHECK(env.act_size() == 1);
+  // Lying low is fine (no height limits); flipped over is fallen.
+  std::vector<double> q = env.model().qpos0, qd(env.model().nq, 0);
+  CHECK(termination_reason(env.model().rules, q, qd).empty());
+  q[2] = 1.5;
+  CHECK(termination_reason(env.model().rules, q, qd).find("angle") != std::string::npos);
+  env.reset(0);
+  std::vector<double> a{1.0};
+  for (int i = 0; i < 200; ++i) REQUIRE(all_finite(env.step(a).obs));
 }

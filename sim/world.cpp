@@ -110,6 +110,18 @@ class HingeLimit final : public btMultiBodyConstraint {
   double lo_, hi_;
 };
 
+// One internal step without stepSimulation's bookkeeping for rigid bodies, motion states and
+// interpolation (this world has none): gravity, the step, cleared forces.
+class MultiBodyWorld final : public btMultiBodyDynamicsWorld {
+ public:
+  using btMultiBodyDynamicsWorld::btMultiBodyDynamicsWorld;
+  void single_step(double h) {
+    applyGravity();
+    internalSingleStepSimulation(h);
+    clearForces();
+  }
+};
+
 }  // namespace
 
 struct World::Bullet {
@@ -117,7 +129,7 @@ struct World::Bullet {
   btCollisionDispatcher dispatcher{&config};
   btSimpleBroadphase broadphase;
   btMultiBodyConstraintSolver solver;
-  btMultiBodyDynamicsWorld world{&dispatcher, &broadphase, &solver, &config};
+  MultiBodyWorld world{&dispatcher, &broadphase, &solver, &config};
 
   btStaticPlaneShape floor_shape{btVector3(0, 0, 1), 0};
   btCollisionObject floor;
@@ -208,7 +220,16 @@ World::World(const Model& model) : model_(model), bt_(std::make_unique<Bullet>()
   mb.setLinearDamping(0);
   mb.setAngularDamping(0);
   mb.setMaxCoordinateVelocity(1e9);
-  mb.setUseGyroTerm(true);
+  // Every joint turns about world y, so omega x I omega vanishes exactly when world y is a
+  // principal axis of every link; Bullet then need not compute it.
+  bool y_principal = true;
+  for (int i = 0; i < nb; ++i) {
+    const Eigen::Vector3d y = (wq[i] * m.link[i].principal).conjugate() * Eigen::Vector3d::UnitY();
+    const Eigen::Vector3d Iy = m.link[i].inertia.cwiseProduct(y);
+    y_principal =
+        y_principal && (Iy - y.dot(Iy) * y).norm() <= 1e-12 * (1 + m.link[i].inertia.sum());
+  }
+  mb.setUseGyroTerm(!y_principal);
   mb.setHasSelfCollision(false);
   mb.setCanSleep(false);
   b.world.addMultiBody(&mb, kRobotGroup, kFloorGroup);
@@ -360,7 +381,7 @@ bool World::step(std::span<const double> ctrl) {
     mb.addJointTorque(i, -m.stiffness[d] * q - b.damping_eff[d] * qd);
   }
   for (int u = 0; u < m.nu; ++u) mb.addJointTorque(m.motor_dof[u] - 2, m.gear[u] * ctrl[u]);
-  b.world.stepSimulation(m.rules.timestep, 0, m.rules.timestep);
+  b.world.single_step(m.rules.timestep);
 
   bool finite = true;
   for (int k = 0; k < 3; ++k)

@@ -9,5 +9,6 @@ void add_morph_commands(CLI::App& app);
 void add_sim_commands(CLI::App& app, CLI::App& bench);
 void add_policy_commands(CLI::App& app, CLI::App& bench);
 void add_rl_commands(CLI::App& app);
+void add_experiment_commands(CLI::App& app);  // robustness, attention, plot, render, experiment
 
 }  // namespace anymorph::tools

@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   anymorph::tools::add_sim_commands(app, *bench);
   anymorph::tools::add_policy_commands(app, *bench);
   anymorph::tools::add_rl_commands(app);
+  anymorph::tools::add_experiment_commands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

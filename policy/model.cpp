@@ -13,6 +13,21 @@
 
 namespace anymorph::policy {
 
+namespace {
+// Sets this thread's OpenMP team size to 1 for its lifetime (the ICV is per thread: other
+// threads and the caller's setting afterwards are unaffected).
+class SerialGuard {
+ public:
+  SerialGuard() : saved_(omp_get_max_threads()) { omp_set_num_threads(1); }
+  ~SerialGuard() { omp_set_num_threads(saved_); }
+  SerialGuard(const SerialGuard&) = delete;
+  SerialGuard& operator=(const SerialGuard&) = delete;
+
+ private:
+  int saved_;
+};
+}  // namespace
+
 const char* kind_name(Kind k) {
   return k == Kind::Actor ? "actor" : "critic";
 }
@@ -158,6 +173,9 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
     ws.begin[c] = static_cast<int>(static_cast<long>(B) * c / slices);
   ws.parts.resize(slices);
   if (slices == 1) {
+    // Too few samples to slice: the GEMMs are then small (N_S x d by d x 3d at batch 1), and a
+    // second thread only adds synchronisation. Run on this thread alone.
+    const SerialGuard serial;
     forward_pass(ws.parts[0], in, out);
     return;
   }
@@ -183,6 +201,7 @@ void Model<T>::backward(Workspace<T>& ws, const T* dout, const BackwardRequest<T
   T* dP = req.param_grads ? grads_.data() : nullptr;
   const int slices = static_cast<int>(ws.parts.size());
   if (slices == 1) {
+    const SerialGuard serial;
     backward_pass(ws.parts[0], dout, req, dP);
     return;
   }

@@ -33,6 +33,21 @@ std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg) {
   return out;
 }
 
+std::vector<morph::Morphology> split_morphologies(const rl::Td3Config& cfg,
+                                                  const std::string& split) {
+  if (split == "train") return rl::training_morphologies(cfg);
+  if (split != "test") throw std::invalid_argument("--split must be train or test, not '" + split + "'");
+  if (!cfg.morphs.empty())
+    throw std::invalid_argument("this run trained on --morphs, not a task: it has no test split "
+                                "(use --morph-list to name held-out bodies)");
+  const auto& task = morph::find_task(cfg.task);
+  if (task.test.empty())
+    throw std::invalid_argument("task " + cfg.task + " has no held-out morphologies");
+  std::vector<morph::Morphology> out;
+  for (const auto& n : task.test) out.push_back(morph::resolve_morphology(n));
+  return out;
+}
+
 namespace {
 
 // A seed for (run seed, stream, a, b) by SplitMix64 mixing: independent streams per purpose.

@@ -15,6 +15,9 @@ namespace anymorph::rl {
 // The training morphologies of a config: cfg.morphs (names or MJCF paths) if set, else the
 // task's train split.
 std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg);
+// "train" (as above) or "test" (the task's held-out bodies; an error for --morphs runs or tasks
+// without a test split).
+std::vector<morph::Morphology> split_morphologies(const Td3Config& cfg, const std::string& split);
 
 struct TrainOptions {
   std::string out_dir;   // runs/NAME: checkpoint.bin, actor.safetensors, log.csv, config.*

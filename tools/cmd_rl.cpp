@@ -69,21 +69,6 @@ struct ConfigFlags {
   }
 };
 
-std::vector<morph::Morphology> split_morphologies(const rl::Td3Config& cfg,
-                                                  const std::string& split) {
-  if (split == "train") return rl::training_morphologies(cfg);
-  if (split != "test") throw std::invalid_argument("--split must be train or test, not '" + split + "'");
-  if (!cfg.morphs.empty())
-    throw std::invalid_argument("this run trained on --morphs, not a task: it has no test split "
-                                "(use --morph-list to name held-out bodies)");
-  const auto& task = morph::find_task(cfg.task);
-  if (task.test.empty())
-    throw std::invalid_argument("task " + cfg.task + " has no held-out morphologies");
-  std::vector<morph::Morphology> out;
-  for (const auto& n : task.test) out.push_back(morph::resolve_morphology(n));
-  return out;
-}
-
 }  // namespace
 
 void add_rl_commands(CLI::App& app) {
@@ -147,7 +132,7 @@ void add_rl_commands(CLI::App& app) {
       opt.seed = a->seed;
       opt.threads = a->threads;
       opt.max_episode_steps = cfg.max_episode_steps;
-      rl::EvalResult r = rl::evaluate(actor.get(), split_morphologies(cfg, a->split), opt);
+      rl::EvalResult r = rl::evaluate(actor.get(), rl::split_morphologies(cfg, a->split), opt);
       r.split = a->split;
       const std::string json = rl::eval_json(r);
       rl::write_text_file(a->run + "/eval_" + a->split + "_" + a->policy + ".json", json + "\n");

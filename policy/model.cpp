@@ -167,7 +167,7 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
   if (B <= 0) throw std::invalid_argument("forward: batch must be positive");
   const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
   const int slices = B >= 2 * threads ? threads : 1;
-  ws.B = B;
+  ws.B = 0;  // a forward that throws leaves no pass for backward to misuse
   ws.begin.resize(slices + 1);
   for (int c = 0; c <= slices; ++c)
     ws.begin[c] = static_cast<int>(static_cast<long>(B) * c / slices);
@@ -177,6 +177,7 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
     // second thread only adds synchronisation. Run on this thread alone.
     const SerialGuard serial;
     forward_pass(ws.parts[0], in, out);
+    ws.B = B;
     return;
   }
   // Validate once, outside the parallel region (exceptions must not cross it).
@@ -190,6 +191,7 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
                   in.action ? in.action + b0 * Na : nullptr, ws.begin[c + 1] - b0},
                  out + b0 * Na);
   }
+  ws.B = B;
 }
 
 template <class T>

@@ -313,3 +313,14 @@ TEST_CASE("batch slicing over threads is exact and deterministic", "[model]") {
     CHECK(max_abs_diff(r->da, one.da) < 1e-12);
   }
 }
+
+TEST_CASE("backward after a failed forward is an error, not a stale pass", "[model]") {
+  Model<double> m(ModelConfig{20, 9, 4, 8, 8, 2, 10, 1}, Kind::Actor);
+  Workspace<double> ws;
+  std::vector<double> s(2, 0.0), out(1), dout(1, 1.0);
+  const std::vector<int64_t> obs = {1, 2}, bad = {1, 99}, act = {0};
+  CHECK_THROWS_WITH(m.backward(ws, dout.data(), {}), Catch::Contains("no forward pass"));
+  m.forward(ws, {obs, act, s.data(), nullptr, 1}, out.data());
+  CHECK_THROWS(m.forward(ws, {bad, act, s.data(), nullptr, 1}, out.data()));
+  CHECK_THROWS_WITH(m.backward(ws, dout.data(), {}), Catch::Contains("no forward pass"));
+}

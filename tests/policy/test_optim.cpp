@@ -67,3 +67,17 @@ TEST_CASE("Polyak averaging moves the target by tau towards the source", "[optim
   std::vector<float> wrong(3);
   CHECK_THROWS(polyak_update<float>(wrong, s, 0.1));
 }
+
+TEST_CASE("Adam restored from its saved moments continues identically", "[optim]") {
+  std::vector<double> p = {0.5, -0.25}, g = {0.2, -0.7};
+  Adam<double> a(2, AdamConfig{1e-2});
+  a.step({{std::span<double>(p), std::span<const double>(g)}});
+  std::vector<double> q = p;
+  Adam<double> b(2, AdamConfig{1e-2});
+  std::copy(a.exp_avg().begin(), a.exp_avg().end(), b.exp_avg_mut().begin());
+  std::copy(a.exp_avg_sq().begin(), a.exp_avg_sq().end(), b.exp_avg_sq_mut().begin());
+  b.set_steps(a.steps());
+  a.step({{std::span<double>(p), std::span<const double>(g)}});
+  b.step({{std::span<double>(q), std::span<const double>(g)}});
+  CHECK(p == q);
+}

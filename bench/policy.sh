@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Times the AnyMorph actor and one TD3 unit of work in PyTorch 1.13 (the anchor,
+# shared/tools/torch_ref.py, OpenBLAS, 1 thread as the anchor is defined) and in anymorph, back to
+# back on this machine, and prints the ratio table. Needs: apt-get install python3-torch
+# libopenblas0-pthread.
+# Usage: bench/policy.sh [ROUNDS=1]   (env: BIN=path/to/anymorph, SHARED=path/to/shared,
+#                                      THREADS="2 1" anymorph thread counts to run)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BIN=${BIN:-build/tools/anymorph}
+SHARED=${SHARED:-../shared}
+THREADS=${THREADS:-"2 1"}
+ROUNDS=${1:-1}
+[ -x "$BIN" ] || { echo "policy.sh: $BIN not found (build first or set BIN)" >&2; exit 1; }
+TORCH=(env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 "$SHARED/tools/torch_ref.py")
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+for r in $(seq "$ROUNDS"); do
+  "${TORCH[@]}" time >>"$log"
+  "${TORCH[@]}" td3 >>"$log"
+  for t in $THREADS; do "$BIN" bench policy --json --threads "$t" >>"$log"; done
+done
+python3 - "$log" <<'PY'
+import json, re, statistics, sys
+torch = {"fwd": [], "fwdbwd": [], "fwd1": [], "td3": []}
+ours = {}
+for line in open(sys.argv[1]):
+    if line.startswith("{"):
+        j = json.loads(line)
+        o = ours.setdefault(j["threads"], {"fwd": [], "fwdbwd": [], "fwd1": [], "td3": []})
+        for k, key in (("fwd", "actor_fwd_b100_ms"), ("fwdbwd", "actor_fwdbwd_b100_ms"),
+                       ("fwd1", "actor_fwd_b1_ms"), ("td3", "td3_unit_ms")):
+            o[k].append(j[key])
+        continue
+    m = re.search(r"median_ms=([0-9.]+)", line)
+    if not m: continue
+    v = float(m.group(1))
+    if "td3" in line: torch["td3"].append(v)
+    elif "batch=1" in line: torch["fwd1"].append(v)
+    elif "forward+backward" in line: torch["fwdbwd"].append(v)
+    else: torch["fwd"].append(v)
+names = {"fwd": "actor forward, batch 100", "fwdbwd": "actor forward+backward, batch 100",
+         "fwd1": "actor forward, batch 1", "td3": "TD3 unit: 2 critic + 1 actor update, batch 100"}
+med = lambda v: statistics.median(v) if v else float("nan")
+threads = sorted(ours, reverse=True)
+head = "| what | PyTorch 1.13 (1 thread) ms | " + " | ".join(
+    f"anymorph {t} thr ms | speed-up" for t in threads) + " |"
+print(head)
+print("|" + "---|" * (2 + 2 * len(threads)))
+for k in ("fwd", "fwdbwd", "fwd1", "td3"):
+    row = f"| {names[k]} | {med(torch[k]):.2f} |"
+    for t in threads:
+        a = med(ours[t][k])
+        row += f" {a:.2f} | {med(torch[k]) / a:.1f}x |"
+    print(row)
+PY

@@ -15,6 +15,9 @@
 //       // d(action); skips every weight gradient and the whole encoder backward.
 // A backward uses the workspace of the latest forward of the same model. Parameters and gradients
 // are each one contiguous buffer laid out by layout().tensors (PyTorch names and shapes).
+// Threads: omp_get_max_threads() of the caller. Batches of at least 2 samples per thread are
+// sliced over the threads; smaller ones, and calls from inside a parallel region (e.g. one
+// environment per thread), run on the calling thread alone. Same thread count, same numbers.
 #pragma once
 #include <cstdint>
 #include <span>
@@ -41,10 +44,12 @@ struct ModelConfig {
 
   // The paper's sizes (Table "model hyperparameters").
   static ModelConfig paper() { return {}; }
-  // CPU-scale RL: d 64, ff 128, 2+2 layers, M 48, D 32, 2 heads. About 1/6 of the paper's FLOPs
-  // per token (half width squared, two thirds of the depth) while keeping the token vocabulary,
-  // the frequency range of phi (0.1 ... 1000, 24 frequencies) and the attention structure.
-  static ModelConfig small() { return {4096, 512, 32, 48, 64, 2, 128, 2}; }
+  // CPU-scale RL (the main job, bench/learn.sh): D 16, M 32, d 32, 2 heads, ff 64, 1+1 layers.
+  // An update costs ~1/25 of the paper model's (the encoder's self-attention over every sensor
+  // dominates, and it scales with d and depth), so a 2-core machine runs ~10 TD3 updates a second
+  // on a 133-sensor cheetah, while the model keeps every part of the architecture: token
+  // embeddings, phi over 0.1 ... 1000 (16 frequencies), encoder, cross-attending decoder, head.
+  static ModelConfig small() { return {4096, 512, 16, 32, 32, 2, 64, 1}; }
   void validate() const;  // throws std::invalid_argument naming the bad field
   bool operator==(const ModelConfig&) const = default;
 };

@@ -281,10 +281,18 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
     }
     summary.last_returns = ep_return;
 
+    const bool out_of_time =
+        opt.max_minutes > 0 && (ctr.wall_s - wall_before) >= 60.0 * opt.max_minutes;
     if (ctr.env_steps - ctr.last_checkpoint >= cfg.checkpoint_every ||
-        ctr.env_steps >= cfg.total_steps) {
+        ctr.env_steps >= cfg.total_steps || out_of_time) {
       ctr.last_checkpoint = ctr.env_steps;
       save_checkpoint();
+    }
+    if (out_of_time) {
+      if (!opt.quiet)
+        std::fprintf(stderr, "[train] time limit of %.1f min reached at step %lld; resume with "
+                     "--resume to continue\n", opt.max_minutes, (long long)ctr.env_steps);
+      break;
     }
   }
   summary.env_steps = ctr.env_steps;

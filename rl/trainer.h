@@ -23,6 +23,7 @@ struct TrainOptions {
   std::string out_dir;   // runs/NAME: checkpoint.bin, actor.safetensors, log.csv, config.*
   bool resume = false;   // continue from out_dir/checkpoint.bin
   bool quiet = false;    // no progress line
+  double max_minutes = 0;  // > 0: stop (with a checkpoint) after the first round past this time
   // Called after each checkpoint with the environment step count (tests use it to stop a run).
   std::function<void(int64_t)> on_checkpoint;
 };

@@ -79,10 +79,13 @@ void add_rl_commands(CLI::App& app) {
     auto out = std::make_shared<std::string>();
     auto resume = std::make_shared<bool>(false);
     auto quiet = std::make_shared<bool>(false);
+    auto max_minutes = std::make_shared<double>(0);
     flags->add(*cmd);
     cmd->add_option("--out", *out, "run directory (runs/NAME)")->required();
     cmd->add_flag("--resume", *resume, "continue the run in --out from its last checkpoint");
     cmd->add_flag("--quiet", *quiet, "no progress line");
+    cmd->add_option("--max-minutes", *max_minutes,
+                    "stop with a checkpoint after the first round past this wall time");
     cmd->callback([=]() {
       rl::Td3Config cfg = flags->resolve();
       if (*resume && !flags->config_file.empty())
@@ -97,6 +100,7 @@ void add_rl_commands(CLI::App& app) {
       opt.out_dir = *out;
       opt.resume = *resume;
       opt.quiet = *quiet;
+      opt.max_minutes = *max_minutes;
       const auto s = rl::train(cfg, opt);
       std::printf("trained %lld environment steps, %lld updates, %lld rounds -> %s\n",
                   (long long)s.env_steps, (long long)s.updates, (long long)s.rounds, out->c_str());

@@ -9,8 +9,8 @@ RUN=${RUN:-runs/main_cheetahs}
 if [ -f "$RUN/checkpoint.bin" ]; then
   echo "reusing the finished run in $RUN (delete it to train again)"
 else
-  "$BIN" train --task cheetahs --preset small --steps "${STEPS:-4800}" --start-steps 2400 \
-    --max-episode-steps 200 --batch-size 64 --seed 0 --out "$RUN" "$@"
+  "$BIN" train --task cheetahs --preset small --steps "${STEPS:-3600}" --start-steps 1200 \
+    --max-episode-steps 100 --batch-size 64 --seed 0 --out "$RUN" "$@"
 fi
 echo
 echo "== training morphologies (deterministic policy, 5 episodes each) =="

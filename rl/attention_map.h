@@ -1,0 +1,38 @@
+// The attention picture (ANYMORPH.md, "Evaluation"): over one deterministic episode, the maximum
+// over time of each cell of the last decoder layer's head-averaged cross-attention, motors x
+// sensors, with the names of both.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "morphologies/morphology.h"
+#include "policy/model.h"
+#include "sim/model.h"
+
+namespace anymorph::rl {
+
+// "<body>:<value>" for the 19 values of each body (BENCHMARK.md section 5), bodies in pre-order:
+// x y z vx vy vz wx wy wz rx ry rz limb0..limb3 angle lo hi.
+std::vector<std::string> sensor_names(const sim::Model& m);
+// The motors' names in action order.
+std::vector<std::string> motor_names(const sim::Model& m);
+
+struct AttentionMap {
+  std::string morph;
+  int n_a = 0, n_s = 0;
+  std::vector<double> max;   // [N_A, N_S] maximum over the episode's steps
+  std::vector<double> mean;  // [N_A, N_S] mean over the steps
+  std::vector<std::string> motors, sensors;
+  double ret = 0;
+  int length = 0;
+};
+
+AttentionMap attention_map(const policy::Model<float>& actor, const morph::Morphology& m,
+                           uint64_t seed, int max_episode_steps);
+
+// One row per motor: motor, then one column per sensor (the maximum).
+std::string attention_csv(const AttentionMap& a);
+
+}  // namespace anymorph::rl

@@ -171,16 +171,18 @@ std::string robustness_json(const RobustnessResult& r) {
                     ",\"seeds\":" + num_list(r.seeds) + ",\"morphs\":[";
   for (std::size_t i = 0; i < r.morphs.size(); ++i) {
     const auto& m = r.morphs[i];
-    out += (i ? ",{" : "{") + std::string("\"morph\":\"") + m.name +
-           "\",\"sensors\":" + std::to_string(m.n_s) + ",\"mean_return\":" + num_list(m.mean) +
-           ",\"returns\":[";
+    // append() rather than chains of operator+ (GCC 12 -O3 warns falsely, -Wrestrict, on those).
+    out.append(i ? ",{" : "{").append("\"morph\":\"").append(m.name).append("\",\"sensors\":");
+    out.append(std::to_string(m.n_s)).append(",\"mean_return\":").append(num_list(m.mean));
+    out.append(",\"returns\":[");
     for (std::size_t s = 0; s < m.returns.size(); ++s)
-      out += (s ? "," : "") + num_list(m.returns[s]);
-    out += "],\"auc\":" + num_list(m.auc);
+      out.append(s ? "," : "").append(num_list(m.returns[s]));
+    out.append("],\"auc\":").append(num_list(m.auc));
     std::snprintf(buf, sizeof buf, ",\"auc_mean\":%.6g,\"auc_ci95\":%.6g,\"order\":", m.auc_ci.mean,
                   m.auc_ci.half_width);
     out += buf;
-    for (std::size_t s = 0; s < m.order.size(); ++s) out += (s ? "," : "[") + num_list(m.order[s]);
+    for (std::size_t s = 0; s < m.order.size(); ++s)
+      out.append(s ? "," : "[").append(num_list(m.order[s]));
     out += "]}";
   }
   std::snprintf(buf, sizeof buf, "],\"auc_mean\":%.6g,\"auc_ci95\":%.6g}", r.auc.mean,

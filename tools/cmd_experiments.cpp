@@ -318,17 +318,25 @@ void add_experiment_commands(CLI::App& app) {
         frames.push_back(scene(i));
       const auto files = draw::save_frames(frames, title, out);
       std::printf("wrote %zu frames to %s/\n", files.size(), out.c_str());
-      // An animation is a convenience: made when ImageMagick is installed, never required.
-      if (on_path("convert")) {
-        const int delay_cs = std::max(1, int(std::lround(100 * tr.dt * a->every)));
-        const std::string gif = out + "/episode.gif";
-        const std::string c = "convert -delay " + std::to_string(delay_cs) + " -loop 0 " +
-                              shell_quote(out) + "/frame_*.png " + shell_quote(gif) +
-                              " >/dev/null 2>&1";
-        if (std::system(c.c_str()) == 0 && fs::exists(gif))
-          std::printf("wrote %s\n", gif.c_str());
-        else
-          std::printf("note: convert failed; the PNG frames are in %s/\n", out.c_str());
+      // An animation is a convenience: made when ffmpeg or ImageMagick is installed, never
+      // required.
+      const std::string gif = out + "/episode.gif";
+      const double fps = 1.0 / (tr.dt * a->every);
+      std::string c;
+      if (on_path("ffmpeg")) {
+        c = "ffmpeg -loglevel error -y -framerate " + std::to_string(fps) + " -i " +
+            shell_quote(out + "/frame_%04d.png") + " " + shell_quote(gif);
+      } else if (on_path("convert")) {
+        c = "convert -delay " + std::to_string(std::max(1, int(std::lround(100 / fps)))) +
+            " -loop 0 " + shell_quote(out) + "/frame_*.png " + shell_quote(gif);
+      }
+      if (c.empty()) {
+        std::printf("note: no ffmpeg or ImageMagick convert installed: no GIF\n");
+      } else if (std::system((c + " >/dev/null 2>&1").c_str()) == 0 && fs::exists(gif)) {
+        std::printf("wrote %s\n", gif.c_str());
+      } else {
+        std::printf("note: %s failed, no GIF; the PNG frames are in %s/\n",
+                    c.substr(0, c.find(' ')).c_str(), out.c_str());
       }
     });
   }

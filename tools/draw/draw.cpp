@@ -54,6 +54,16 @@ class Canvas {
   std::unique_ptr<cairo_t, ContextDeleter> cr_;
 };
 
+// Solid for the first ten series, then dashed, then dotted: colours repeat after ten.
+void set_dash(cairo_t* cr, int series) {
+  static constexpr double dash[2] = {7, 4}, dot[2] = {2, 3};
+  const int style = series / 10 % 3;
+  if (style == 0)
+    cairo_set_dash(cr, nullptr, 0, 0);
+  else
+    cairo_set_dash(cr, style == 1 ? dash : dot, 2, 0);
+}
+
 void set_color(cairo_t* cr, const Color& c) {
   cairo_set_source_rgba(cr, c.r, c.g, c.b, c.a);
 }
@@ -175,7 +185,10 @@ void draw_axes(cairo_t* cr, const Box& b, const Axis& ax, const Axis& ay, const 
 
 void draw_title(cairo_t* cr, int width, const std::string& title) {
   if (title.empty()) return;
-  set_font(cr, 18, true);
+  // Long titles shrink to fit rather than run off the picture.
+  double size = 18;
+  set_font(cr, size, true);
+  while (size > 9 && text_width(cr, title) > width - 16) set_font(cr, size -= 1, true);
   cairo_set_source_rgb(cr, 0, 0, 0);
   text(cr, width / 2.0, 16, title, 0.5, 0);
 }
@@ -266,23 +279,30 @@ void draw_scene(cairo_t* cr, const Scene& s, const Box& frame, double scale, dou
     cairo_stroke(cr);
   }
   set_font(cr, std::clamp(scale * 0.07, 10.0, 14.0));
-  // Left and right limbs coincide in a side view: a label that would cover another one moves
-  // down a line until it is free.
+  // Left and right limbs coincide in a side view: a label that would cover another one (or the
+  // caption) moves a line down, then up, then two lines, ... until it is free.
   std::vector<Box> placed;
+  if (!s.caption.empty())
+    placed.push_back(
+        {(frame.x0 + frame.x1) / 2 - 60, frame.y1 - 22, (frame.x0 + frame.x1) / 2 + 60, frame.y1});
   cairo_font_extents_t fe;
   cairo_font_extents(cr, &fe);
+  const double lh = fe.ascent + 2;
   for (const Label& l : s.labels) {
-    const double w = text_width(cr, l.text), h = fe.ascent + 2;
-    double x = X(l.at[0]), y = Y(l.at[1]) + fe.ascent * 0.36;
-    for (int tries = 0; tries < 8; ++tries) {
-      const Box bx{x - w / 2, y - fe.ascent, x + w / 2, y + 2};
+    const double w = text_width(cr, l.text);
+    const double x = X(l.at[0]), y0 = Y(l.at[1]) + fe.ascent * 0.36;
+    auto box_at = [&](double y) { return Box{x - w / 2 - 1, y - fe.ascent, x + w / 2 + 1, y + 2}; };
+    double y = y0;
+    for (int k = 0; k < 13; ++k) {
+      const int step = (k + 1) / 2 * (k % 2 ? 1 : -1);  // 0, +1, -1, +2, -2, ...
+      y = y0 + step * lh;
+      const Box bx = box_at(y);
       const bool hit = std::any_of(placed.begin(), placed.end(), [&](const Box& o) {
         return bx.x0 < o.x1 && o.x0 < bx.x1 && bx.y0 < o.y1 && o.y0 < bx.y1;
       });
       if (!hit) break;
-      y += h;
     }
-    placed.push_back({x - w / 2, y - fe.ascent, x + w / 2, y + 2});
+    placed.push_back(box_at(y));
     halo_text(cr, x, y, l.text);
   }
   cairo_restore(cr);
@@ -317,11 +337,13 @@ Box legend_box(const Box& plot, double w, double h, const std::vector<std::array
 }  // namespace
 
 Color palette(int i) {
-  static constexpr Color k[8] = {{0.000, 0.447, 0.698, 1}, {0.835, 0.369, 0.000, 1},
-                                 {0.000, 0.620, 0.451, 1}, {0.800, 0.475, 0.655, 1},
-                                 {0.902, 0.624, 0.000, 1}, {0.337, 0.706, 0.914, 1},
-                                 {0.941, 0.894, 0.259, 1}, {0.3, 0.3, 0.3, 1}};
-  return k[((i % 8) + 8) % 8];
+  // matplotlib's tab10: ten hues that stay apart in print and on screen.
+  static constexpr Color k[10] = {{0.122, 0.467, 0.706, 1}, {1.000, 0.498, 0.055, 1},
+                                  {0.173, 0.627, 0.173, 1}, {0.839, 0.153, 0.157, 1},
+                                  {0.580, 0.404, 0.741, 1}, {0.549, 0.337, 0.294, 1},
+                                  {0.890, 0.467, 0.761, 1}, {0.498, 0.498, 0.498, 1},
+                                  {0.737, 0.741, 0.133, 1}, {0.090, 0.745, 0.812, 1}};
+  return k[((i % 10) + 10) % 10];
 }
 
 std::vector<double> nice_ticks(double lo, double hi, int target) {
@@ -379,7 +401,14 @@ void save_line_plot(const LinePlot& p, const std::string& path, int width, int h
   const Axis ax = make_axis(x0, x1, false);
   const double pad = (y1 - y0) * 0.05;
   const Axis ay = make_axis(y0 - pad, y1 + pad, true);
-  const Box b{28 + max_tick_width(cr, ay) + 24, p.title.empty() ? 20.0 : 50.0, width - 24.0,
+  // More than five series: the legend gets its own column right of the plot, since inside it
+  // would cover the data.
+  set_font(cr, 13);
+  double lw = 0;
+  for (const Series& s : p.series) lw = std::max(lw, text_width(cr, s.label));
+  const bool outside = p.series.size() > 5;
+  const double right = outside ? lw + 70 : 24.0;
+  const Box b{28 + max_tick_width(cr, ay) + 24, p.title.empty() ? 20.0 : 50.0, width - right,
               height - 62.0};
   draw_title(cr, width, p.title);
   draw_axes(cr, b, ax, ay, p.xlabel, p.ylabel);
@@ -404,11 +433,13 @@ void save_line_plot(const LinePlot& p, const std::string& path, int width, int h
     set_color(cr, c);
     cairo_set_line_width(cr, 2.2);
     cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
+    set_dash(cr, int(k));
     for (std::size_t i = 0; i < s.x.size(); ++i) {
       cairo_line_to(cr, X(s.x[i]), Y(s.y[i]));
       pts.push_back({X(s.x[i]), Y(s.y[i])});
     }
     cairo_stroke(cr);
+    cairo_set_dash(cr, nullptr, 0, 0);
     if (s.markers || s.x.size() == 1)
       for (std::size_t i = 0; i < s.x.size(); ++i) {
         cairo_arc(cr, X(s.x[i]), Y(s.y[i]), 3.5, 0, 2 * std::numbers::pi);
@@ -418,10 +449,9 @@ void save_line_plot(const LinePlot& p, const std::string& path, int width, int h
   cairo_restore(cr);
   // Legend.
   set_font(cr, 13);
-  double lw = 0;
-  for (const Series& s : p.series) lw = std::max(lw, text_width(cr, s.label));
-  const double row = 20;
-  const Box lb = legend_box(b, lw + 46, row * double(p.series.size()) + 10, pts);
+  const double row = 20, lh = row * double(p.series.size()) + 10;
+  const Box lb = outside ? Box{b.x1 + 12, b.y0, b.x1 + 12 + lw + 46, b.y0 + lh}
+                         : legend_box(b, lw + 46, lh, pts);
   cairo_set_source_rgba(cr, 1, 1, 1, 0.88);
   cairo_rectangle(cr, lb.x0, lb.y0, lb.w(), lb.h());
   cairo_fill_preserve(cr);
@@ -440,9 +470,11 @@ void save_line_plot(const LinePlot& p, const std::string& path, int width, int h
     }
     set_color(cr, c);
     cairo_set_line_width(cr, 2.2);
+    set_dash(cr, int(k));
     cairo_move_to(cr, lb.x0 + 8, y);
     cairo_line_to(cr, lb.x0 + 34, y);
     cairo_stroke(cr);
+    cairo_set_dash(cr, nullptr, 0, 0);
     cairo_set_source_rgb(cr, 0, 0, 0);
     text(cr, lb.x0 + 40, y, p.series[k].label, 0, 0.5);
   }
@@ -476,7 +508,7 @@ void save_bar_chart(const BarChart& c, const std::string& path, int width, int h
   const bool tilt = lmax > slot * 0.95;
   const double angle = tilt ? -std::numbers::pi / 6 : 0;
   const double below = tilt ? lmax * 0.5 + 22 : 26;
-  const double legend_h = ns > 1 ? 26 : 0;
+  const double legend_h = 26;
   const Box b{left, (c.title.empty() ? 20.0 : 50.0) + legend_h, width - 24.0, height - below - 12};
   if (b.h() < 60) throw std::invalid_argument("bar chart '" + c.title + "': picture too small");
   draw_title(cr, width, c.title);
@@ -519,7 +551,7 @@ void save_bar_chart(const BarChart& c, const std::string& path, int width, int h
   cairo_move_to(cr, b.x0, Y(0));
   cairo_line_to(cr, b.x1, Y(0));
   cairo_stroke(cr);
-  if (ns > 1) {  // one row of legend entries under the title
+  {  // one row of legend entries under the title
     set_font(cr, 13);
     double total = 0;
     for (const auto& s : c.series) total += 22 + text_width(cr, s.label) + 18;
@@ -572,6 +604,15 @@ void save_heat_map(const HeatMap& h, const std::string& path, int width, int hei
       cairo_rectangle(cr, b.x0 + c * cell_w, b.y0 + r * cell_h, cell_w + 0.6, cell_h + 0.6);
       cairo_fill(cr);
     }
+  if (h.col_group > 0) {
+    cairo_set_source_rgb(cr, 1, 1, 1);
+    cairo_set_line_width(cr, 1.5);
+    for (int c = h.col_group; c < h.cols; c += h.col_group) {
+      cairo_move_to(cr, b.x0 + c * cell_w, b.y0);
+      cairo_line_to(cr, b.x0 + c * cell_w, b.y1);
+    }
+    cairo_stroke(cr);
+  }
   cairo_set_source_rgb(cr, 0, 0, 0);
   cairo_set_line_width(cr, 1);
   cairo_rectangle(cr, b.x0, b.y0, b.w(), b.h());

@@ -47,6 +47,7 @@ struct HeatMap {
   std::vector<double> values;  // (rows * cols) row-major
   std::vector<std::string> row_labels, col_labels;
   double vmin = 0, vmax = 1;  // colour scale
+  int col_group = 0;          // > 0: a separator every col_group columns (19 sensors per body)
 };
 
 // ---- robot side view (x-z plane, metres) ----

@@ -148,7 +148,7 @@ std::string summary_markdown(const ExperimentResult& r) {
   // Training return.
   md +=
       "## Training return\n\nMean return over the training morphologies (one episode each), "
-      "averaged over the last 5 logged rounds.\n\n| model | seeds | env steps | return |\n"
+      "averaged over the last (up to 5) logged rounds.\n\n| model | seeds | env steps | return |\n"
       "|---|---|---|---|\n";
   for (const auto& model : o.models) {
     const auto v = runs_of(model);

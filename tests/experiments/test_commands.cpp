@@ -97,10 +97,11 @@ TEST_CASE("on a real tiny run every command writes its pictures and numbers") {
   const Result t =
       run("train --morphs cheetah_3_front --preset tiny --steps 160 "
           "--start-steps 80 --max-episode-steps 20 --batch-size 8 --checkpoint-every 80 "
-          "--quiet --out " +
+          "--replay-total 1000 --threads 1 --quiet --out " +
           run_dir);
   REQUIRE(t.rc == 0);
-  const Result r = run("robustness --run " + run_dir + " --fractions 0,0.5,1 --seeds 0,1");
+  const Result r =
+      run("robustness --run " + run_dir + " --fractions 0,0.5,1 --seeds 0,1 --threads 1");
   INFO(r.out);
   REQUIRE(r.rc == 0);
   CHECK(is_png(run_dir + "/robustness_train.png"));
@@ -114,7 +115,7 @@ TEST_CASE("on a real tiny run every command writes its pictures and numbers") {
   REQUIRE(a.rc == 0);
   CHECK(is_png(d / "att.png"));
   CHECK(fs::exists(d / "att.csv"));
-  const Result p = run("plot --runs " + run_dir + " --out " + (d / "plots").string());
+  const Result p = run("plot --runs " + run_dir + " --threads 1 --out " + (d / "plots").string());
   INFO(p.out);
   REQUIRE(p.rc == 0);
   CHECK(is_png(d / "plots" / "training_curves.png"));
@@ -127,4 +128,34 @@ TEST_CASE("on a real tiny run every command writes its pictures and numbers") {
   const Result n = run("render --morph cheetah_3_front --names --out " + (d / "pose.jpg").string());
   CHECK(n.rc == 1);
   CHECK_THAT(n.out, Catch::Contains("must be a .png file"));
+}
+
+TEST_CASE("experiment trains every seed, then resumes them, and writes the summary tables") {
+  const fs::path d = fresh_dir("anymorph_tiny_experiment");
+  const std::string args =
+      "experiment --morphs cheetah_3_front --seeds 0,1 --steps 80 --preset tiny --start-steps 40 "
+      "--max-episode-steps 20 --batch-size 8 --checkpoint-every 40 --replay-total 1000 "
+      "--threads 1 --fractions 0,0.5,1 --out " +
+      d.string();
+  const Result first = run(args);
+  INFO(first.out);
+  REQUIRE(first.rc == 0);
+  CHECK_THAT(first.out, Catch::Contains("anymorph seed 1: training"));
+  for (const char* seed : {"seed0", "seed1"}) {
+    CHECK(fs::exists(d / "anymorph" / seed / "actor.safetensors"));
+    CHECK(fs::exists(d / "anymorph" / seed / "robustness_train.json"));
+  }
+  CHECK(is_png(d / "plots" / "training_curves.png"));
+  CHECK(is_png(d / "plots" / "robustness.png"));
+  std::ifstream f(d / "summary.md");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  const std::string md = ss.str();
+  CHECK_THAT(md, Catch::Contains("## Training return"));
+  CHECK_THAT(md, Catch::Contains("| anymorph | 2 | 80 |"));
+  CHECK_THAT(md, Catch::Contains("| anymorph | cheetah_3_front |"));
+  CHECK_THAT(md, Catch::Contains("![plots/robustness.png](plots/robustness.png)"));
+  const Result again = run(args);
+  REQUIRE(again.rc == 0);
+  CHECK_THAT(again.out, Catch::Contains("anymorph seed 0: resuming"));
 }

@@ -55,7 +55,8 @@ TEST_CASE("nice ticks are round, increasing and cover the range") {
   CHECK(draw::tick_label(1'500'000, 500'000) == "1.5M");
   CHECK(draw::tick_label(20'000, 10'000) == "20k");
   CHECK(draw::tick_label(0.25, 0.05) == "0.25");
-  CHECK(draw::tick_label(-1e-17, 0.5) == "0.0");
+  CHECK(draw::tick_label(-1e-17, 0.5) == "0");  // no "-0.0" from rounding
+  CHECK(draw::tick_label(-0.5, 0.5) == "-0.5");
 }
 
 TEST_CASE("line plot, bar chart and heat map are PNGs of the size asked for") {

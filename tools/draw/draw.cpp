@@ -359,6 +359,7 @@ std::vector<double> nice_ticks(double lo, double hi, int target) {
 }
 
 std::string tick_label(double v, double step) {
+  if (std::abs(v) <= std::abs(step) * 1e-9) return "0";
   const double big = std::max(std::abs(v), std::abs(step));
   const char* suffix = "";
   double scale = 1;
@@ -503,9 +504,13 @@ void save_bar_chart(const BarChart& c, const std::string& path, int width, int h
   set_font(cr, 13);
   double lmax = 0;
   for (const auto& n : c.categories) lmax = std::max(lmax, text_width(cr, n));
-  const double left = 28 + max_tick_width(cr, ay) + 24;
-  const double slot = (width - 24 - left) / double(nc);
+  double left = 28 + max_tick_width(cr, ay) + 24;
+  double slot = (width - 24 - left) / double(nc);
   const bool tilt = lmax > slot * 0.95;
+  if (tilt) {  // the first tilted label reaches left of its slot: keep it on the picture
+    const double need = lmax * std::cos(std::numbers::pi / 6) + 8 - slot / 2;
+    if (need > left) left = need, slot = (width - 24 - left) / double(nc);
+  }
   const double angle = tilt ? -std::numbers::pi / 6 : 0;
   const double below = tilt ? lmax * 0.5 + 22 : 26;
   const double legend_h = 26;

@@ -40,7 +40,7 @@ struct ConfigFlags {
       using T = std::decay_t<decltype(v)>;
       std::string h = help;
       if constexpr (std::is_same_v<T, std::vector<std::string>>) {
-        opts[name] = cmd.add_option(flag_name(name))->description(h)->delimiter(',');
+        opts[name] = cmd.add_option(flag_name(name))->description(h)->delimiter(',')->type_size(1)->expected(1, 1000);
       } else {
         std::ostringstream d;
         d << std::boolalpha << v;

@@ -1,0 +1,83 @@
+// The real binary: train -> eval (train and held-out splits) -> act on a body generated after
+// training; and the errors a user sees for missing or incomplete runs.
+#include <unistd.h>
+
+#include <array>
+#include <catch2/catch.hpp>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+namespace fs = std::filesystem;
+
+struct Run {
+  int code;
+  std::string out;
+};
+
+static Run run(const std::string& args) {
+  const std::string cmd = std::string(ANYMORPH_BIN) + " " + args + " 2>&1";
+  Run r{0, ""};
+  FILE* p = popen(cmd.c_str(), "r");
+  REQUIRE(p != nullptr);
+  std::array<char, 4096> buf{};
+  while (fgets(buf.data(), buf.size(), p)) r.out += buf.data();
+  const int st = pclose(p);
+  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+TEST_CASE("train then evaluate then act on a body made after training") {
+  const fs::path dir = fs::temp_directory_path() / ("anymorph_cli_rl_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const std::string runp = (dir / "run").string();
+  Run t = run("train --task cheetahs --morphs cheetah_2_back,cheetah_3_front --preset tiny --steps 200"
+              " --start-steps 100 --max-episode-steps 50 --batch-size 8 --threads 1 --quiet --out " + runp);
+  INFO(t.out);
+  REQUIRE(t.code == 0);
+  // --morphs runs have no task test split: say so.
+  Run bad_split = run("eval --run " + runp + " --split test");
+  CHECK(bad_split.code != 0);
+  CHECK_THAT(bad_split.out, Catch::Contains("no test split"));
+
+  Run e = run("eval --run " + runp + " --split train --episodes 2 --json");
+  INFO(e.out);
+  REQUIRE(e.code == 0);
+  CHECK_THAT(e.out, Catch::Contains("\"morph\":\"cheetah_2_back\""));
+  CHECK_THAT(e.out, Catch::Contains("\"morph\":\"cheetah_3_front\""));
+  CHECK(fs::exists(dir / "run" / "eval_train_actor.json"));
+
+  // A variant nobody trained on, written as MJCF, then driven by the exported actor.
+  Run g = run("morph generate --template cheetah_7_full --prune fthigh --prune bfoot --name new_cheetah --out " +
+              (dir / "gen").string());
+  INFO(g.out);
+  REQUIRE(g.code == 0);
+  fs::path xml;
+  for (auto& f : fs::directory_iterator(dir / "gen"))
+    if (f.path().extension() == ".xml") xml = f.path();
+  REQUIRE(!xml.empty());
+  Run a = run("act --weights " + runp + "/actor.safetensors --morph " + xml.string() + " --episodes 1 --json");
+  INFO(a.out);
+  REQUIRE(a.code == 0);
+  CHECK_THAT(a.out, Catch::Contains("\"morph\":\"new_cheetah\""));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("eval and resume fail clearly on missing or incomplete run directories") {
+  const fs::path dir = fs::temp_directory_path() / ("anymorph_cli_rl_bad_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  Run a = run("eval --run " + (dir / "nope").string());
+  CHECK(a.code != 0);
+  CHECK_THAT(a.out, Catch::Contains("does not exist"));
+  fs::create_directories(dir / "empty");
+  Run b = run("eval --run " + (dir / "empty").string());
+  CHECK(b.code != 0);
+  CHECK_THAT(b.out, Catch::Contains("config.toml is missing"));
+  Run c = run("train --resume --out " + (dir / "empty").string());
+  CHECK(c.code != 0);
+  CHECK_THAT(c.out, Catch::Contains("config.toml is missing"));
+  Run d = run("train --task no_such_task --steps 10 --out " + (dir / "x").string());
+  CHECK(d.code != 0);
+  CHECK_THAT(d.out, Catch::Contains("no_such_task"));
+  fs::remove_all(dir);
+}

@@ -10,6 +10,14 @@
 #include <numbers>
 #include <stdexcept>
 
+#if defined(__SANITIZE_ADDRESS__)
+// Fontconfig (under cairo's toy text API) keeps its parsed configuration until the process ends,
+// and LeakSanitizer reports that as a leak. The sanitizer runtime reads this hook at start-up.
+extern "C" const char* __lsan_default_suppressions() {
+  return "leak:libfontconfig.so\n";
+}
+#endif
+
 namespace anymorph::draw {
 
 namespace {

@@ -118,7 +118,11 @@ struct PassThroughFlags {
 
 void print_robustness(const rl::RobustnessResult& r) {
   std::printf("%-26s %6s", "morphology", "N_S");
-  for (double f : r.fractions) std::printf(" %8s", ("c=" + std::to_string(f).substr(0, 4)).c_str());
+  for (double f : r.fractions) {
+    char head[32];
+    std::snprintf(head, sizeof head, "c=%.3g", f);
+    std::printf(" %8s", head);
+  }
   std::printf(" %9s\n", "AUC");
   for (const auto& m : r.morphs) {
     std::printf("%-26s %6d", m.name.c_str(), m.n_s);

@@ -93,9 +93,8 @@ TEST_CASE("experiment commands name what an incomplete run directory lacks") {
 TEST_CASE("on a real tiny run every command writes its pictures and numbers") {
   const fs::path d = fresh_dir("anymorph_tiny_run");
   const std::string run_dir = (d / "run").string();
-  // One body: train's --morphs takes a single value at present (cmd_rl.cpp).
   const Result t =
-      run("train --morphs cheetah_3_front --preset tiny --steps 160 "
+      run("train --morphs cheetah_2_back,cheetah_3_front --preset tiny --steps 160 "
           "--start-steps 80 --max-episode-steps 20 --batch-size 8 --checkpoint-every 80 "
           "--replay-total 1000 --threads 1 --quiet --out " +
           run_dir);
@@ -108,7 +107,7 @@ TEST_CASE("on a real tiny run every command writes its pictures and numbers") {
   std::ifstream csv(run_dir + "/robustness_train.csv");
   int rows = 0;
   for (std::string line; std::getline(csv, line);) ++rows;
-  CHECK(rows == 1 + 2 * 3);  // header + seeds x fractions
+  CHECK(rows == 1 + 2 * 2 * 3);  // header + morphs x seeds x fractions
   const Result a = run("attention --run " + run_dir + " --morph cheetah_3_front --out " +
                        (d / "att.png").string());
   INFO(a.out);

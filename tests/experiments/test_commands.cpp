@@ -1,6 +1,7 @@
 // The real binary: every experiment command fails with a clear message on a missing or
 // incomplete run directory, and produces its files on a real (tiny) run.
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <catch2/catch.hpp>
 #include <cstdlib>
@@ -20,7 +21,9 @@ struct Result {
 };
 
 Result run(const std::string& args) {
-  const fs::path log = fs::temp_directory_path() / "anymorph_test_experiments_cmd.txt";
+  // Per process: ctest runs the cases of this suite in parallel processes.
+  const fs::path log = fs::temp_directory_path() /
+                       ("anymorph_test_experiments_cmd_" + std::to_string(::getpid()) + ".txt");
   const std::string cmd = std::string(ANYMORPH_BIN) + " " + args + " > " + log.string() + " 2>&1";
   const int st = std::system(cmd.c_str());
   std::ifstream f(log);
@@ -30,7 +33,7 @@ Result run(const std::string& args) {
 }
 
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / name;
+  const fs::path d = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
   return d;

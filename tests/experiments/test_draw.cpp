@@ -1,5 +1,6 @@
 // Pictures: valid PNG files of the size asked for, clear errors on bad data, robots drawn where
 // the simulator puts them.
+#include <unistd.h>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <filesystem>
@@ -36,7 +37,8 @@ PngSize png_size(const std::string& path) {
 }
 
 std::string tmp(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / "anymorph_test_draw";
+  const fs::path d =
+      fs::temp_directory_path() / ("anymorph_test_draw_" + std::to_string(::getpid()));
   fs::create_directories(d);
   return (d / name).string();
 }

@@ -2,6 +2,7 @@
 #include <sys/wait.h>
 
 #include <catch2/catch.hpp>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -17,15 +18,16 @@ struct Run {
   int code;
   std::string out;
 };
+// Each test process reads its own pipe: ctest runs these cases in parallel processes.
 Run run(const std::string& args) {
-  const std::string log =
-      (std::filesystem::temp_directory_path() / "anymorph_policy_cli.log").string();
-  const int st =
-      std::system((std::string(ANYMORPH_BIN) + " " + args + " > " + log + " 2>&1").c_str());
-  std::ifstream f(log);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, ss.str()};
+  const std::string cmd = std::string(ANYMORPH_BIN) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  REQUIRE(p != nullptr);
+  std::string out;
+  char buf[4096];
+  while (fgets(buf, sizeof buf, p)) out += buf;
+  const int st = pclose(p);
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
 }
 const std::string kDir = std::string(ANYMORPH_SHARED_DIR) + "/fixtures/torch_parity/";
 std::string fixture_args(const std::string& kind, bool grads = true) {

@@ -101,7 +101,8 @@ std::string eval_json(const EvalResult& r) {
   char buf[256];
   for (std::size_t i = 0; i < r.morphs.size(); ++i) {
     const auto& m = r.morphs[i];
-    std::snprintf(buf, sizeof buf, "%s{\"morph\":\"%s\",\"mean_return\":%.6g,\"ci95\":%.6g,\"returns\":[",
+    std::snprintf(buf, sizeof buf,
+                  "%s{\"morph\":\"%s\",\"mean_return\":%.6g,\"ci95\":%.6g,\"returns\":[",
                   i ? "," : "", m.name.c_str(), m.ret.mean, m.ret.half_width);
     out += buf;
     for (std::size_t e = 0; e < m.returns.size(); ++e) {

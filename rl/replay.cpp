@@ -28,8 +28,8 @@ static void copy_checked(float* dst, std::span<const double> src, std::size_t wa
                                 std::to_string(want));
   for (std::size_t i = 0; i < want; ++i) {
     if (!std::isfinite(src[i]))
-      throw std::invalid_argument(std::string("ReplayBuffer::add: non-finite ") + field +
-                                  "[" + std::to_string(i) + "]");
+      throw std::invalid_argument(std::string("ReplayBuffer::add: non-finite ") + field + "[" +
+                                  std::to_string(i) + "]");
     dst[i] = static_cast<float>(src[i]);
   }
 }

@@ -81,9 +81,12 @@ void parse_value(const std::string& text, T& out, const std::string& where) {
       out.push_back(read_quoted(text, i, where));
     }
   } else if constexpr (std::is_same_v<T, bool>) {
-    if (text == "true") out = true;
-    else if (text == "false") out = false;
-    else throw std::runtime_error(where + ": expected true or false, got '" + text + "'");
+    if (text == "true")
+      out = true;
+    else if (text == "false")
+      out = false;
+    else
+      throw std::runtime_error(where + ": expected true or false, got '" + text + "'");
   } else {
     std::istringstream is(text);
     T v{};

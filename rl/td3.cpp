@@ -20,7 +20,8 @@ policy::ModelConfig model_config_for(const Td3Config& cfg) {
     c.D = 8, c.M = 8, c.d_model = 16, c.heads = 2, c.ff = 32, c.layers = 1;
     return c;
   }
-  throw std::invalid_argument("unknown preset '" + cfg.preset + "' (expected paper, small or tiny)");
+  throw std::invalid_argument("unknown preset '" + cfg.preset +
+                              "' (expected paper, small or tiny)");
 }
 
 // --- networks -----------------------------------------------------------------------------------
@@ -50,7 +51,8 @@ void Td3Learner::act(const MorphSpec& spec, const float* state, int batch, float
   actor_.forward(ws_actor_, {spec.obs_ids, spec.act_ids, state, nullptr, batch}, action);
 }
 
-// --- one critic update ----------------------------------------------------------------------------
+// --- one critic update
+// ----------------------------------------------------------------------------
 //   a'  = clip(pi_target(s') + clip(N(0, policy_noise), +-noise_clip), -1, 1)
 //   y_j = r + discount * not_done * min(Q1_target(s', a')_j, Q2_target(s', a')_j)   per motor j
 //   L   = mean_bj (Q1(s, a)_bj - y_bj)^2 + mean_bj (Q2(s, a)_bj - y_bj)^2
@@ -61,17 +63,20 @@ void Td3Learner::critic_update(const MorphSpec& spec, const Batch& b, UpdateStat
   q1t_.resize(n), q2t_.resize(n), y_.resize(n), q1_.resize(n), q2_.resize(n);
   dq1_.resize(n), dq2_.resize(n);
 
-  actor_target_.forward(ws_target_actor_, {spec.obs_ids, spec.act_ids, b.next_obs.data(), nullptr, B},
+  actor_target_.forward(ws_target_actor_,
+                        {spec.obs_ids, spec.act_ids, b.next_obs.data(), nullptr, B},
                         next_action_.data());
   for (std::size_t i = 0; i < n; ++i) {
-    const double eps = std::clamp(cfg_.policy_noise * noise_rng_.normal(), -cfg_.noise_clip,
-                                  cfg_.noise_clip);
+    const double eps =
+        std::clamp(cfg_.policy_noise * noise_rng_.normal(), -cfg_.noise_clip, cfg_.noise_clip);
     next_action_[i] = float(std::clamp(double(next_action_[i]) + eps, -1.0, 1.0));
   }
-  critic1_target_.forward(ws_q1t_, {spec.obs_ids, spec.act_ids, b.next_obs.data(),
-                                    next_action_.data(), B}, q1t_.data());
-  critic2_target_.forward(ws_q2t_, {spec.obs_ids, spec.act_ids, b.next_obs.data(),
-                                    next_action_.data(), B}, q2t_.data());
+  critic1_target_.forward(ws_q1t_,
+                          {spec.obs_ids, spec.act_ids, b.next_obs.data(), next_action_.data(), B},
+                          q1t_.data());
+  critic2_target_.forward(ws_q2t_,
+                          {spec.obs_ids, spec.act_ids, b.next_obs.data(), next_action_.data(), B},
+                          q2t_.data());
   for (int i = 0; i < B; ++i)
     for (int j = 0; j < A; ++j) {
       const std::size_t k = std::size_t(i) * A + j;
@@ -93,7 +98,8 @@ void Td3Learner::critic_update(const MorphSpec& spec, const Batch& b, UpdateStat
   critic1_.backward(ws_q1_, dq1_.data(), {});
   critic2_.backward(ws_q2_, dq2_.data(), {});
   // Both critics are one parameter group, as torch's clip_grad_norm_(q1 + q2) and one Adam.
-  if (cfg_.grad_clip > 0) policy::clip_grad_norm<float>({critic1_.grads(), critic2_.grads()}, cfg_.grad_clip);
+  if (cfg_.grad_clip > 0)
+    policy::clip_grad_norm<float>({critic1_.grads(), critic2_.grads()}, cfg_.grad_clip);
   critic_opt_.step({{critic1_.params(), critic1_.grads()}, {critic2_.params(), critic2_.grads()}});
 
   stats.critic_loss += loss / double(n);
@@ -102,7 +108,8 @@ void Td3Learner::critic_update(const MorphSpec& spec, const Batch& b, UpdateStat
   ++critic_updates_;
 }
 
-// --- one actor update -------------------------------------------------------------------------------
+// --- one actor update
+// -------------------------------------------------------------------------------
 //   L = -mean_bj Q1(s, pi(s))_bj ; the gradient reaches pi through d(Q1)/d(a) only, so the critic
 //   computes no weight gradients and no backward through its encoder (which never sees a).
 //   Then every target moves towards its network: theta' = (1 - tau) theta' + tau theta.
@@ -134,7 +141,8 @@ void Td3Learner::actor_update(const MorphSpec& spec, const Batch& b, UpdateStats
 void Td3Learner::train(const MorphSpec& spec, const ReplayBuffer& buffer, int64_t n,
                        UpdateStats& stats) {
   if (buffer.obs_dim() != spec.obs_dim() || buffer.act_dim() != spec.act_dim())
-    throw std::logic_error("Td3Learner::train: buffer and morphology sizes differ for " + spec.name);
+    throw std::logic_error("Td3Learner::train: buffer and morphology sizes differ for " +
+                           spec.name);
   for (int64_t it = 0; it < n; ++it) {
     buffer.sample(cfg_.batch_size, sample_rng_, batch_);
     critic_update(spec, batch_, stats);
@@ -142,7 +150,8 @@ void Td3Learner::train(const MorphSpec& spec, const ReplayBuffer& buffer, int64_
   }
 }
 
-// --- checkpoint state ---------------------------------------------------------------------------------
+// --- checkpoint state
+// ---------------------------------------------------------------------------------
 namespace {
 template <class T>
 void put_span(std::ostream& os, std::span<const T> s) {
@@ -179,8 +188,8 @@ std::string Td3Learner::serialize() const {
 
 void Td3Learner::deserialize(const std::string& bytes) {
   std::istringstream is(bytes, std::ios::binary);
-  const char* names[] = {"actor", "actor_target", "critic1", "critic2", "critic1_target",
-                         "critic2_target"};
+  const char* names[] = {"actor",   "actor_target",   "critic1",
+                         "critic2", "critic1_target", "critic2_target"};
   int i = 0;
   for (Model<float>* m :
        {&actor_, &actor_target_, &critic1_, &critic2_, &critic1_target_, &critic2_target_})
@@ -189,7 +198,8 @@ void Td3Learner::deserialize(const std::string& bytes) {
     get_span<float>(is, o->exp_avg_mut(), "adam exp_avg");
     get_span<float>(is, o->exp_avg_sq_mut(), "adam exp_avg_sq");
     int64_t t = 0;
-    if (!is.read(reinterpret_cast<char*>(&t), sizeof t)) throw std::runtime_error("learner state: truncated");
+    if (!is.read(reinterpret_cast<char*>(&t), sizeof t))
+      throw std::runtime_error("learner state: truncated");
     o->set_steps(t);
   }
   if (!is.read(reinterpret_cast<char*>(&critic_updates_), sizeof critic_updates_))

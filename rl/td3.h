@@ -17,29 +17,29 @@ namespace anymorph::rl {
 
 struct Td3Config {
   // --- run ---
-  std::string task = "cheetahs";          // benchmark task (morphologies/tasks.h)
-  std::vector<std::string> morphs;        // explicit training morphologies (overrides the task)
-  std::string model = "anymorph";         // policy family
-  std::string preset = "small";           // model size: "paper" or "small" (policy/model.h)
-  int64_t total_steps = 200'000;          // environment steps, summed over morphologies
+  std::string task = "cheetahs";    // benchmark task (morphologies/tasks.h)
+  std::vector<std::string> morphs;  // explicit training morphologies (overrides the task)
+  std::string model = "anymorph";   // policy family
+  std::string preset = "small";     // model size: "paper" or "small" (policy/model.h)
+  int64_t total_steps = 200'000;    // environment steps, summed over morphologies
   uint64_t seed = 0;
-  int threads = 2;                        // environment and learner threads
-  int64_t checkpoint_every = 20'000;      // environment steps between checkpoints
-  bool save_replay = true;                // store the replay buffers in checkpoints (exact resume)
-  int max_episode_steps = 1000;           // time limit (truncation, not termination)
+  int threads = 2;                    // environment and learner threads
+  int64_t checkpoint_every = 20'000;  // environment steps between checkpoints
+  bool save_replay = true;            // store the replay buffers in checkpoints (exact resume)
+  int max_episode_steps = 1000;       // time limit (truncation, not termination)
   // --- TD3 (ANYMORPH.md, "TD3 hyperparameters") ---
   int batch_size = 100;
   double discount = 0.99;
-  double tau = 0.046;                     // Polyak factor of the target networks
-  double policy_noise = 0.2;              // target-policy smoothing noise (std)
-  double noise_clip = 0.5;                // ... clipped to +-noise_clip
-  double expl_noise = 0.126;              // exploration noise (std) on the action
-  int policy_freq = 2;                    // critic updates per actor (and target) update
-  int64_t start_steps = 10'000;           // initial steps of uniform random actions
-  int64_t replay_total = 10'000'000;      // transitions, split evenly over the morphologies
-  double lr = 5e-5;                       // Adam, actor and critics
-  double grad_clip = 0.1;                 // gradient-norm clip (actor and critics separately);
-                                          // <= 0 disables it
+  double tau = 0.046;                 // Polyak factor of the target networks
+  double policy_noise = 0.2;          // target-policy smoothing noise (std)
+  double noise_clip = 0.5;            // ... clipped to +-noise_clip
+  double expl_noise = 0.126;          // exploration noise (std) on the action
+  int policy_freq = 2;                // critic updates per actor (and target) update
+  int64_t start_steps = 10'000;       // initial steps of uniform random actions
+  int64_t replay_total = 10'000'000;  // transitions, split evenly over the morphologies
+  double lr = 5e-5;                   // Adam, actor and critics
+  double grad_clip = 0.1;             // gradient-norm clip (actor and critics separately);
+                                      // <= 0 disables it
 };
 
 // Visits every field as (name, reference, help): the one list that the CLI flags, the config

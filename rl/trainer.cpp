@@ -36,10 +36,12 @@ std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg) {
 std::vector<morph::Morphology> split_morphologies(const rl::Td3Config& cfg,
                                                   const std::string& split) {
   if (split == "train") return rl::training_morphologies(cfg);
-  if (split != "test") throw std::invalid_argument("--split must be train or test, not '" + split + "'");
+  if (split != "test")
+    throw std::invalid_argument("--split must be train or test, not '" + split + "'");
   if (!cfg.morphs.empty())
-    throw std::invalid_argument("this run trained on --morphs, not a task: it has no test split "
-                                "(use --morph-list to name held-out bodies)");
+    throw std::invalid_argument(
+        "this run trained on --morphs, not a task: it has no test split "
+        "(use --morph-list to name held-out bodies)");
   const auto& task = morph::find_task(cfg.task);
   if (task.test.empty())
     throw std::invalid_argument("task " + cfg.task + " has no held-out morphologies");
@@ -85,8 +87,10 @@ std::string fmt_duration(double s) {
   if (!std::isfinite(s) || s < 0) return "?";
   char buf[32];
   const long t = long(s + 0.5);
-  if (t >= 3600) std::snprintf(buf, sizeof buf, "%ldh%02ldm", t / 3600, (t / 60) % 60);
-  else std::snprintf(buf, sizeof buf, "%ldm%02lds", t / 60, t % 60);
+  if (t >= 3600)
+    std::snprintf(buf, sizeof buf, "%ldh%02ldm", t / 3600, (t / 60) % 60);
+  else
+    std::snprintf(buf, sizeof buf, "%ldm%02lds", t / 60, t % 60);
   return buf;
 }
 
@@ -114,10 +118,11 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
   }
 
   // --- replay: capacity = replay_total / K, never more than this run can fill ---
-  const int64_t per_morph =
-      std::max<int64_t>(1, std::min(cfg.replay_total / K, cfg.total_steps / K + cfg.max_episode_steps));
+  const int64_t per_morph = std::max<int64_t>(
+      1, std::min(cfg.replay_total / K, cfg.total_steps / K + cfg.max_episode_steps));
   std::vector<ReplayBuffer> buffers;
-  for (int k = 0; k < K; ++k) buffers.emplace_back(per_morph, specs[k].obs_dim(), specs[k].act_dim());
+  for (int k = 0; k < K; ++k)
+    buffers.emplace_back(per_morph, specs[k].obs_dim(), specs[k].act_dim());
 
   Td3Learner learner(cfg, model_config_for(cfg));
   Counters ctr;
@@ -150,7 +155,8 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
     }
     truncate_log(log_path, ctr.env_steps);
   } else if (fs::exists(ckpt_path)) {
-    throw std::runtime_error(opt.out_dir + " already holds a run (checkpoint.bin): pass --resume "
+    throw std::runtime_error(opt.out_dir +
+                             " already holds a run (checkpoint.bin): pass --resume "
                              "to continue it, or choose another --out");
   }
   write_text_file(opt.out_dir + "/config.toml", config_to_toml(cfg));
@@ -208,7 +214,8 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
         sim::Env& env = envs[k];
         const int A = specs[k].act_dim();
         // Each env's noise comes from its own stream of (round, step): thread-count independent.
-        policy::Rng rng(mix_seed(cfg.seed, 2, uint64_t(ctr.rounds), uint64_t(k) << 20 | uint64_t(ep_len[k])));
+        policy::Rng rng(
+            mix_seed(cfg.seed, 2, uint64_t(ctr.rounds), uint64_t(k) << 20 | uint64_t(ep_len[k])));
         action[k].resize(A);
         prev_obs[k] = env.observation();
         if (random_phase) {
@@ -216,18 +223,22 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
         } else {
           obs_f[k].assign(prev_obs[k].begin(), prev_obs[k].end());
           act_f[k].resize(A);
-          learner.actor().forward(ws[k], {specs[k].obs_ids, specs[k].act_ids, obs_f[k].data(), nullptr, 1},
+          learner.actor().forward(ws[k],
+                                  {specs[k].obs_ids, specs[k].act_ids, obs_f[k].data(), nullptr, 1},
                                   act_f[k].data());
           for (int j = 0; j < A; ++j)
-            action[k][j] = std::clamp(double(act_f[k][j]) + cfg.expl_noise * rng.normal(), -1.0, 1.0);
+            action[k][j] =
+                std::clamp(double(act_f[k][j]) + cfg.expl_noise * rng.normal(), -1.0, 1.0);
         }
         env.step(action[k], result[k]);
         ep_return[k] += result[k].reward;
         ++ep_len[k];
         // A NaN never reaches the buffer: a non-finite step ends the episode unrecorded.
         if (!result[k].nonfinite)
-          buffers[k].add(prev_obs[k], action[k], result[k].reward, result[k].obs, result[k].terminated);
-        if (result[k].terminated || result[k].truncated || ep_len[k] >= cfg.max_episode_steps || last_step)
+          buffers[k].add(prev_obs[k], action[k], result[k].reward, result[k].obs,
+                         result[k].terminated);
+        if (result[k].terminated || result[k].truncated || ep_len[k] >= cfg.max_episode_steps ||
+            last_step)
           active[k] = 0;
       }
       round_steps += n_active;
@@ -248,8 +259,9 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
     const double learn_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t_learn).count();
 
-    ctr.wall_s = wall_before +
-                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t_session).count();
+    ctr.wall_s =
+        wall_before +
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_session).count();
     // --- log ---
     LogRow row;
     row.step = ctr.env_steps;
@@ -269,15 +281,14 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
     if (!opt.quiet) {
       double mean_ret = 0;
       for (double r : ep_return) mean_ret += r / K;
-      const double rate = double(ctr.env_steps - steps_before) /
-                          std::max(1e-9, ctr.wall_s - wall_before);
+      const double rate =
+          double(ctr.env_steps - steps_before) / std::max(1e-9, ctr.wall_s - wall_before);
       std::fprintf(stderr,
                    "[train] step %lld/%lld (%.1f%%) | %.0f env steps/s | %.1f updates/s | ETA %s | "
                    "mean return %.1f\n",
                    (long long)ctr.env_steps, (long long)cfg.total_steps,
-                   100.0 * double(ctr.env_steps) / double(cfg.total_steps), rate,
-                   row.updates_per_s, fmt_duration((cfg.total_steps - ctr.env_steps) / rate).c_str(),
-                   mean_ret);
+                   100.0 * double(ctr.env_steps) / double(cfg.total_steps), rate, row.updates_per_s,
+                   fmt_duration((cfg.total_steps - ctr.env_steps) / rate).c_str(), mean_ret);
     }
     summary.last_returns = ep_return;
 
@@ -290,8 +301,10 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
     }
     if (out_of_time) {
       if (!opt.quiet)
-        std::fprintf(stderr, "[train] time limit of %.1f min reached at step %lld; resume with "
-                     "--resume to continue\n", opt.max_minutes, (long long)ctr.env_steps);
+        std::fprintf(stderr,
+                     "[train] time limit of %.1f min reached at step %lld; resume with "
+                     "--resume to continue\n",
+                     opt.max_minutes, (long long)ctr.env_steps);
       break;
     }
   }

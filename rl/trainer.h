@@ -20,9 +20,9 @@ std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg);
 std::vector<morph::Morphology> split_morphologies(const Td3Config& cfg, const std::string& split);
 
 struct TrainOptions {
-  std::string out_dir;   // runs/NAME: checkpoint.bin, actor.safetensors, log.csv, config.*
-  bool resume = false;   // continue from out_dir/checkpoint.bin
-  bool quiet = false;    // no progress line
+  std::string out_dir;     // runs/NAME: checkpoint.bin, actor.safetensors, log.csv, config.*
+  bool resume = false;     // continue from out_dir/checkpoint.bin
+  bool quiet = false;      // no progress line
   double max_minutes = 0;  // > 0: stop (with a checkpoint) after the first round past this time
   // Called after each checkpoint with the environment step count (tests use it to stop a run).
   std::function<void(int64_t)> on_checkpoint;

@@ -40,14 +40,19 @@ struct ConfigFlags {
       using T = std::decay_t<decltype(v)>;
       std::string h = help;
       if constexpr (std::is_same_v<T, std::vector<std::string>>) {
-        opts[name] = cmd.add_option(flag_name(name))->description(h)->delimiter(',')->type_size(1)->expected(1, 1000);
+        opts[name] = cmd.add_option(flag_name(name))
+                         ->description(h)
+                         ->delimiter(',')
+                         ->type_size(1)
+                         ->expected(1, 1000);
       } else {
         std::ostringstream d;
         d << std::boolalpha << v;
         opts[name] = cmd.add_option(flag_name(name))->description(h + " (default " + d.str() + ")");
       }
     });
-    cmd.add_option("--config", config_file, "read hyperparameters from a key = value file "
+    cmd.add_option("--config", config_file,
+                   "read hyperparameters from a key = value file "
                    "(a run's config.toml); flags given here override it")
         ->check(CLI::ExistingFile);
   }
@@ -118,9 +123,11 @@ void add_rl_commands(CLI::App& app) {
     };
     auto a = std::make_shared<Args>();
     cmd->add_option("--run", a->run, "run directory")->required();
-    cmd->add_option("--split", a->split, "train or test (held-out, zero-shot)")->capture_default_str();
+    cmd->add_option("--split", a->split, "train or test (held-out, zero-shot)")
+        ->capture_default_str();
     cmd->add_option("--episodes", a->episodes, "episodes per morphology")->capture_default_str();
-    cmd->add_option("--policy", a->policy, "actor, or a random / zero baseline")->capture_default_str()
+    cmd->add_option("--policy", a->policy, "actor, or a random / zero baseline")
+        ->capture_default_str()
         ->check(CLI::IsMember({"actor", "random", "zero"}));
     cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
     cmd->add_option("--seed", a->seed, "episode seed base")->capture_default_str();
@@ -129,7 +136,8 @@ void add_rl_commands(CLI::App& app) {
       const rl::Td3Config cfg = rl::read_run_config(a->run);
       omp_set_num_threads(a->threads);
       std::unique_ptr<policy::Model<float>> actor;
-      if (a->policy == "actor") actor = std::make_unique<policy::Model<float>>(rl::load_actor(a->run));
+      if (a->policy == "actor")
+        actor = std::make_unique<policy::Model<float>>(rl::load_actor(a->run));
       rl::EvalOptions opt;
       opt.policy = a->policy;
       opt.episodes = a->episodes;
@@ -185,8 +193,10 @@ void add_rl_commands(CLI::App& app) {
       opt.threads = a->threads;
       rl::EvalResult res = rl::evaluate(actor.get(), {morph::resolve_morphology(a->morph)}, opt);
       res.split = "act";
-      if (a->json) std::printf("%s\n", rl::eval_json(res).c_str());
-      else std::printf("%s", rl::eval_table(res).c_str());
+      if (a->json)
+        std::printf("%s\n", rl::eval_json(res).c_str());
+      else
+        std::printf("%s", rl::eval_table(res).c_str());
     });
   }
 }

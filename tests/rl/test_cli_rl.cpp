@@ -28,11 +28,14 @@ static Run run(const std::string& args) {
 }
 
 TEST_CASE("train then evaluate then act on a body made after training") {
-  const fs::path dir = fs::temp_directory_path() / ("anymorph_cli_rl_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("anymorph_cli_rl_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   const std::string runp = (dir / "run").string();
-  Run t = run("train --task cheetahs --morphs cheetah_2_back,cheetah_3_front --preset tiny --steps 200"
-              " --start-steps 100 --max-episode-steps 50 --batch-size 8 --threads 1 --quiet --out " + runp);
+  Run t =
+      run("train --task cheetahs --morphs cheetah_2_back,cheetah_3_front --preset tiny --steps 200"
+          " --start-steps 100 --max-episode-steps 50 --batch-size 8 --threads 1 --quiet --out " +
+          runp);
   INFO(t.out);
   REQUIRE(t.code == 0);
   // --morphs runs have no task test split: say so.
@@ -48,15 +51,18 @@ TEST_CASE("train then evaluate then act on a body made after training") {
   CHECK(fs::exists(dir / "run" / "eval_train_actor.json"));
 
   // A variant nobody trained on, written as MJCF, then driven by the exported actor.
-  Run g = run("morph generate --template cheetah_7_full --prune fthigh --prune bfoot --name new_cheetah --out " +
-              (dir / "gen").string());
+  Run g =
+      run("morph generate --template cheetah_7_full --prune fthigh --prune bfoot --name "
+          "new_cheetah --out " +
+          (dir / "gen").string());
   INFO(g.out);
   REQUIRE(g.code == 0);
   fs::path xml;
   for (auto& f : fs::directory_iterator(dir / "gen"))
     if (f.path().extension() == ".xml") xml = f.path();
   REQUIRE(!xml.empty());
-  Run a = run("act --weights " + runp + "/actor.safetensors --morph " + xml.string() + " --episodes 1 --json");
+  Run a = run("act --weights " + runp + "/actor.safetensors --morph " + xml.string() +
+              " --episodes 1 --json");
   INFO(a.out);
   REQUIRE(a.code == 0);
   CHECK_THAT(a.out, Catch::Contains("\"morph\":\"new_cheetah\""));
@@ -64,7 +70,8 @@ TEST_CASE("train then evaluate then act on a body made after training") {
 }
 
 TEST_CASE("eval and resume fail clearly on missing or incomplete run directories") {
-  const fs::path dir = fs::temp_directory_path() / ("anymorph_cli_rl_bad_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("anymorph_cli_rl_bad_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   Run a = run("eval --run " + (dir / "nope").string());
   CHECK(a.code != 0);

@@ -35,7 +35,8 @@ TEST_CASE("replay buffer stores, wraps and samples transitions exactly") {
 TEST_CASE("replay buffer rejects wrong sizes and non-finite values") {
   ReplayBuffer buf(4, 2, 1);
   std::vector<double> o{0, 0}, a{0}, bad_o{0}, nan_a{std::nan("")};
-  CHECK_THROWS_WITH(buf.add(bad_o, a, 0, o, false), Catch::Contains("obs has 1 values, expected 2"));
+  CHECK_THROWS_WITH(buf.add(bad_o, a, 0, o, false),
+                    Catch::Contains("obs has 1 values, expected 2"));
   CHECK_THROWS_WITH(buf.add(o, nan_a, 0, o, false), Catch::Contains("non-finite action[0]"));
   CHECK_THROWS_WITH(buf.add(o, a, INFINITY, o, false), Catch::Contains("non-finite reward"));
   CHECK(buf.size() == 0);

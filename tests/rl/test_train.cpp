@@ -71,7 +71,8 @@ TEST_CASE("a short training run has finite losses and moves the weights") {
   }
   auto actor = rl::load_actor(dir.string());
   double moved = 0;
-  for (std::size_t i = 0; i < before.size(); ++i) moved = std::max(moved, double(std::abs(actor.params()[i] - before[i])));
+  for (std::size_t i = 0; i < before.size(); ++i)
+    moved = std::max(moved, double(std::abs(actor.params()[i] - before[i])));
   CHECK(moved > 1e-4);
   // The run directory is complete: a config that reads back to the same configuration.
   CHECK(rl::config_to_toml(rl::read_run_config(dir.string())) == rl::config_to_toml(cfg));
@@ -107,13 +108,15 @@ TEST_CASE("a run killed mid-way resumes from its checkpoint to the same weights"
   const std::string common =
       " --morphs cheetah_2_back --preset tiny --steps 600 --start-steps 100"
       " --max-episode-steps 50 --checkpoint-every 100 --batch-size 16 --threads 1 --seed 5 --quiet";
-  REQUIRE(std::system((bin + " train" + common + " --out " + a.string() + " > /dev/null").c_str()) == 0);
+  REQUIRE(std::system(
+              (bin + " train" + common + " --out " + a.string() + " > /dev/null").c_str()) == 0);
 
   // Start the same run, kill it (SIGKILL, no cleanup) once its first checkpoint exists.
   const pid_t pid = fork();
   REQUIRE(pid >= 0);
   if (pid == 0) {
-    const std::string cmd = "exec " + bin + " train" + common + " --out " + b.string() + " > /dev/null";
+    const std::string cmd =
+        "exec " + bin + " train" + common + " --out " + b.string() + " > /dev/null";
     execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
     _exit(127);
   }
@@ -136,7 +139,8 @@ TEST_CASE("a run killed mid-way resumes from its checkpoint to the same weights"
   cs >> at_kill;
   INFO("killed run's last checkpoint at step " << at_kill);
   CHECK(at_kill >= 100);
-  REQUIRE(std::system((bin + " train --resume --out " + b.string() + " --quiet > /dev/null").c_str()) == 0);
+  REQUIRE(std::system(
+              (bin + " train --resume --out " + b.string() + " --quiet > /dev/null").c_str()) == 0);
 
   // Same counters and bit-identical weights, optimiser state and random-number state.
   const auto ca = rl::Checkpoint::load((a / "checkpoint.bin").string());

@@ -11,24 +11,14 @@
 
 #include "policy/safetensors.h"
 
+#include "cli_run.h"
+
+using anymorph::test::run;
+using anymorph::test::Run;
+
 using namespace anymorph::policy;
 
 namespace {
-struct Run {
-  int code;
-  std::string out;
-};
-// Each test process reads its own pipe: ctest runs these cases in parallel processes.
-Run run(const std::string& args) {
-  const std::string cmd = std::string(ANYMORPH_BIN) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  REQUIRE(p != nullptr);
-  std::string out;
-  char buf[4096];
-  while (fgets(buf, sizeof buf, p)) out += buf;
-  const int st = pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
-}
 const std::string kDir = std::string(ANYMORPH_SHARED_DIR) + "/fixtures/torch_parity/";
 std::string fixture_args(const std::string& kind, bool grads = true) {
   return "--weights " + kDir + kind + "_weights.safetensors --io " + kDir + kind +

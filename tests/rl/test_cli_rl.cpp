@@ -8,24 +8,12 @@
 #include <filesystem>
 #include <string>
 
+#include "cli_run.h"
+
+using anymorph::test::run;
+using anymorph::test::Run;
+
 namespace fs = std::filesystem;
-
-struct Run {
-  int code;
-  std::string out;
-};
-
-static Run run(const std::string& args) {
-  const std::string cmd = std::string(ANYMORPH_BIN) + " " + args + " 2>&1";
-  Run r{0, ""};
-  FILE* p = popen(cmd.c_str(), "r");
-  REQUIRE(p != nullptr);
-  std::array<char, 4096> buf{};
-  while (fgets(buf.data(), buf.size(), p)) r.out += buf.data();
-  const int st = pclose(p);
-  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
-}
 
 TEST_CASE("train then evaluate then act on a body made after training") {
   const fs::path dir =

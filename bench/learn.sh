@@ -34,6 +34,9 @@ report="bench/learn_results.md"
   echo
   echo "Command: \`MINUTES=$MINUTES LR=$LR BATCH=$BATCH bench/learn.sh\` (other TD3 settings as ANYMORPH.md, start steps 5000); $EPISODES deterministic episodes per body."
   for name in cheetah cheetahs; do
+    if [ ! -f "$OUT/$name/actor.safetensors" ]; then
+      echo; echo "## $name: no checkpoint yet (the run did not finish a collection round)"; continue
+    fi
     steps=$(tail -n 1 "$OUT/$name/log.csv" | cut -d, -f1)
     echo
     echo "## $name ($steps environment steps)"

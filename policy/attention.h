@@ -40,6 +40,18 @@ void zero_resize(V& v, std::size_t n) {
 }
 }  // namespace detail
 
+// Row-wise softmax of x [R, C] in place. Plain contiguous array maps, so that Eigen uses its
+// vectorised exp (an expression over a matrix row fell back to scalar expf).
+template <class T>
+void softmax_rows(T* x, int R, int C) {
+  for (int i = 0; i < R; ++i) {
+    Eigen::Map<Eigen::Array<T, Eigen::Dynamic, 1>> row(x + static_cast<std::size_t>(i) * C, C);
+    const T m = row.maxCoeff();
+    row = (row - m).exp();
+    row /= row.sum();
+  }
+}
+
 // ctx [B*Nq, d] = concat_h softmax(Q_h K_h^T * scale) V_h; p [B, H, Nq, Nk] keeps the weights.
 // Q rows have stride ldq, K stride ldk, V stride ldv; head h reads columns [h*dh, (h+1)*dh).
 template <class T>
@@ -59,11 +71,7 @@ void attention_core_forward(T* ctx, T* p, const T* Q, int ldq, const T* K, int l
                     Eigen::OuterStride<>(ldv));
       MatMap<T> s(p + (static_cast<std::size_t>(b) * H + h) * Nq * Nk, Nq, Nk);
       s.noalias() = (q * scale) * k.transpose();
-      for (int i = 0; i < Nq; ++i) {
-        auto row = s.row(i).array();
-        row = (row - row.maxCoeff()).exp();
-        row /= row.sum();
-      }
+      softmax_rows(&s(0, 0), Nq, Nk);
       SMatMap<T>(ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, Nq, dh,
                  Eigen::OuterStride<>(d))
           .noalias() = s * v;

@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 namespace anymorph::policy {
 
@@ -20,20 +21,51 @@ inline void phi_frequencies(double* k, int M) {
   for (int i = 0; i < M / 2; ++i) k[i] = phi_frequency(i, M);
 }
 
+namespace detail {
+// sin(y) for |y| <= pi/2: Taylor series to y^15 (truncation error < 1e-11), branch-free so the
+// feature loop vectorises.
+inline double sin_half_pi(double y) {
+  const double y2 = y * y;
+  double p = -1.0 / 1307674368000.0;  // -1/15!
+  p = p * y2 + 1.0 / 6227020800.0;    //  1/13!
+  p = p * y2 - 1.0 / 39916800.0;      // -1/11!
+  p = p * y2 + 1.0 / 362880.0;        //  1/9!
+  p = p * y2 - 1.0 / 5040.0;          // -1/7!
+  p = p * y2 + 1.0 / 120.0;           //  1/5!
+  p = p * y2 - 1.0 / 6.0;             // -1/3!
+  return y + y * y2 * p;
+}
+}  // namespace detail
+
 // out [R, ldout] columns [0, M) = phi(x [R]). The argument k x is formed in double: at k = 1000 a
-// float product would already be off by ~1e-4 rad.
+// float product would already be off by ~1e-4 rad. For float outputs the sine and cosine are then
+// a reduction to [-pi, pi] and a polynomial (accurate to ~1e-11, far below float's rounding),
+// which vectorises: a scalar libm sincos per feature was a tenth of a TD3 update. Double outputs
+// keep libm, so parity checks in double compare against std::sin/cos exactly.
 template <class T>
 void phi_forward(T* out, int ldout, const T* x, int R, int M) {
   double k[kMaxPhiFeatures / 2];
   phi_frequencies(k, M);
+  const int H = M / 2;
 #pragma omp parallel for schedule(static) if (static_cast <long>(R) * M >= 65536)
   for (int r = 0; r < R; ++r) {
     T* o = out + static_cast<std::size_t>(r) * ldout;
     const double xr = static_cast<double>(x[r]);
-    for (int i = 0; i < M / 2; ++i) {
-      const double z = xr * k[i];
-      o[2 * i] = static_cast<T>(std::cos(z));
-      o[2 * i + 1] = static_cast<T>(std::sin(z));
+    if constexpr (std::is_same_v<T, float>) {
+      constexpr double kPi = 3.141592653589793, kHalfPi = kPi / 2, kInvTwoPi = 0.5 / kPi;
+      for (int i = 0; i < H; ++i) {
+        double z = xr * k[i];
+        z -= 2 * kPi * std::floor(z * kInvTwoPi + 0.5);  // [-pi, pi]
+        const double ys = z > kHalfPi ? kPi - z : (z < -kHalfPi ? -kPi - z : z);
+        o[2 * i] = static_cast<float>(detail::sin_half_pi(kHalfPi - std::abs(z)));
+        o[2 * i + 1] = static_cast<float>(detail::sin_half_pi(ys));
+      }
+    } else {
+      for (int i = 0; i < H; ++i) {
+        const double z = xr * k[i];
+        o[2 * i] = static_cast<T>(std::cos(z));
+        o[2 * i + 1] = static_cast<T>(std::sin(z));
+      }
     }
   }
 }

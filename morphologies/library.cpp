@@ -315,4 +315,44 @@ std::vector<Morphology> random_variants(const std::string& family, int count, ui
   return out;
 }
 
+int LimbView::max_children() const {
+  return children.empty() ? 0 : *std::max_element(children.begin(), children.end());
+}
+
+LimbView limb_view(const Morphology& m) {
+  LimbView v;
+  const int nb = static_cast<int>(m.bodies.size());
+  v.children.assign(nb, 0);
+  for (int b = 0; b < nb; ++b) {
+    const int p = m.bodies[b].parent;
+    if ((b == 0) != (p < 0) || p >= b)
+      throw Error(m.name + ": body '" + m.bodies[b].name + "' is out of pre-order (parent " +
+                  std::to_string(p) + ")");
+    v.parent.push_back(p);
+    if (p >= 0) ++v.children[p];
+  }
+  // Motors in template order, as sim::compile_model orders the action.
+  std::vector<int> order(m.motors.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    return m.motors[a].template_index < m.motors[b].template_index;
+  });
+  for (int i : order) {
+    int body = -1;
+    for (int b = 1; b < nb; ++b)
+      if (!m.bodies[b].joints.empty() && m.bodies[b].joints[0].name == m.motors[i].joint) body = b;
+    if (body < 0)
+      throw Error(m.name + ": motor '" + m.motors[i].name + "' drives '" + m.motors[i].joint +
+                  "', which is not a non-root body's hinge");
+    v.motor_body.push_back(body);
+  }
+  return v;
+}
+
+int max_children(const std::vector<Morphology>& ms) {
+  int c = 0;
+  for (const auto& m : ms) c = std::max(c, limb_view(m).max_children());
+  return c;
+}
+
 }  // namespace anymorph::morph

@@ -50,4 +50,19 @@ void identify_family(Morphology& m);
 // same variants on every platform (std::mt19937_64 with our own uniform draws).
 std::vector<Morphology> random_variants(const std::string& family, int count, uint64_t seed);
 
+// The limb view of a robot, what the limb-based baselines (Amorpheus, SMP) read: the bodies in
+// pre-order, which is the observation order (19 values per body, BENCHMARK.md section 5), and for
+// each action value, in the simulator's action order (motors stably sorted by template index), the
+// body whose hinge it drives.
+struct LimbView {
+  std::vector<int> parent;      // [N_B] parent body, -1 for the root
+  std::vector<int> children;    // [N_B] number of children
+  std::vector<int> motor_body;  // [N_A] body driven by each action value
+  int max_children() const;     // the largest entry of children (0 for a lone body)
+};
+// Throws morph::Error naming the motor whose joint is not a non-root body's hinge.
+LimbView limb_view(const Morphology& m);
+// The most children of any body of any of `ms`: SMP's number of down-message slots.
+int max_children(const std::vector<Morphology>& ms);
+
 }  // namespace anymorph::morph

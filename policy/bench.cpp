@@ -6,6 +6,7 @@
 #include <chrono>
 #include <functional>
 #include <numeric>
+#include <stdexcept>
 #include <vector>
 
 #include "policy/optim.h"
@@ -30,6 +31,41 @@ double decoder_flops(const ModelConfig& c, Kind kind, int B, int Ns, int Na) {
   return 2 * Ra * in * d + c.layers * per_layer + 2 * Ra * (c.D + d);
 }
 
+void bench_limbs(int n_obs, int n_act, std::vector<int>& parent, std::vector<int>& motor_body) {
+  if (n_obs % 19 != 0) throw std::invalid_argument("bench: N_S must be 19 per body for a baseline");
+  const int nb = n_obs / 19;
+  if (n_act < 1 || n_act > nb - 1)
+    throw std::invalid_argument("bench: N_A must be in [1, N_S / 19 - 1] for a baseline");
+  if (nb == 7 && n_act == 6) {
+    parent = {-1, 0, 1, 2, 0, 4, 5};  // torso; bthigh, bshin, bfoot; fthigh, fshin, ffoot
+  } else {
+    parent.resize(nb);
+    for (int b = 0; b < nb; ++b) parent[b] = b - 1;
+  }
+  motor_body.resize(n_act);
+  std::iota(motor_body.begin(), motor_body.end(), 1);
+}
+
+double baseline_flops(const PolicyBenchOptions& o, Kind kind, int B,
+                      const std::vector<int>& parent) {
+  const double nb = static_cast<double>(parent.size()), R = B * nb;
+  const double in = 19 + (kind == Kind::Critic ? 1 : 0);
+  if (o.model == "amorpheus") {
+    const AmorpheusConfig& c = o.amorpheus;
+    const double d = c.d_model;
+    const double per_layer = 2 * R * d * (4 * d + 2 * c.ff) + 4 * B * nb * nb * d;
+    return 2 * R * in * d + c.layers * per_layer + 2 * R * (d + in);
+  }
+  const SmpConfig& c = o.smp;
+  const std::vector<int> kids = child_counts(parent);
+  double parents = 0;
+  for (int k : kids) parents += k > 0;
+  const double C = c.max_children, up = c.up_hidden, m = c.msg;
+  const double upward = 2 * R * (in * up + (up + m * C) * up + up * m);
+  const double mlp = 2 * m * c.hidden1 + double(c.hidden1) * c.hidden2;
+  return upward + 2 * R * (mlp + c.hidden2) + 2 * B * parents * (mlp + c.hidden2 * m * C);
+}
+
 namespace {
 
 double median_ms(int reps, const std::function<void()>& f) {
@@ -48,21 +84,36 @@ double median_ms(int reps, const std::function<void()>& f) {
 // torch_ref.py td3_timing: actor, actor_t, q1, q2, q1t, q2t; Adam(lr 5e-5) on the actor and on
 // q1+q2 together; clip 0.1; tau 0.046; discount 0.99; policy noise 0.2 clipped to 0.5.
 struct Td3Unit {
-  Td3Unit(const ModelConfig& cfg, int B, int Ns, int Na)
-      : actor(cfg, Kind::Actor),
-        actor_t(cfg, Kind::Actor),
-        q1(cfg, Kind::Critic),
-        q2(cfg, Kind::Critic),
-        q1t(cfg, Kind::Critic),
-        q2t(cfg, Kind::Critic),
+  Td3Unit(const NetworkSpec& spec, int B, int Ns, int Na, const std::vector<int>& parent,
+          const std::vector<int>& motor_body)
+      : actor_p(make_network<float>(spec, Kind::Actor)),
+        actor_tp(make_network<float>(spec, Kind::Actor)),
+        q1p(make_network<float>(spec, Kind::Critic)),
+        q2p(make_network<float>(spec, Kind::Critic)),
+        q1tp(make_network<float>(spec, Kind::Critic)),
+        q2tp(make_network<float>(spec, Kind::Critic)),
+        actor(*actor_p),
+        actor_t(*actor_tp),
+        q1(*q1p),
+        q2(*q2p),
+        q1t(*q1tp),
+        q2t(*q2tp),
         opt_a(actor.params().size(), AdamConfig{5e-5}),
         opt_c(q1.params().size() + q2.params().size(), AdamConfig{5e-5}),
+        ws_a(actor.make_workspace()),
+        ws_at(actor.make_workspace()),
+        ws_q1(q1.make_workspace()),
+        ws_q2(q1.make_workspace()),
+        ws_q1t(q1.make_workspace()),
+        ws_q2t(q1.make_workspace()),
         B(B),
         Ns(Ns),
         Na(Na),
+        parent(parent),
+        motor_body(motor_body),
         rng(7) {
     uint64_t seed = 1;
-    for (Model<float>* m : {&actor, &actor_t, &q1, &q2, &q1t, &q2t}) m->init(seed++);
+    for (Network<float>* m : {&actor, &actor_t, &q1, &q2, &q1t, &q2t}) m->init(seed++);
     obs.resize(Ns);
     act.resize(Na);
     std::iota(obs.begin(), obs.end(), 0);
@@ -79,28 +130,32 @@ struct Td3Unit {
     for (auto* v : {&a2, &y, &q1v, &q2v, &qt1, &qt2, &dq1, &dq2, &api, &da}) v->resize(n);
   }
 
+  NetInputs<float> in(const std::vector<float>& st, const float* action) const {
+    return {obs, act, {parent, motor_body}, st.data(), action, B};
+  }
+
   void critic_step() {
     const std::size_t n = y.size();
     // target: y = r + 0.99 min(q1t, q2t)(s2, clip(actor_t(s2) + clip(noise)))
-    actor_t.forward(ws_at, {obs, act, s2.data(), nullptr, B}, a2.data());
+    actor_t.forward(*ws_at, in(s2, nullptr), a2.data());
     for (std::size_t i = 0; i < n; ++i) {
       const float noise = std::clamp(0.2f * static_cast<float>(rng.normal()), -0.5f, 0.5f);
       a2[i] = std::clamp(a2[i] + noise, -1.f, 1.f);
     }
-    q1t.forward(ws_q1t, {obs, act, s2.data(), a2.data(), B}, qt1.data());
-    q2t.forward(ws_q2t, {obs, act, s2.data(), a2.data(), B}, qt2.data());
+    q1t.forward(*ws_q1t, in(s2, a2.data()), qt1.data());
+    q2t.forward(*ws_q2t, in(s2, a2.data()), qt2.data());
     for (std::size_t i = 0; i < n; ++i) y[i] = r[i / Na] + 0.99f * std::min(qt1[i], qt2[i]);
     // loss = mean((q1 - y)^2) + mean((q2 - y)^2)
-    q1.forward(ws_q1, {obs, act, s.data(), a.data(), B}, q1v.data());
-    q2.forward(ws_q2, {obs, act, s.data(), a.data(), B}, q2v.data());
+    q1.forward(*ws_q1, in(s, a.data()), q1v.data());
+    q2.forward(*ws_q2, in(s, a.data()), q2v.data());
     for (std::size_t i = 0; i < n; ++i) {
       dq1[i] = 2.f * (q1v[i] - y[i]) / static_cast<float>(n);
       dq2[i] = 2.f * (q2v[i] - y[i]) / static_cast<float>(n);
     }
     q1.zero_grad();
     q2.zero_grad();
-    q1.backward(ws_q1, dq1.data(), {});
-    q2.backward(ws_q2, dq2.data(), {});
+    q1.backward(*ws_q1, dq1.data(), {});
+    q2.backward(*ws_q2, dq2.data(), {});
     clip_grad_norm<float>({q1.grads(), q2.grads()}, 0.1);
     opt_c.step({{q1.params(), q1.grads()}, {q2.params(), q2.grads()}});
   }
@@ -108,13 +163,13 @@ struct Td3Unit {
   void actor_step() {
     // loss = -mean(q1(s, actor(s))): q1's backward gives d(action) only (no q1 weight
     // gradients, no pass through q1's encoder, which never sees the action).
-    actor.forward(ws_a, {obs, act, s.data(), nullptr, B}, api.data());
-    q1.forward(ws_q1, {obs, act, s.data(), api.data(), B}, q1v.data());
+    actor.forward(*ws_a, in(s, nullptr), api.data());
+    q1.forward(*ws_q1, in(s, api.data()), q1v.data());
     std::fill(dq1.begin(), dq1.end(), -1.f / static_cast<float>(dq1.size()));
     std::fill(da.begin(), da.end(), 0.f);
-    q1.backward(ws_q1, dq1.data(), {false, nullptr, da.data()});
+    q1.backward(*ws_q1, dq1.data(), {false, nullptr, da.data()});
     actor.zero_grad();
-    actor.backward(ws_a, da.data(), {});
+    actor.backward(*ws_a, da.data(), {});
     clip_grad_norm<float>({actor.grads()}, 0.1);
     opt_a.step({{actor.params(), actor.grads()}});
     polyak_update<float>(actor_t.params(), actor.params(), 0.046);
@@ -122,10 +177,12 @@ struct Td3Unit {
     polyak_update<float>(q2t.params(), q2.params(), 0.046);
   }
 
-  Model<float> actor, actor_t, q1, q2, q1t, q2t;
+  std::unique_ptr<Network<float>> actor_p, actor_tp, q1p, q2p, q1tp, q2tp;
+  Network<float>&actor, &actor_t, &q1, &q2, &q1t, &q2t;
   Adam<float> opt_a, opt_c;
-  Workspace<float> ws_a, ws_at, ws_q1, ws_q2, ws_q1t, ws_q2t;
+  std::unique_ptr<NetWorkspace> ws_a, ws_at, ws_q1, ws_q2, ws_q1t, ws_q2t;
   int B, Ns, Na;
+  std::vector<int> parent, motor_body;
   Rng rng;
   std::vector<int64_t> obs, act;
   std::vector<float> s, s2, a, r, a2, y, q1v, q2v, qt1, qt2, dq1, dq2, api, da;
@@ -139,8 +196,16 @@ PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
   omp_set_num_threads(res.threads);
   const int B = o.batch, Ns = o.n_obs, Na = o.n_act;
   const ModelConfig& c = o.config;
+  NetworkSpec spec;
+  spec.family = o.model;
+  spec.anymorph = c;
+  spec.amorpheus = o.amorpheus;
+  spec.smp = o.smp;
+  std::vector<int> parent, motor_body;
+  if (o.model != "anymorph") bench_limbs(Ns, Na, parent, motor_body);
 
-  Model<float> actor(c, Kind::Actor);
+  const std::unique_ptr<Network<float>> actor_p = make_network<float>(spec, Kind::Actor);
+  Network<float>& actor = *actor_p;
   actor.init(0);
   std::vector<int64_t> obs(Ns), act(Na);
   std::iota(obs.begin(), obs.end(), 0);
@@ -149,32 +214,45 @@ PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
   std::vector<float> state(static_cast<std::size_t>(B) * Ns), out(static_cast<std::size_t>(B) * Na),
       ones(out.size(), 1.f);
   for (float& x : state) x = static_cast<float>(rng.normal());
-  Workspace<float> ws, ws1;
+  const std::unique_ptr<NetWorkspace> wsp = actor.make_workspace(), ws1p = actor.make_workspace();
+  NetWorkspace &ws = *wsp, &ws1 = *ws1p;
+  const LimbView limbs{parent, motor_body};
 
-  const double fa = encoder_flops(c, B, Ns) + decoder_flops(c, Kind::Actor, B, Ns, Na);
-  const double fa1 = encoder_flops(c, 1, Ns) + decoder_flops(c, Kind::Actor, 1, Ns, Na);
-  const double fc = encoder_flops(c, B, Ns) + decoder_flops(c, Kind::Critic, B, Ns, Na);
-  res.actor_fwd_flops = fa;
-  res.actor_fwdbwd_flops = 3 * fa;
-  res.actor_fwd_b1_flops = fa1;
-  // 2 x (actor_t + 2 target critics + 2 critics fwd, 2 critic bwd) + actor fwd/bwd + q1 fwd +
-  // q1's decoder-only input backward (about one decoder forward).
-  res.td3_unit_flops =
-      2 * (fa + 4 * fc + 2 * 2 * fc) + 3 * fa + fc + decoder_flops(c, Kind::Critic, B, Ns, Na);
+  if (o.model == "anymorph") {
+    const double fa = encoder_flops(c, B, Ns) + decoder_flops(c, Kind::Actor, B, Ns, Na);
+    const double fa1 = encoder_flops(c, 1, Ns) + decoder_flops(c, Kind::Actor, 1, Ns, Na);
+    const double fc = encoder_flops(c, B, Ns) + decoder_flops(c, Kind::Critic, B, Ns, Na);
+    res.actor_fwd_flops = fa;
+    res.actor_fwdbwd_flops = 3 * fa;
+    res.actor_fwd_b1_flops = fa1;
+    // 2 x (actor_t + 2 target critics + 2 critics fwd, 2 critic bwd) + actor fwd/bwd + q1 fwd +
+    // q1's decoder-only input backward (about one decoder forward).
+    res.td3_unit_flops =
+        2 * (fa + 4 * fc + 2 * 2 * fc) + 3 * fa + fc + decoder_flops(c, Kind::Critic, B, Ns, Na);
+  } else {
+    const double fa = baseline_flops(o, Kind::Actor, B, parent);
+    const double fc = baseline_flops(o, Kind::Critic, B, parent);
+    res.actor_fwd_flops = fa;
+    res.actor_fwdbwd_flops = 3 * fa;
+    res.actor_fwd_b1_flops = baseline_flops(o, Kind::Actor, 1, parent);
+    // as above, but the critic's d(action) needs its whole backward (the action enters at the
+    // bottom): 2 x (actor_t + 4 critic fwd + 2 critic bwd) + actor fwd/bwd + q1 fwd/bwd
+    res.td3_unit_flops = 2 * (fa + 4 * fc + 2 * 2 * fc) + 3 * fa + 3 * fc;
+  }
 
   res.actor_fwd_b100_ms = median_ms(o.reps, [&] {
-    actor.forward(ws, {obs, act, state.data(), nullptr, B}, out.data());
+    actor.forward(ws, {obs, act, limbs, state.data(), nullptr, B}, out.data());
   });
   res.actor_fwdbwd_b100_ms = median_ms(o.reps, [&] {
-    actor.forward(ws, {obs, act, state.data(), nullptr, B}, out.data());
+    actor.forward(ws, {obs, act, limbs, state.data(), nullptr, B}, out.data());
     actor.zero_grad();
     actor.backward(ws, ones.data(), {});
   });
   res.actor_fwd_b1_ms = median_ms(20 * o.reps, [&] {
-    actor.forward(ws1, {obs, act, state.data(), nullptr, 1}, out.data());
+    actor.forward(ws1, {obs, act, limbs, state.data(), nullptr, 1}, out.data());
   });
   if (o.td3) {
-    Td3Unit td3(c, B, Ns, Na);
+    Td3Unit td3(spec, B, Ns, Na, parent, motor_body);
     res.td3_unit_ms = median_ms(std::max(3, o.reps / 2), [&] {
       td3.critic_step();
       td3.critic_step();

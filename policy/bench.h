@@ -1,16 +1,23 @@
 // `anymorph bench policy`: timings of the actor and of one TD3 unit of work (two critic updates
-// and one actor update with the token critic, as torch_ref.py's td3 timing) at a given size.
+// and one actor update, as torch_ref.py's td3 timing) at a given size, for any model family. The
+// baselines run on cheetah_7_full's body tree (7 bodies, 6 motors) at the default sizes, on a
+// chain of N_S / 19 bodies otherwise.
 #pragma once
 #include <string>
+#include <vector>
 
 #include "policy/model.h"
+#include "policy/networks.h"
 
 namespace anymorph::policy {
 
 struct PolicyBenchOptions {
-  ModelConfig config = ModelConfig::paper();
-  int n_obs = 133;  // cheetah_7_full's N_S
-  int n_act = 6;    // and N_A
+  std::string model = "anymorph";                        // anymorph, amorpheus or smp
+  ModelConfig config = ModelConfig::paper();             // AnyMorph's sizes
+  AmorpheusConfig amorpheus = AmorpheusConfig::paper();  // Amorpheus's
+  SmpConfig smp = SmpConfig::paper();                    // SMP's (max_children 2: cheetah)
+  int n_obs = 133;                                       // cheetah_7_full's N_S
+  int n_act = 6;                                         // and N_A
   int batch = 100;
   int reps = 5;     // timed repetitions per measurement (median reported); batch 1 uses 20x
   int threads = 0;  // 0: all cores (omp_get_num_procs)
@@ -25,6 +32,13 @@ struct PolicyBenchResult {
 };
 
 PolicyBenchResult run_policy_bench(const PolicyBenchOptions& opt);
+
+// cheetah_7_full's tree for N_S = 133, N_A = 6; otherwise a chain of n_obs / 19 bodies whose
+// bodies 1..n_act carry the motors. Throws when n_obs is not a multiple of 19 or n_act too large.
+void bench_limbs(int n_obs, int n_act, std::vector<int>& parent, std::vector<int>& motor_body);
+// FLOPs of one forward of a baseline (the GEMMs of its layers), batch B over the given tree.
+double baseline_flops(const PolicyBenchOptions& o, Kind kind, int B,
+                      const std::vector<int>& parent);
 
 // FLOPs of one forward of the encoder side (obs_proj + encoder) and of the decoder side
 // (act_proj + decoder + head), counting the GEMMs of projections and attention.

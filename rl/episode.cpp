@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <stdexcept>
 
+#include "policy/networks.h"
 #include "policy/rng.h"
 #include "rl/run_io.h"
 #include "sim/env.h"
@@ -11,9 +12,14 @@ namespace anymorph::rl {
 
 EpisodeTrace run_episode(const policy::Model<float>& actor, const morph::Morphology& m,
                          const EpisodeOptions& opt) {
+  return run_episode(policy::AnyMorphNetwork<float>(actor), m, opt);
+}
+
+EpisodeTrace run_episode(const policy::Network<float>& actor, const morph::Morphology& m,
+                         const EpisodeOptions& opt) {
   if (opt.max_steps < 1) throw std::invalid_argument("episode time limit must be at least 1 step");
   sim::Env env(m);
-  const MorphSpec spec = spec_of(env);
+  const MorphSpec spec = spec_of(env, m);
   const int S = spec.obs_dim(), A = spec.act_dim();
   if (!opt.corrupt.empty() && int(opt.corrupt.size()) != S)
     throw std::invalid_argument("corruption mask has " + std::to_string(opt.corrupt.size()) +
@@ -23,11 +29,14 @@ EpisodeTrace run_episode(const policy::Model<float>& actor, const morph::Morphol
   tr.n_a = A, tr.n_s = S;
   tr.dt = env.model().rules.dt();
   const bool want_attn = opt.attention || bool(opt.on_attention);
+  if (want_attn && !actor.has_cross_attention())
+    throw std::invalid_argument("the " + actor.family() +
+                                " model has no cross-attention to record (AnyMorph only)");
   if (opt.attention) {
     tr.attn_mean.assign(std::size_t(A) * S, 0.0);
     tr.attn_max.assign(std::size_t(A) * S, 0.0);
   }
-  policy::Workspace<float> ws;
+  const std::unique_ptr<policy::NetWorkspace> ws = actor.make_workspace();
   policy::Rng noise(opt.noise_seed);
   std::vector<float> state(S), act(A), attn(want_attn ? std::size_t(A) * S : 0);
   std::vector<double> action(A);
@@ -44,9 +53,9 @@ EpisodeTrace run_episode(const policy::Model<float>& actor, const morph::Morphol
     const std::vector<double>& o = env.observation();
     for (int s = 0; s < S; ++s)
       state[s] = (!opt.corrupt.empty() && opt.corrupt[s]) ? float(noise.normal()) : float(o[s]);
-    actor.forward(ws, {spec.obs_ids, spec.act_ids, state.data(), nullptr, 1}, act.data());
+    actor.forward(*ws, spec.inputs(state.data(), nullptr, 1), act.data());
     if (want_attn) {
-      actor.cross_attention_last(ws, attn.data());
+      actor.cross_attention_last(*ws, attn.data());
       if (opt.on_attention) opt.on_attention(tr.length, attn);
       if (opt.attention)
         for (std::size_t i = 0; i < attn.size(); ++i) {

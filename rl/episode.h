@@ -11,6 +11,7 @@
 
 #include "morphologies/morphology.h"
 #include "policy/model.h"
+#include "policy/network.h"
 #include "sim/world.h"
 
 namespace anymorph::rl {
@@ -20,7 +21,8 @@ struct EpisodeOptions {
   int max_steps = 1000;       // time limit
   std::vector<char> corrupt;  // [N_S] 1: the policy sees N(0,1) noise instead; empty: none
   uint64_t noise_seed = 0;    // stream of the corruption noise
-  bool attention = false;     // accumulate attn_mean / attn_max
+  bool attention = false;     // accumulate attn_mean / attn_max (AnyMorph only: an error for a
+                              // network without cross-attention)
   int frame_every = 0;        // > 0: record the body poses at step 0 and every k steps
   // Called with each step's head-averaged cross-attention [N_A, N_S] (tests check it).
   std::function<void(int step, std::span<const float> attn)> on_attention;
@@ -42,6 +44,9 @@ struct EpisodeTrace {
 // Actions are the actor's deterministic output for the (possibly corrupted) observation; the
 // environment, the reset noise and the corruption noise all come from the seeds, so the same
 // options give the same trace.
+EpisodeTrace run_episode(const policy::Network<float>& actor, const morph::Morphology& m,
+                         const EpisodeOptions& opt);
+// An AnyMorph model (runs a copy behind the Network interface).
 EpisodeTrace run_episode(const policy::Model<float>& actor, const morph::Morphology& m,
                          const EpisodeOptions& opt);
 

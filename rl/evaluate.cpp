@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "policy/networks.h"
 #include "policy/rng.h"
 #include "rl/run_io.h"
 #include "sim/env.h"
@@ -13,18 +14,25 @@ namespace anymorph::rl {
 
 EvalResult evaluate(const policy::Model<float>* actor, const std::vector<morph::Morphology>& morphs,
                     const EvalOptions& opt) {
+  if (!actor) return evaluate(static_cast<const policy::Network<float>*>(nullptr), morphs, opt);
+  const policy::AnyMorphNetwork<float> net(*actor);
+  return evaluate(&net, morphs, opt);
+}
+
+EvalResult evaluate(const policy::Network<float>* actor,
+                    const std::vector<morph::Morphology>& morphs, const EvalOptions& opt) {
   if (opt.policy != "actor" && opt.policy != "random" && opt.policy != "zero")
     throw std::invalid_argument("unknown policy '" + opt.policy + "' (actor, random or zero)");
   if (opt.policy == "actor" && !actor) throw std::invalid_argument("evaluate: no actor given");
   if (opt.episodes < 1) throw std::invalid_argument("--episodes must be at least 1");
   EvalResult res;
   res.policy = opt.policy;
-  policy::Workspace<float> ws;
+  const std::unique_ptr<policy::NetWorkspace> ws = actor ? actor->make_workspace() : nullptr;
   for (std::size_t mi = 0; mi < morphs.size(); ++mi) {
     const int E = opt.episodes;
     std::vector<sim::Env> envs;
     for (int e = 0; e < E; ++e) envs.emplace_back(morphs[mi]);
-    const MorphSpec spec = spec_of(envs[0]);
+    const MorphSpec spec = spec_of(envs[0], morphs[mi]);
     const int S = spec.obs_dim(), A = spec.act_dim();
     MorphEval me;
     me.name = envs[0].name();
@@ -51,7 +59,7 @@ EvalResult evaluate(const policy::Model<float>* actor, const std::vector<morph::
           const auto& o = envs[idx[b]].observation();
           for (int s = 0; s < S; ++s) state[std::size_t(b) * S + s] = float(o[s]);
         }
-        actor->forward(ws, {spec.obs_ids, spec.act_ids, state.data(), nullptr, B}, act.data());
+        actor->forward(*ws, spec.inputs(state.data(), nullptr, B), act.data());
         for (int b = 0; b < B; ++b)
           for (int j = 0; j < A; ++j) action[idx[b]][j] = act[std::size_t(b) * A + j];
       } else if (opt.policy == "random") {

@@ -8,6 +8,7 @@
 
 #include "morphologies/morphology.h"
 #include "policy/model.h"
+#include "policy/network.h"
 #include "rl/stats.h"
 
 namespace anymorph::rl {
@@ -35,6 +36,9 @@ struct EvalResult {
 };
 
 // `actor` may be null for the random and zero policies.
+EvalResult evaluate(const policy::Network<float>* actor,
+                    const std::vector<morph::Morphology>& morphs, const EvalOptions& opt);
+// An AnyMorph model (evaluated through a copy behind the Network interface).
 EvalResult evaluate(const policy::Model<float>* actor, const std::vector<morph::Morphology>& morphs,
                     const EvalOptions& opt);
 

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <map>
 
+#include "policy/networks.h"
 #include "rl/run_io.h"
 
 namespace anymorph::rl {
@@ -12,8 +13,7 @@ namespace anymorph::rl {
 namespace fs = std::filesystem;
 
 const std::vector<std::string>& known_models() {
-  static const std::vector<std::string> k{"anymorph"};
-  return k;
+  return policy::network_families();
 }
 
 namespace {
@@ -90,7 +90,7 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
       s.env_steps = train(cfg, to).env_steps;
       read_log_summary(s);
 
-      const policy::Model<float> actor = load_actor(s.dir);
+      const std::unique_ptr<policy::Network<float>> actor = load_policy(s.dir);
       try {
         const auto test = split_morphologies(cfg, "test");
         s.has_test = !test.empty();
@@ -99,7 +99,7 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
           eo.episodes = opt.eval_episodes;
           eo.threads = cfg.threads;
           eo.max_episode_steps = cfg.max_episode_steps;
-          s.zero_shot = evaluate(&actor, test, eo);
+          s.zero_shot = evaluate(actor.get(), test, eo);
           s.zero_shot.split = "test";
           write_text_file(s.dir + "/eval_test_actor.json", eval_json(s.zero_shot) + "\n");
         }
@@ -111,7 +111,7 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
       ro.seeds = {1'000'003 + seed};  // one deterministic episode per morphology per seed
       ro.max_episode_steps = cfg.max_episode_steps;
       ro.threads = cfg.threads;
-      s.robust = robustness(actor, training_morphologies(cfg), ro);
+      s.robust = robustness(*actor, training_morphologies(cfg), ro);
       s.robust.split = "train";
       write_text_file(s.dir + "/robustness_train.csv", robustness_csv(s.robust));
       write_text_file(s.dir + "/robustness_train.json", robustness_json(s.robust) + "\n");
@@ -199,7 +199,8 @@ std::string summary_markdown(const ExperimentResult& r) {
       "first ceil(c N_S) replaced by N(0,1) noise; one deterministic episode per morphology per "
       "seed. Area under return-vs-c over c in [" +
       fmt_g(o.fractions.front()) + ", " + fmt_g(o.fractions.back()) +
-      "]; return at c = 0 and at the last c.\n\n"
+      "]; return at c = 0 and at the last c. Amorpheus and SMP have no cross-attention: their "
+      "sensors are corrupted in a random order drawn from the episode seed.\n\n"
       "| model | morphology | return c=0 | return c=last | AUC |\n|---|---|---|---|---|\n";
   for (const auto& model : o.models) {
     const auto v = runs_of(model);
@@ -226,6 +227,13 @@ std::string summary_markdown(const ExperimentResult& r) {
     }
     md +=
         "| " + model + " | **mean over morphologies** | | | **" + pm(mean_ci95(overall)) + "** |\n";
+  }
+  {
+    std::string orders;
+    for (const auto& model : o.models)
+      if (const auto v = runs_of(model); !v.empty())
+        orders += (orders.empty() ? "" : ", ") + model + " by " + v[0]->robust.order_by;
+    md += "\nCorruption order: " + orders + ".\n";
   }
   // Runs.
   md +=

@@ -15,7 +15,7 @@
 
 namespace anymorph::rl {
 
-// The policy families `model` may name; more come with the baselines.
+// The policy families `model` may name: anymorph, amorpheus, smp (policy::network_families).
 const std::vector<std::string>& known_models();
 
 struct ExperimentOptions {

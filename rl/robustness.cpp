@@ -8,6 +8,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "policy/networks.h"
+#include "policy/rng.h"
 #include "rl/episode.h"
 
 namespace anymorph::rl {
@@ -83,7 +85,24 @@ std::vector<double> parse_fractions(const std::string& text, const std::string& 
   return out;
 }
 
+std::vector<int> random_order(int n, uint64_t seed) {
+  std::vector<int> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  policy::Rng rng(seed ^ 0x5DEECE66Dull);
+  for (int i = n - 1; i > 0; --i) {  // Fisher-Yates with our own draws: the same on every platform
+    const int j = std::min(i, int(rng.uniform(0.0, double(i + 1))));
+    std::swap(order[i], order[j]);
+  }
+  return order;
+}
+
 RobustnessResult robustness(const policy::Model<float>& actor,
+                            const std::vector<morph::Morphology>& morphs,
+                            const RobustnessOptions& opt) {
+  return robustness(policy::AnyMorphNetwork<float>(actor), morphs, opt);
+}
+
+RobustnessResult robustness(const policy::Network<float>& actor,
                             const std::vector<morph::Morphology>& morphs,
                             const RobustnessOptions& opt) {
   if (opt.fractions.empty() || opt.seeds.empty())
@@ -92,7 +111,9 @@ RobustnessResult robustness(const policy::Model<float>& actor,
     throw std::invalid_argument(
         "robustness: the fractions must start at 0 (the clean episode "
         "that gives the attention order)");
+  const bool by_attention = actor.has_cross_attention();
   RobustnessResult r;
+  r.order_by = by_attention ? "cross-attention" : "random";
   r.fractions = opt.fractions;
   r.seeds = opt.seeds;
   const int F = int(opt.fractions.size());
@@ -104,11 +125,12 @@ RobustnessResult robustness(const policy::Model<float>& actor,
       EpisodeOptions eo;
       eo.seed = seed;
       eo.max_steps = opt.max_episode_steps;
-      eo.attention = true;
+      eo.attention = by_attention;
       const EpisodeTrace clean = run_episode(actor, morphs[mi], eo);
       mr.n_s = clean.n_s;
       const std::vector<int> order =
-          corruption_order(sensor_importance(clean.attn_mean, clean.n_a, clean.n_s));
+          by_attention ? corruption_order(sensor_importance(clean.attn_mean, clean.n_a, clean.n_s))
+                       : random_order(clean.n_s, seed * 1'000'003 + mi);
       std::vector<double> rets(F, 0.0);
       rets[0] = clean.ret;
       std::vector<std::exception_ptr> errors(F);
@@ -167,7 +189,8 @@ std::string robustness_json(const RobustnessResult& r) {
     }
     return s + "]";
   };
-  std::string out = "{\"split\":\"" + r.split + "\",\"fractions\":" + num_list(r.fractions) +
+  std::string out = "{\"split\":\"" + r.split + "\",\"order_by\":\"" + r.order_by +
+                    "\",\"fractions\":" + num_list(r.fractions) +
                     ",\"seeds\":" + num_list(r.seeds) + ",\"morphs\":[";
   for (std::size_t i = 0; i < r.morphs.size(); ++i) {
     const auto& m = r.morphs[i];

@@ -2,7 +2,10 @@
 // a clean episode and over the motors (queries) of the last decoder layer's cross-attention, most
 // attended first; corrupt the first ceil(c * N_S) of that order with N(0,1) noise, for each
 // fraction c; one deterministic episode per morphology per seed; return against c, and the area
-// under that curve (trapezoids over c).
+// under that curve (trapezoids over c). The baselines (Amorpheus, SMP) have no cross-attention:
+// for them the order is a random permutation of the sensors drawn from the episode seed, so their
+// curves measure robustness to corrupting arbitrary sensors (RobustnessResult::order_by says
+// which order a result used).
 #pragma once
 
 #include <cstdint>
@@ -12,6 +15,7 @@
 
 #include "morphologies/morphology.h"
 #include "policy/model.h"
+#include "policy/network.h"
 #include "rl/stats.h"
 
 namespace anymorph::rl {
@@ -50,15 +54,21 @@ struct MorphRobustness {
 
 struct RobustnessResult {
   std::string split;
+  std::string order_by = "cross-attention";  // or "random" (models without cross-attention)
   std::vector<double> fractions;
   std::vector<uint64_t> seeds;
   std::vector<MorphRobustness> morphs;
   MeanCI auc;  // over morphologies of their mean AUC
 };
 
+RobustnessResult robustness(const policy::Network<float>& actor,
+                            const std::vector<morph::Morphology>& morphs,
+                            const RobustnessOptions& opt);
 RobustnessResult robustness(const policy::Model<float>& actor,
                             const std::vector<morph::Morphology>& morphs,
                             const RobustnessOptions& opt);
+// A permutation of [0, n) drawn from `seed` (the order for models without cross-attention).
+std::vector<int> random_order(int n, uint64_t seed);
 
 // morph, seed, fraction, corrupted, return: one row per episode.
 std::string robustness_csv(const RobustnessResult& r);

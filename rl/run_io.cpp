@@ -8,6 +8,7 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "morphologies/library.h"
 #include "policy/safetensors.h"
 #include "rl/checkpoint.h"
 
@@ -15,11 +16,22 @@ namespace anymorph::rl {
 
 namespace fs = std::filesystem;
 
-MorphSpec spec_of(const sim::Env& env) {
+MorphSpec spec_of(const sim::Env& env, const morph::Morphology& m) {
   MorphSpec s;
   s.name = env.name();
   s.obs_ids.assign(env.obs_tokens().begin(), env.obs_tokens().end());
   s.act_ids.assign(env.act_tokens().begin(), env.act_tokens().end());
+  const morph::LimbView v = morph::limb_view(m);
+  s.parent = v.parent;
+  s.motor_body = v.motor_body;
+  // The simulator and the library agree on the action order: motor j drives body motor_body[j]
+  // (q index = body + 2 for non-root bodies, sim/model.h).
+  const sim::Model& md = env.model();
+  bool same = md.nbody == int(s.parent.size()) && md.nu == int(s.motor_body.size());
+  for (int j = 0; same && j < md.nu; ++j) same = md.motor_dof[j] == s.motor_body[j] + 2;
+  if (!same)
+    throw std::logic_error("spec_of: the limb view of " + m.name +
+                           " does not match its simulation model");
   return s;
 }
 
@@ -163,20 +175,45 @@ void write_text_file(const std::string& path, const std::string& text) {
   write_file_atomic(path, text);
 }
 
-void save_actor(const std::string& run_dir, const policy::Model<float>& actor,
+void save_actor(const std::string& run_dir, const policy::Network<float>& actor,
                 const std::vector<morph::Morphology>&) {
   const std::string path = run_dir + "/actor.safetensors";
   const std::string tmp = path + ".tmp";
-  policy::save_model(tmp, actor, policy::DType::F32);
+  policy::save_network(tmp, actor);
   fs::rename(tmp, path);
 }
 
-policy::Model<float> load_actor(const std::string& run_dir) {
+namespace {
+std::string actor_path(const std::string& run_dir) {
   const std::string path = run_dir + "/actor.safetensors";
   if (!fs::exists(path))
     throw std::runtime_error(run_dir + " is not a complete run: " + path +
                              " is missing (has the run reached its first checkpoint?)");
+  return path;
+}
+}  // namespace
+
+std::unique_ptr<policy::Network<float>> load_policy(const std::string& run_dir) {
+  const std::string path = actor_path(run_dir);
+  const policy::Kind actor = policy::Kind::Actor;
+  std::unique_ptr<policy::Network<float>> net = policy::load_network(path, &actor);
+  if (fs::exists(run_dir + "/config.toml")) {
+    const Td3Config cfg = read_run_config(run_dir);
+    if (cfg.model != net->family())
+      throw std::runtime_error(path + " holds a " + net->family() + " actor, but " + run_dir +
+                               "/config.toml names model " + cfg.model);
+  }
+  return net;
+}
+
+policy::Model<float> load_actor(const std::string& run_dir) {
+  const std::string path = actor_path(run_dir);
   const auto st = policy::read_safetensors(path);
+  if (const auto it = st.metadata.find("model");
+      it != st.metadata.end() && it->second != "anymorph")
+    throw std::runtime_error(path + " holds a " + it->second +
+                             " actor: this needs AnyMorph (its cross-attention); the baselines "
+                             "have none");
   const auto [mcfg, kind] = policy::checkpoint_config(st, path);
   if (kind != policy::Kind::Actor) throw std::runtime_error(path + " holds a critic, not an actor");
   policy::Model<float> m(mcfg, kind);

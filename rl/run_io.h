@@ -2,17 +2,21 @@
 // actor. Shared by train, eval and the experiment commands.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "morphologies/morphology.h"
 #include "policy/model.h"
+#include "policy/networks.h"
 #include "rl/td3.h"
 #include "sim/env.h"
 
 namespace anymorph::rl {
 
-MorphSpec spec_of(const sim::Env& env);
+// The tokens from the environment, the limb view from the morphology (morph::limb_view); the
+// two must describe the same robot (checked: bodies and motors).
+MorphSpec spec_of(const sim::Env& env, const morph::Morphology& m);
 
 std::string config_to_toml(const Td3Config& cfg);
 std::string config_to_json(const Td3Config& cfg);
@@ -23,10 +27,15 @@ Td3Config read_run_config(const std::string& run_dir);
 
 void write_text_file(const std::string& path, const std::string& text);  // atomic
 
-// The actor as safetensors with PyTorch names (actor.safetensors), written atomically.
-void save_actor(const std::string& run_dir, const policy::Model<float>& actor,
+// The actor as safetensors with PyTorch names (actor.safetensors), written atomically; the
+// metadata names the family and sizes (SMP: max_children too).
+void save_actor(const std::string& run_dir, const policy::Network<float>& actor,
                 const std::vector<morph::Morphology>& morphs);
-// Loads `run_dir`/actor.safetensors into a model of the size its metadata gives.
+// Loads `run_dir`/actor.safetensors, of any family, into a network of the sizes its metadata
+// gives; an error when the run's config names another model than the file.
+std::unique_ptr<policy::Network<float>> load_policy(const std::string& run_dir);
+// The same for an AnyMorph run only (what the attention tools need): a baseline run is an error
+// that says so.
 policy::Model<float> load_actor(const std::string& run_dir);
 
 struct LogRow {

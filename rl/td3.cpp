@@ -1,4 +1,4 @@
-// TD3 for AnyMorph, read top to bottom: networks, critic update, actor update.
+// TD3 for AnyMorph and its baselines, read top to bottom: networks, critic update, actor update.
 // The collection schedule that calls train() lives in rl/trainer.cpp.
 #include "rl/td3.h"
 
@@ -9,7 +9,18 @@
 
 namespace anymorph::rl {
 
-using policy::Model;
+using policy::Kind;
+using policy::Network;
+
+double effective_lr(const Td3Config& cfg) {
+  if (cfg.lr >= 0) return cfg.lr;
+  return cfg.model == "anymorph" ? 5e-5 : 1e-4;  // ANYMORPH.md, "TD3"
+}
+
+double effective_grad_clip(const Td3Config& cfg) {
+  if (cfg.grad_clip >= 0) return cfg.grad_clip;
+  return cfg.model == "smp" ? 0.0 : 0.1;  // SMP's released code does not clip
+}
 
 policy::ModelConfig model_config_for(const Td3Config& cfg) {
   if (cfg.preset == "paper") return policy::ModelConfig::paper();
@@ -24,31 +35,73 @@ policy::ModelConfig model_config_for(const Td3Config& cfg) {
                               "' (expected paper, small or tiny)");
 }
 
+policy::NetworkSpec network_spec_for(const Td3Config& cfg, int max_children) {
+  policy::check_family(cfg.model);
+  policy::NetworkSpec s;
+  s.family = cfg.model;
+  s.anymorph = model_config_for(cfg);  // also rejects an unknown preset
+  if (cfg.preset == "paper") {
+    s.amorpheus = policy::AmorpheusConfig::paper();
+    s.smp = policy::SmpConfig::paper();
+  } else if (cfg.preset == "small") {
+    s.amorpheus = policy::AmorpheusConfig::small();
+    s.smp = policy::SmpConfig::small();
+  } else {  // tiny: tests and smoke runs
+    s.amorpheus = {19, 16, 2, 32, 1};
+    s.smp = {19, 8, 16, 32, 32, 2};
+  }
+  s.smp.max_children = std::max(1, max_children);
+  return s;
+}
+
 // --- networks -----------------------------------------------------------------------------------
 // Actor pi(s) -> a in [-1, 1]^N_A; twin critics Q_i(s, a) -> one value per motor; a target copy of
 // each, initialised equal to it.
-Td3Learner::Td3Learner(const Td3Config& cfg, const policy::ModelConfig& mcfg)
+Td3Learner::Td3Learner(const Td3Config& cfg, const policy::NetworkSpec& spec)
     : cfg_(cfg),
-      actor_(mcfg, policy::Kind::Actor),
-      actor_target_(mcfg, policy::Kind::Actor),
-      critic1_(mcfg, policy::Kind::Critic),
-      critic2_(mcfg, policy::Kind::Critic),
-      critic1_target_(mcfg, policy::Kind::Critic),
-      critic2_target_(mcfg, policy::Kind::Critic),
-      actor_opt_(actor_.params().size(), {.lr = cfg.lr}),
-      critic_opt_(critic1_.params().size() + critic2_.params().size(), {.lr = cfg.lr}),
+      spec_(spec),
+      grad_clip_(effective_grad_clip(cfg)),
+      actor_(policy::make_network<float>(spec, Kind::Actor)),
+      actor_target_(policy::make_network<float>(spec, Kind::Actor)),
+      critic1_(policy::make_network<float>(spec, Kind::Critic)),
+      critic2_(policy::make_network<float>(spec, Kind::Critic)),
+      critic1_target_(policy::make_network<float>(spec, Kind::Critic)),
+      critic2_target_(policy::make_network<float>(spec, Kind::Critic)),
+      actor_opt_(actor_->params().size(), {.lr = effective_lr(cfg)}),
+      critic_opt_(critic1_->params().size() + critic2_->params().size(), {.lr = effective_lr(cfg)}),
       sample_rng_(cfg.seed * 0x9E3779B97F4A7C15ull + 11),
-      noise_rng_(cfg.seed * 0x9E3779B97F4A7C15ull + 12) {
-  actor_.init(cfg.seed * 4 + 1);
-  critic1_.init(cfg.seed * 4 + 2);
-  critic2_.init(cfg.seed * 4 + 3);
-  actor_target_.copy_params_from(actor_);
-  critic1_target_.copy_params_from(critic1_);
-  critic2_target_.copy_params_from(critic2_);
+      noise_rng_(cfg.seed * 0x9E3779B97F4A7C15ull + 12),
+      ws_actor_(actor_->make_workspace()),
+      ws_target_actor_(actor_->make_workspace()),
+      ws_q1_(critic1_->make_workspace()),
+      ws_q2_(critic1_->make_workspace()),
+      ws_q1t_(critic1_->make_workspace()),
+      ws_q2t_(critic1_->make_workspace()) {
+  if (spec.family != cfg.model)
+    throw std::invalid_argument("Td3Learner: the config names model " + cfg.model +
+                                ", the network spec " + spec.family);
+  actor_->init(cfg.seed * 4 + 1);
+  critic1_->init(cfg.seed * 4 + 2);
+  critic2_->init(cfg.seed * 4 + 3);
+  actor_target_->copy_params_from(*actor_);
+  critic1_target_->copy_params_from(*critic1_);
+  critic2_target_->copy_params_from(*critic2_);
+}
+
+Td3Learner::Td3Learner(const Td3Config& cfg, const policy::ModelConfig& mcfg)
+    : Td3Learner(cfg, [&] {
+        policy::NetworkSpec s;
+        s.anymorph = mcfg;
+        return s;
+      }()) {}
+
+std::vector<Network<float>*> Td3Learner::networks() {
+  return {actor_.get(),   actor_target_.get(),   critic1_.get(),
+          critic2_.get(), critic1_target_.get(), critic2_target_.get()};
 }
 
 void Td3Learner::act(const MorphSpec& spec, const float* state, int batch, float* action) {
-  actor_.forward(ws_actor_, {spec.obs_ids, spec.act_ids, state, nullptr, batch}, action);
+  actor_->forward(*ws_actor_, spec.inputs(state, nullptr, batch), action);
 }
 
 // --- one critic update
@@ -63,28 +116,25 @@ void Td3Learner::critic_update(const MorphSpec& spec, const Batch& b, UpdateStat
   q1t_.resize(n), q2t_.resize(n), y_.resize(n), q1_.resize(n), q2_.resize(n);
   dq1_.resize(n), dq2_.resize(n);
 
-  actor_target_.forward(ws_target_actor_,
-                        {spec.obs_ids, spec.act_ids, b.next_obs.data(), nullptr, B},
-                        next_action_.data());
+  actor_target_->forward(*ws_target_actor_, spec.inputs(b.next_obs.data(), nullptr, B),
+                         next_action_.data());
   for (std::size_t i = 0; i < n; ++i) {
     const double eps =
         std::clamp(cfg_.policy_noise * noise_rng_.normal(), -cfg_.noise_clip, cfg_.noise_clip);
     next_action_[i] = float(std::clamp(double(next_action_[i]) + eps, -1.0, 1.0));
   }
-  critic1_target_.forward(ws_q1t_,
-                          {spec.obs_ids, spec.act_ids, b.next_obs.data(), next_action_.data(), B},
-                          q1t_.data());
-  critic2_target_.forward(ws_q2t_,
-                          {spec.obs_ids, spec.act_ids, b.next_obs.data(), next_action_.data(), B},
-                          q2t_.data());
+  critic1_target_->forward(*ws_q1t_, spec.inputs(b.next_obs.data(), next_action_.data(), B),
+                           q1t_.data());
+  critic2_target_->forward(*ws_q2t_, spec.inputs(b.next_obs.data(), next_action_.data(), B),
+                           q2t_.data());
   for (int i = 0; i < B; ++i)
     for (int j = 0; j < A; ++j) {
       const std::size_t k = std::size_t(i) * A + j;
       y_[k] = b.reward[i] + float(cfg_.discount) * b.not_done[i] * std::min(q1t_[k], q2t_[k]);
     }
 
-  critic1_.forward(ws_q1_, {spec.obs_ids, spec.act_ids, b.obs.data(), b.act.data(), B}, q1_.data());
-  critic2_.forward(ws_q2_, {spec.obs_ids, spec.act_ids, b.obs.data(), b.act.data(), B}, q2_.data());
+  critic1_->forward(*ws_q1_, spec.inputs(b.obs.data(), b.act.data(), B), q1_.data());
+  critic2_->forward(*ws_q2_, spec.inputs(b.obs.data(), b.act.data(), B), q2_.data());
   double loss = 0, qsum = 0;
   for (std::size_t k = 0; k < n; ++k) {
     const double e1 = double(q1_[k]) - y_[k], e2 = double(q2_[k]) - y_[k];
@@ -93,14 +143,15 @@ void Td3Learner::critic_update(const MorphSpec& spec, const Batch& b, UpdateStat
     dq1_[k] = float(2 * e1 / double(n));
     dq2_[k] = float(2 * e2 / double(n));
   }
-  critic1_.zero_grad();
-  critic2_.zero_grad();
-  critic1_.backward(ws_q1_, dq1_.data(), {});
-  critic2_.backward(ws_q2_, dq2_.data(), {});
+  critic1_->zero_grad();
+  critic2_->zero_grad();
+  critic1_->backward(*ws_q1_, dq1_.data(), {});
+  critic2_->backward(*ws_q2_, dq2_.data(), {});
   // Both critics are one parameter group, as torch's clip_grad_norm_(q1 + q2) and one Adam.
-  if (cfg_.grad_clip > 0)
-    policy::clip_grad_norm<float>({critic1_.grads(), critic2_.grads()}, cfg_.grad_clip);
-  critic_opt_.step({{critic1_.params(), critic1_.grads()}, {critic2_.params(), critic2_.grads()}});
+  if (grad_clip_ > 0)
+    policy::clip_grad_norm<float>({critic1_->grads(), critic2_->grads()}, grad_clip_);
+  critic_opt_.step(
+      {{critic1_->params(), critic1_->grads()}, {critic2_->params(), critic2_->grads()}});
 
   stats.critic_loss += loss / double(n);
   stats.q_mean += qsum / double(n);
@@ -118,21 +169,21 @@ void Td3Learner::actor_update(const MorphSpec& spec, const Batch& b, UpdateStats
   const std::size_t n = std::size_t(B) * A;
   pi_.resize(n), q1_.resize(n), dq1_.resize(n), dpi_.resize(n);
 
-  actor_.forward(ws_actor_, {spec.obs_ids, spec.act_ids, b.obs.data(), nullptr, B}, pi_.data());
-  critic1_.forward(ws_q1_, {spec.obs_ids, spec.act_ids, b.obs.data(), pi_.data(), B}, q1_.data());
+  actor_->forward(*ws_actor_, spec.inputs(b.obs.data(), nullptr, B), pi_.data());
+  critic1_->forward(*ws_q1_, spec.inputs(b.obs.data(), pi_.data(), B), q1_.data());
   double q = 0;
   for (std::size_t k = 0; k < n; ++k) q += q1_[k];
   std::fill(dq1_.begin(), dq1_.end(), float(-1.0 / double(n)));
   std::fill(dpi_.begin(), dpi_.end(), 0.f);
-  critic1_.backward(ws_q1_, dq1_.data(), {.param_grads = false, .d_action = dpi_.data()});
-  actor_.zero_grad();
-  actor_.backward(ws_actor_, dpi_.data(), {});
-  if (cfg_.grad_clip > 0) policy::clip_grad_norm<float>({actor_.grads()}, cfg_.grad_clip);
-  actor_opt_.step({{actor_.params(), actor_.grads()}});
+  critic1_->backward(*ws_q1_, dq1_.data(), {.param_grads = false, .d_action = dpi_.data()});
+  actor_->zero_grad();
+  actor_->backward(*ws_actor_, dpi_.data(), {});
+  if (grad_clip_ > 0) policy::clip_grad_norm<float>({actor_->grads()}, grad_clip_);
+  actor_opt_.step({{actor_->params(), actor_->grads()}});
 
-  policy::polyak_update<float>(actor_target_.params(), actor_.params(), cfg_.tau);
-  policy::polyak_update<float>(critic1_target_.params(), critic1_.params(), cfg_.tau);
-  policy::polyak_update<float>(critic2_target_.params(), critic2_.params(), cfg_.tau);
+  policy::polyak_update<float>(actor_target_->params(), actor_->params(), cfg_.tau);
+  policy::polyak_update<float>(critic1_target_->params(), critic1_->params(), cfg_.tau);
+  policy::polyak_update<float>(critic2_target_->params(), critic2_->params(), cfg_.tau);
 
   stats.actor_loss += -q / double(n);
   ++stats.actor_updates;
@@ -172,8 +223,7 @@ void get_span(std::istream& is, std::span<T> s, const char* what) {
 
 std::string Td3Learner::serialize() const {
   std::ostringstream os(std::ios::binary);
-  for (const Model<float>* m :
-       {&actor_, &actor_target_, &critic1_, &critic2_, &critic1_target_, &critic2_target_})
+  for (const Network<float>* m : const_cast<Td3Learner*>(this)->networks())
     put_span<float>(os, m->params());
   for (const policy::Adam<float>* o : {&actor_opt_, &critic_opt_}) {
     put_span<float>(os, o->exp_avg());
@@ -191,9 +241,7 @@ void Td3Learner::deserialize(const std::string& bytes) {
   const char* names[] = {"actor",   "actor_target",   "critic1",
                          "critic2", "critic1_target", "critic2_target"};
   int i = 0;
-  for (Model<float>* m :
-       {&actor_, &actor_target_, &critic1_, &critic2_, &critic1_target_, &critic2_target_})
-    get_span<float>(is, m->params(), names[i++]);
+  for (Network<float>* m : networks()) get_span<float>(is, m->params(), names[i++]);
   for (policy::Adam<float>* o : {&actor_opt_, &critic_opt_}) {
     get_span<float>(is, o->exp_avg_mut(), "adam exp_avg");
     get_span<float>(is, o->exp_avg_sq_mut(), "adam exp_avg_sq");

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "policy/model.h"
+#include "policy/networks.h"
 #include "policy/optim.h"
 #include "policy/rng.h"
 #include "rl/replay.h"
@@ -19,8 +20,8 @@ struct Td3Config {
   // --- run ---
   std::string task = "cheetahs";    // benchmark task (morphologies/tasks.h)
   std::vector<std::string> morphs;  // explicit training morphologies (overrides the task)
-  std::string model = "anymorph";   // policy family
-  std::string preset = "small";     // model size: "paper" or "small" (policy/model.h)
+  std::string model = "anymorph";   // policy family: anymorph, amorpheus or smp (policy/networks.h)
+  std::string preset = "small";     // model size: "paper", "small" or "tiny" (model_config_for)
   int64_t total_steps = 200'000;    // environment steps, summed over morphologies
   uint64_t seed = 0;
   int threads = 2;                    // environment and learner threads
@@ -37,10 +38,16 @@ struct Td3Config {
   int policy_freq = 2;                // critic updates per actor (and target) update
   int64_t start_steps = 10'000;       // initial steps of uniform random actions
   int64_t replay_total = 10'000'000;  // transitions, split evenly over the morphologies
-  double lr = 5e-5;                   // Adam, actor and critics
-  double grad_clip = 0.1;             // gradient-norm clip (actor and critics separately);
-                                      // <= 0 disables it
+  // The two settings the paper gives per model. A negative value (the default) means the model's
+  // own, from effective_lr / effective_grad_clip: AnyMorph lr 5e-5, clip 0.1; Amorpheus lr 1e-4,
+  // clip 0.1; SMP lr 1e-4, no clipping. An explicit value applies to any model.
+  double lr = -1;         // Adam, actor and critics
+  double grad_clip = -1;  // gradient-norm clip (actor and critics separately); 0 disables it
 };
+
+// The learning rate and gradient clip a run uses (see Td3Config::lr).
+double effective_lr(const Td3Config& cfg);
+double effective_grad_clip(const Td3Config& cfg);  // 0: no clipping
 
 // Visits every field as (name, reference, help): the one list that the CLI flags, the config
 // files and the checkpoint's config check are all generated from.
@@ -65,20 +72,31 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("policy_freq", c.policy_freq, "critic updates per actor update");
   v("start_steps", c.start_steps, "initial steps of uniform random actions");
   v("replay_total", c.replay_total, "replay capacity, split over morphologies");
-  v("lr", c.lr, "Adam learning rate");
-  v("grad_clip", c.grad_clip, "gradient-norm clip (<= 0: none)");
+  v("lr", c.lr, "Adam learning rate (< 0: the model's, anymorph 5e-5, amorpheus and smp 1e-4)");
+  v("grad_clip", c.grad_clip,
+    "gradient-norm clip (0: none; < 0: the model's, 0.1 for anymorph and amorpheus, none for smp)");
 }
 
-// Applies the preset to a copy of the config's sizes: the model config the run uses.
+// Applies the preset to a copy of the config's sizes: the AnyMorph model config the run uses.
 policy::ModelConfig model_config_for(const Td3Config& cfg);
+// The network family and sizes of a run: cfg.model at cfg.preset. `max_children` (SMP's message
+// slots) is the most children of a body in the training morphologies (morph::max_children).
+policy::NetworkSpec network_spec_for(const Td3Config& cfg, int max_children);
 
-// What the networks need to know about one morphology: its tokens and sizes.
+// What the networks need to know about one morphology: its tokens, its limb view and sizes.
 struct MorphSpec {
   std::string name;
   std::vector<int64_t> obs_ids;  // [N_S]
   std::vector<int64_t> act_ids;  // [N_A]
+  std::vector<int> parent;       // [N_B] body tree in observation order (morph::limb_view)
+  std::vector<int> motor_body;   // [N_A] body of each action value
   int obs_dim() const { return int(obs_ids.size()); }
   int act_dim() const { return int(act_ids.size()); }
+  policy::LimbView limbs() const { return {parent, motor_body}; }
+  // The inputs of a forward over `batch` states (and actions, for a critic).
+  policy::NetInputs<float> inputs(const float* state, const float* action, int batch) const {
+    return {obs_ids, act_ids, limbs(), state, action, batch};
+  }
 };
 
 // Scalar diagnostics of one update phase.
@@ -94,6 +112,8 @@ struct UpdateStats {
 // it; each network's forward uses the policy core's own threads.
 class Td3Learner {
  public:
+  Td3Learner(const Td3Config& cfg, const policy::NetworkSpec& spec);
+  // AnyMorph with these sizes (cfg.model must be anymorph).
   Td3Learner(const Td3Config& cfg, const policy::ModelConfig& mcfg);
 
   // `n` TD3 updates on minibatches from `buffer`, for morphology `spec`. Every policy_freq-th
@@ -104,8 +124,9 @@ class Td3Learner {
   // Deterministic action of the current actor: state [B, N_S] -> action [B, N_A].
   void act(const MorphSpec& spec, const float* state, int batch, float* action);
 
-  policy::Model<float>& actor() { return actor_; }
-  const policy::Model<float>& actor() const { return actor_; }
+  policy::Network<float>& actor() { return *actor_; }
+  const policy::Network<float>& actor() const { return *actor_; }
+  const policy::NetworkSpec& spec() const { return spec_; }
 
   // Every network, optimiser moment and counter, for checkpoints.
   std::string serialize() const;
@@ -117,15 +138,20 @@ class Td3Learner {
   void critic_update(const MorphSpec& spec, const Batch& b, UpdateStats& stats);
   void actor_update(const MorphSpec& spec, const Batch& b, UpdateStats& stats);
 
+  std::vector<policy::Network<float>*> networks();  // the six, in checkpoint order
+
   Td3Config cfg_;
-  policy::Model<float> actor_, actor_target_;
-  policy::Model<float> critic1_, critic2_, critic1_target_, critic2_target_;
+  policy::NetworkSpec spec_;
+  double grad_clip_ = 0;  // effective_grad_clip(cfg_)
+  std::unique_ptr<policy::Network<float>> actor_, actor_target_;
+  std::unique_ptr<policy::Network<float>> critic1_, critic2_, critic1_target_, critic2_target_;
   policy::Adam<float> actor_opt_, critic_opt_;
   std::mt19937_64 sample_rng_;  // minibatch indices
   policy::Rng noise_rng_;       // target-policy noise
   int64_t critic_updates_ = 0;
   // Reused buffers: no allocation once the largest morphology has been seen.
-  policy::Workspace<float> ws_actor_, ws_target_actor_, ws_q1_, ws_q2_, ws_q1t_, ws_q2t_;
+  std::unique_ptr<policy::NetWorkspace> ws_actor_, ws_target_actor_, ws_q1_, ws_q2_, ws_q1t_,
+      ws_q2t_;
   Batch batch_;
   std::vector<float> pi_, next_action_, q1_, q2_, q1t_, q2t_, y_, dq1_, dq2_, dpi_;
 };

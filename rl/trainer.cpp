@@ -1,6 +1,6 @@
-// The AnyMorph training schedule (ANYMORPH.md, "TD3"): all training morphologies collect one
-// episode each in lockstep; then, for each morphology in turn, as many TD3 updates on its own
-// buffer as steps were collected in total divided by the number of morphologies.
+// The AnyMorph training schedule, for every model family (ANYMORPH.md, "TD3"): all training
+// morphologies collect one episode each in lockstep; then, for each morphology in turn, as many TD3
+// updates on its own buffer as steps were collected in total divided by the number of morphologies.
 #include "rl/trainer.h"
 
 #include <omp.h>
@@ -98,8 +98,7 @@ std::string fmt_duration(double s) {
 
 TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
   Td3Config cfg = cfg_in;
-  if (cfg.model != "anymorph")
-    throw std::invalid_argument("unknown model '" + cfg.model + "' (available: anymorph)");
+  policy::check_family(cfg.model, "--model");
   if (cfg.total_steps <= 0) throw std::invalid_argument("--steps must be positive");
   if (cfg.threads < 1) throw std::invalid_argument("--threads must be at least 1");
   if (cfg.batch_size < 1 || cfg.policy_freq < 1 || cfg.max_episode_steps < 1)
@@ -114,7 +113,7 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
   std::vector<MorphSpec> specs;
   for (const auto& m : morphs) {
     envs.emplace_back(m);
-    specs.push_back(spec_of(envs.back()));
+    specs.push_back(spec_of(envs.back(), m));
   }
 
   // --- replay: capacity = replay_total / K, never more than this run can fill ---
@@ -124,7 +123,10 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
   for (int k = 0; k < K; ++k)
     buffers.emplace_back(per_morph, specs[k].obs_dim(), specs[k].act_dim());
 
-  Td3Learner learner(cfg, model_config_for(cfg));
+  // SMP's message slots come from the training bodies; the checkpoint and the exported actor
+  // record them, so held-out bodies are run with the same number.
+  Td3Learner learner(cfg, network_spec_for(cfg, morph::max_children(morphs)));
+  const std::string network_record = policy::spec_to_string(learner.spec());
   Counters ctr;
 
   // --- run directory: config files, log, checkpoint ---
@@ -137,12 +139,19 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
     const Checkpoint ck = Checkpoint::load(ckpt_path);
     const std::string saved = ck.get("config");
     Td3Config saved_cfg = parse_config_toml(saved, ckpt_path);
+    if (saved_cfg.model != cfg.model)
+      throw std::runtime_error("cannot resume " + opt.out_dir + ": its checkpoint holds a " +
+                               saved_cfg.model + " run, not " + cfg.model);
     // Only the step budget may change on resume; anything else would be another experiment.
     saved_cfg.total_steps = cfg.total_steps;
     if (config_to_toml(saved_cfg) != config_to_toml(cfg))
       throw std::runtime_error("cannot resume " + opt.out_dir +
                                ": the checkpoint was written with another configuration (see " +
                                opt.out_dir + "/config.toml); only --steps may change on resume");
+    if (ck.has("network") && ck.get("network") != network_record)
+      throw std::runtime_error("cannot resume " + opt.out_dir +
+                               ": the checkpoint's network differs from this run's:\n" +
+                               ck.get("network") + "versus\n" + network_record);
     ctr = counters_from_string(ck.get("counters"));
     learner.deserialize(ck.get("learner"));
     if (ck.has("replay.0")) {
@@ -166,6 +175,7 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
   auto save_checkpoint = [&]() {
     Checkpoint ck;
     ck.put("config", config_to_toml(cfg));
+    ck.put("network", network_record);
     ck.put("counters", counters_to_string(ctr));
     ck.put("learner", learner.serialize());
     if (cfg.save_replay)
@@ -180,7 +190,8 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
   };
 
   // Per-env collection state, reused every round.
-  std::vector<policy::Workspace<float>> ws(K);
+  std::vector<std::unique_ptr<policy::NetWorkspace>> ws(K);
+  for (auto& w : ws) w = learner.actor().make_workspace();
   std::vector<std::vector<float>> obs_f(K), act_f(K);
   std::vector<std::vector<double>> action(K), prev_obs(K);
   std::vector<sim::StepResult> result(K);
@@ -188,6 +199,11 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
   std::vector<int> ep_len(K);
   std::vector<char> active(K);
 
+  if (!opt.quiet)
+    std::fprintf(
+        stderr, "[train] model %s (preset %s): lr %g, gradient clip %s\n", cfg.model.c_str(),
+        cfg.preset.c_str(), effective_lr(cfg),
+        effective_grad_clip(cfg) > 0 ? std::to_string(effective_grad_clip(cfg)).c_str() : "none");
   TrainSummary summary;
   const auto t_session = std::chrono::steady_clock::now();
   const double wall_before = ctr.wall_s;
@@ -223,8 +239,7 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
         } else {
           obs_f[k].assign(prev_obs[k].begin(), prev_obs[k].end());
           act_f[k].resize(A);
-          learner.actor().forward(ws[k],
-                                  {specs[k].obs_ids, specs[k].act_ids, obs_f[k].data(), nullptr, 1},
+          learner.actor().forward(*ws[k], specs[k].inputs(obs_f[k].data(), nullptr, 1),
                                   act_f[k].data());
           for (int j = 0; j < A; ++j)
             action[k][j] =

@@ -163,14 +163,17 @@ void add_experiment_commands(CLI::App& app) {
     cmd->add_option("--out", a->out, "output directory (default: the run directory)");
     cmd->callback([a]() {
       const rl::Td3Config cfg = rl::read_run_config(a->run);
-      const policy::Model<float> actor = rl::load_actor(a->run);
+      const std::unique_ptr<policy::Network<float>> actor = rl::load_policy(a->run);
       rl::RobustnessOptions opt;
       if (!a->fractions.empty()) opt.fractions = rl::parse_fractions(a->fractions, "--fractions");
       opt.seeds = parse_seeds(a->seeds, "--seeds");
       opt.max_episode_steps = cfg.max_episode_steps;
       opt.threads = a->threads;
       omp_set_num_threads(a->threads);
-      rl::RobustnessResult r = rl::robustness(actor, rl::split_morphologies(cfg, a->split), opt);
+      rl::RobustnessResult r = rl::robustness(*actor, rl::split_morphologies(cfg, a->split), opt);
+      if (r.order_by != "cross-attention")
+        std::printf("note: the %s model has no cross-attention: sensors corrupted in a %s order\n",
+                    cfg.model.c_str(), r.order_by.c_str());
       r.split = a->split;
       const std::string dir = a->out.empty() ? a->run : a->out;
       fs::create_directories(dir);
@@ -205,6 +208,9 @@ void add_experiment_commands(CLI::App& app) {
     cmd->add_option("--seed", a->seed, "episode seed")->capture_default_str();
     cmd->callback([a]() {
       const rl::Td3Config cfg = rl::read_run_config(a->run);
+      if (cfg.model != "anymorph")
+        throw std::invalid_argument("attention maps are AnyMorph's cross-attention: " + a->run +
+                                    " is a " + cfg.model + " run, which has none");
       const policy::Model<float> actor = rl::load_actor(a->run);
       const morph::Morphology m = morph::resolve_morphology(a->morph);
       const std::string out = a->out.empty() ? a->run + "/attention_" + m.name + ".png" : a->out;
@@ -289,12 +295,12 @@ void add_experiment_commands(CLI::App& app) {
         return;
       }
       const rl::Td3Config cfg = rl::read_run_config(a->run);
-      const policy::Model<float> actor = rl::load_actor(a->run);
+      const std::unique_ptr<policy::Network<float>> actor = rl::load_policy(a->run);
       rl::EpisodeOptions eo;
       eo.seed = a->seed;
       eo.max_steps = cfg.max_episode_steps;
       eo.frame_every = 1;
-      const rl::EpisodeTrace tr = rl::run_episode(actor, m, eo);
+      const rl::EpisodeTrace tr = rl::run_episode(*actor, m, eo);
       auto scene = [&](std::size_t i) {
         draw::Scene s = draw::robot_scene(m, tr.frames[i], a->names);
         char buf[64];
@@ -361,7 +367,8 @@ void add_experiment_commands(CLI::App& app) {
     flags->add(*cmd);
     cmd->add_option("--out", a->out, "experiment directory")->required();
     cmd->add_option("--seeds", a->seeds, "training seeds")->capture_default_str();
-    cmd->add_option("--models", a->models, "policy families, comma-separated")
+    cmd->add_option("--models", a->models,
+                    "policy families, comma-separated: anymorph, amorpheus, smp")
         ->delimiter(',')
         ->capture_default_str();
     cmd->add_option("--episodes", a->episodes, "zero-shot episodes per held-out body per seed")

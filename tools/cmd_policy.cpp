@@ -47,13 +47,17 @@ void run_check(const CheckArgs& a) {
 struct BenchArgs {
   int threads = 0, reps = 5;
   bool json = false, no_td3 = false;
-  std::string size = "paper";
+  std::string size = "paper", model = "anymorph";
 };
 
 void run_bench(const BenchArgs& a) {
   using namespace anymorph::policy;
   PolicyBenchOptions o;
-  o.config = a.size == "small" ? ModelConfig::small() : ModelConfig::paper();
+  const bool small = a.size == "small";
+  o.model = a.model;
+  o.config = small ? ModelConfig::small() : ModelConfig::paper();
+  o.amorpheus = small ? AmorpheusConfig::small() : AmorpheusConfig::paper();
+  o.smp = small ? SmpConfig::small() : SmpConfig::paper();
   o.threads = a.threads;
   o.reps = a.reps;
   o.td3 = !a.no_td3;
@@ -61,20 +65,21 @@ void run_bench(const BenchArgs& a) {
   auto gflops = [](double flops, double ms) { return ms > 0 ? flops / (ms * 1e6) : 0.0; };
   if (a.json) {
     std::printf(
-        "{\"bench\": \"policy\", \"size\": \"%s\", \"threads\": %d, \"n_obs\": %d, \"n_act\": %d, "
+        "{\"bench\": \"policy\", \"model\": \"%s\", \"size\": \"%s\", \"threads\": %d, \"n_obs\": "
+        "%d, \"n_act\": %d, "
         "\"batch\": %d, \"actor_fwd_b100_ms\": %.3f, \"actor_fwdbwd_b100_ms\": %.3f, "
         "\"actor_fwd_b1_ms\": %.4f, \"td3_unit_ms\": %.2f, \"actor_fwd_b100_gflops\": %.1f, "
         "\"actor_fwdbwd_b100_gflops\": %.1f, \"actor_fwd_b1_gflops\": %.1f, "
         "\"td3_unit_gflops\": %.1f}\n",
-        a.size.c_str(), r.threads, o.n_obs, o.n_act, o.batch, r.actor_fwd_b100_ms,
+        a.model.c_str(), a.size.c_str(), r.threads, o.n_obs, o.n_act, o.batch, r.actor_fwd_b100_ms,
         r.actor_fwdbwd_b100_ms, r.actor_fwd_b1_ms, r.td3_unit_ms,
         gflops(r.actor_fwd_flops, r.actor_fwd_b100_ms),
         gflops(r.actor_fwdbwd_flops, r.actor_fwdbwd_b100_ms),
         gflops(r.actor_fwd_b1_flops, r.actor_fwd_b1_ms), gflops(r.td3_unit_flops, r.td3_unit_ms));
     return;
   }
-  std::printf("policy bench: %s model, float, N_S=%d N_A=%d, threads=%d (medians)\n",
-              a.size.c_str(), o.n_obs, o.n_act, r.threads);
+  std::printf("policy bench: %s, %s size, float, N_S=%d N_A=%d, threads=%d (medians)\n",
+              a.model.c_str(), a.size.c_str(), o.n_obs, o.n_act, r.threads);
   auto row = [&](const char* what, double ms, double flops) {
     std::printf("  %-48s %10.3f ms  %7.1f GFLOP/s\n", what, ms, gflops(flops, ms));
   };
@@ -115,6 +120,9 @@ void add_policy_commands(CLI::App& app, CLI::App& bench) {
       ->check(CLI::PositiveNumber);
   b->add_flag("--json", bench_args->json, "print one JSON line");
   b->add_flag("--no-td3", bench_args->no_td3, "skip the TD3 unit");
+  b->add_option("--model", bench_args->model,
+                "anymorph (default), amorpheus or smp (on cheetah_7_full's body tree)")
+      ->check(CLI::IsMember({"anymorph", "amorpheus", "smp"}));
   b->add_option("--size", bench_args->size, "paper (default) or small")
       ->check(CLI::IsMember({"paper", "small"}));
   b->callback([bench_args] { run_bench(*bench_args); });

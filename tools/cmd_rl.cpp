@@ -12,6 +12,7 @@
 #include "commands.h"
 #include "morphologies/library.h"
 #include "morphologies/tasks.h"
+#include "policy/networks.h"
 #include "policy/safetensors.h"
 #include "rl/evaluate.h"
 #include "rl/run_io.h"
@@ -79,7 +80,8 @@ struct ConfigFlags {
 void add_rl_commands(CLI::App& app) {
   // --- train ---
   {
-    CLI::App* cmd = app.add_subcommand("train", "Train an AnyMorph policy with TD3 on many bodies");
+    CLI::App* cmd = app.add_subcommand(
+        "train", "Train a policy (--model anymorph, amorpheus or smp) with TD3 on many bodies");
     auto flags = std::make_shared<ConfigFlags>();
     auto out = std::make_shared<std::string>();
     auto resume = std::make_shared<bool>(false);
@@ -135,9 +137,8 @@ void add_rl_commands(CLI::App& app) {
     cmd->callback([a]() {
       const rl::Td3Config cfg = rl::read_run_config(a->run);
       omp_set_num_threads(a->threads);
-      std::unique_ptr<policy::Model<float>> actor;
-      if (a->policy == "actor")
-        actor = std::make_unique<policy::Model<float>>(rl::load_actor(a->run));
+      std::unique_ptr<policy::Network<float>> actor;
+      if (a->policy == "actor") actor = rl::load_policy(a->run);
       rl::EvalOptions opt;
       opt.policy = a->policy;
       opt.episodes = a->episodes;
@@ -177,16 +178,13 @@ void add_rl_commands(CLI::App& app) {
       if (a->weights.empty() && a->run.empty())
         throw std::invalid_argument("act needs --weights FILE or --run DIR");
       omp_set_num_threads(a->threads);
-      std::unique_ptr<policy::Model<float>> actor;
+      std::unique_ptr<policy::Network<float>> actor;
       if (!a->run.empty()) {
-        actor = std::make_unique<policy::Model<float>>(rl::load_actor(a->run));
+        actor = rl::load_policy(a->run);
       } else {
-        const auto st = policy::read_safetensors(a->weights);
-        const auto [mcfg, kind] = policy::checkpoint_config(st, a->weights);
-        if (kind != policy::Kind::Actor)
-          throw std::invalid_argument(a->weights + " holds a critic, not an actor");
-        actor = std::make_unique<policy::Model<float>>(mcfg, kind);
-        policy::load_model(st, a->weights, *actor);
+        // Any family: the file's metadata names it (no "model" key: AnyMorph).
+        const policy::Kind want = policy::Kind::Actor;
+        actor = policy::load_network(a->weights, &want);
       }
       rl::EvalOptions opt;
       opt.episodes = a->episodes;

@@ -1,0 +1,98 @@
+// Amorpheus (Kurin et al. 2021, "My Body is a Cage"), the paper's first baseline: one token per
+// body, a Transformer encoder over the bodies, one output per body.
+//
+//   x_b    [in]   body b's 19 observation values (critic: [19 values ; the body's action])
+//   e_b    [d]    = sqrt(d) * encoder(x_b)                     (no positional encoding)
+//   h      [N_B, d] = transformer_encoder(e)                   (post-norm layers, final LayerNorm)
+//   z_b          = decoder([h_b ; x_b])                        Linear(d + in -> 1)
+//   actor: a_j = tanh(z_{motor_body[j]});  critic: Q_j = z_{motor_body[j]}
+// Bodies without a motor (the torso) produce no output: their z is dropped, so the critic's
+// per-body Q values are one per motor, on the same [B, N_A] grid as AnyMorph's token critic, and
+// TD3 (rl/td3.cpp) treats both alike. The torso's action input is 0.
+//
+// The encoder layers are policy/transformer.h's, the code AnyMorph's encoder runs on; their
+// forward and backward are parity-tested against torch.nn.TransformerEncoderLayer through the
+// AnyMorph fixture (tests/policy/test_parity.cpp). The layers around them (input projection,
+// scale, head, gather) are checked by finite differences (tests/policy/test_baselines.cpp); there
+// is no PyTorch on the build machines to dump an Amorpheus fixture from.
+// Parameter names are those of the authors' TransformerModel: encoder.*, transformer_encoder.*,
+// decoder.*.
+#pragma once
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "policy/network.h"
+#include "policy/transformer.h"
+
+namespace anymorph::policy {
+
+struct AmorpheusConfig {
+  int in = 19;        // observation values per body (BENCHMARK.md section 5)
+  int d_model = 128;  // token width
+  int heads = 2;      // attention heads (divide d_model)
+  int ff = 256;       // feed-forward width
+  int layers = 3;     // encoder layers
+
+  // The sizes of Amorpheus's released configuration, as the AnyMorph paper ran it.
+  static AmorpheusConfig paper() { return {}; }
+  // CPU-scale runs: the same shape as ModelConfig::small (d 32, 2 heads, ff 64, 1 layer).
+  static AmorpheusConfig small() { return {19, 32, 2, 64, 1}; }
+  void validate() const;  // throws std::invalid_argument naming the bad field
+  bool operator==(const AmorpheusConfig&) const = default;
+};
+
+struct AmorpheusLayout {
+  AmorpheusLayout(const AmorpheusConfig& cfg, Kind kind);
+  AmorpheusConfig cfg;
+  Kind kind;
+  int in = 0;  // per-body input width: cfg.in (+1 for the critic's action)
+  TensorList tensors;
+  LinearLayout encoder;  // in -> d
+  std::vector<EncoderLayerLayout> layers;
+  LayerNormLayout norm;  // the stack's final LayerNorm
+  LinearLayout decoder;  // d + in -> 1
+};
+
+template <class T>
+class Amorpheus final : public Network<T> {
+ public:
+  Amorpheus(const AmorpheusConfig& cfg, Kind kind);
+
+  const AmorpheusConfig& config() const { return layout_.cfg; }
+  const AmorpheusLayout& layout() const { return layout_; }
+
+  const std::string& family() const override;
+  Kind kind() const override { return layout_.kind; }
+  bool needs_limbs() const override { return true; }
+  const TensorList& tensors() const override { return layout_.tensors; }
+  std::map<std::string, std::string> metadata() const override;
+  std::span<T> params() override { return params_; }
+  std::span<const T> params() const override { return params_; }
+  std::span<T> grads() override { return grads_; }
+  std::span<const T> grads() const override { return grads_; }
+  void zero_grad() override;
+  // Amorpheus's init_weights: encoder and decoder weights U(-0.1, 0.1), decoder bias 0; the
+  // encoder layers keep PyTorch's TransformerEncoderLayer defaults (xavier in-projection, zero
+  // attention biases, Linear defaults elsewhere, LayerNorm 1/0).
+  void init(uint64_t seed) override;
+  void copy_params_from(const Network<T>& other) override;
+
+  std::unique_ptr<NetWorkspace> make_workspace() const override;
+  void forward(NetWorkspace& ws, const NetInputs<T>& in, T* out) const override;
+  void backward(NetWorkspace& ws, const T* dout, const BackwardRequest<T>& req) override;
+
+  static AmorpheusConfig config_from_metadata(const std::map<std::string, std::string>& md,
+                                              const std::string& path);
+
+ private:
+  AmorpheusLayout layout_;
+  Buffer<T> params_, grads_;
+};
+
+extern template class Amorpheus<float>;
+extern template class Amorpheus<double>;
+
+}  // namespace anymorph::policy

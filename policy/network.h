@@ -1,0 +1,90 @@
+// The one interface the RL code trains, evaluates and saves: a policy network (actor or critic)
+// of any of the three families of the paper's comparison. AnyMorph (policy/model.h) needs only
+// the tokens; the limb-based baselines (Amorpheus, policy/amorpheus.h; SMP, policy/smp.h) also
+// need the body tree and one observation block and one action per limb: the limb view.
+//
+// Usage (as Model, through an opaque workspace so that each family keeps its own caches):
+//   std::unique_ptr<Network<float>> net = make_network<float>(spec, Kind::Actor);  // networks.h
+//   auto ws = net->make_workspace();
+//   net->forward(*ws, in, out);                       // out [B, N_A]
+//   net->zero_grad();  net->backward(*ws, dout, {});  // grads() += d(sum(out * dout))/d theta
+#pragma once
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "policy/model.h"
+#include "policy/params.h"
+
+namespace anymorph::policy {
+
+// The limb view of one morphology (morphologies/library.h limb_view builds it): bodies in
+// observation order (pre-order), each owning 19 consecutive observation values.
+struct LimbView {
+  std::span<const int> parent;      // [N_B] parent body index, -1 for the root (parent < body)
+  std::span<const int> motor_body;  // [N_A] the body each action value drives (distinct, > 0)
+};
+
+template <class T>
+struct NetInputs {
+  std::span<const int64_t> obs_ids;  // [N_S] observation tokens (AnyMorph)
+  std::span<const int64_t> act_ids;  // [N_A] motor tokens (AnyMorph)
+  LimbView limbs;                    // body tree (baselines); N_S = 19 N_B
+  const T* state = nullptr;          // [B, N_S]
+  const T* action = nullptr;         // [B, N_A], critic only
+  int batch = 0;                     // B
+};
+
+// What a forward keeps for its backward; each family derives its own.
+struct NetWorkspace {
+  virtual ~NetWorkspace() = default;
+};
+
+template <class T>
+class Network {
+ public:
+  virtual ~Network() = default;
+
+  virtual const std::string& family() const = 0;  // "anymorph", "amorpheus" or "smp"
+  virtual Kind kind() const = 0;
+  virtual bool needs_limbs() const = 0;  // the baselines read NetInputs::limbs
+  // Names (PyTorch state_dict names), shapes and offsets of params() / grads().
+  virtual const TensorList& tensors() const = 0;
+  // The sizes, as safetensors __metadata__ (with "model" = family() and "kind").
+  virtual std::map<std::string, std::string> metadata() const = 0;
+
+  virtual std::span<T> params() = 0;
+  virtual std::span<const T> params() const = 0;
+  virtual std::span<T> grads() = 0;
+  virtual std::span<const T> grads() const = 0;
+  virtual void zero_grad() = 0;
+  virtual void init(uint64_t seed) = 0;
+  // Same family, sizes and kind required (throws std::invalid_argument otherwise).
+  virtual void copy_params_from(const Network& other) = 0;
+
+  virtual std::unique_ptr<NetWorkspace> make_workspace() const = 0;
+  // out [B, N_A]: tanh actions (actor) or per-motor Q values (critic).
+  virtual void forward(NetWorkspace& ws, const NetInputs<T>& in, T* out) const = 0;
+  // Backward of the latest forward on ws, dout = d(loss)/d(out) [B, N_A]; accumulates (+=).
+  virtual void backward(NetWorkspace& ws, const T* dout, const BackwardRequest<T>& req) = 0;
+
+  // AnyMorph's last decoder layer's cross-attention [B, N_A, N_S] of ws's forward; the baselines
+  // have none (false).
+  virtual bool has_cross_attention() const { return false; }
+  virtual void cross_attention_last(const NetWorkspace&, T*) const {}
+};
+
+// Checks a limb view against the sizes of a forward; throws std::invalid_argument naming the
+// problem (`who` names the model in the message).
+void check_limbs(const LimbView& limbs, int n_s, int n_a, const char* who);
+// children[b] = number of children of body b, for a parent array.
+std::vector<int> child_counts(std::span<const int> parent);
+
+// An integer size from safetensors __metadata__; throws naming the file and the key.
+int metadata_int(const std::map<std::string, std::string>& md, const std::string& key,
+                 const std::string& path);
+
+}  // namespace anymorph::policy

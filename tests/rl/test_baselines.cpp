@@ -1,0 +1,230 @@
+// The baselines end to end: limb views from the morphology library, short TD3 runs of Amorpheus
+// and SMP, an exact resume, the CLI (train, eval, act, errors) and the three-model experiment.
+#include <unistd.h>
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "cli_run.h"
+#include "morphologies/library.h"
+#include "morphologies/tasks.h"
+#include "policy/bench.h"
+#include "rl/run_io.h"
+#include "rl/trainer.h"
+#include "sim/env.h"
+
+namespace fs = std::filesystem;
+using namespace anymorph;
+using anymorph::test::run;
+using anymorph::test::Run;
+
+namespace {
+
+rl::Td3Config tiny(const std::string& model) {
+  rl::Td3Config c;
+  c.model = model;
+  c.morphs = {"cheetah_2_back"};
+  c.preset = "tiny";
+  c.total_steps = 300;
+  c.start_steps = 100;
+  c.max_episode_steps = 50;
+  c.checkpoint_every = 100;
+  c.batch_size = 16;
+  c.threads = 1;
+  c.seed = 3;
+  return c;
+}
+
+fs::path fresh_dir(const std::string& name) {
+  auto p =
+      fs::temp_directory_path() / ("anymorph_baselines_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+}  // namespace
+
+TEST_CASE("limb view of cheetah_7_full: 7 bodies in pre-order, a torso without motor, 6 motors") {
+  const morph::Morphology m = morph::make_benchmark("cheetah_7_full");
+  const morph::LimbView v = morph::limb_view(m);
+  CHECK(v.parent == std::vector<int>{-1, 0, 1, 2, 0, 4, 5});
+  CHECK(v.children == std::vector<int>{2, 1, 1, 0, 1, 1, 0});
+  CHECK(v.max_children() == 2);
+  REQUIRE(v.motor_body.size() == 6);
+  // The action order is the simulator's: motor j drives the hinge of body motor_body[j].
+  const sim::Env env(m);
+  for (int j = 0; j < 6; ++j) CHECK(env.model().motor_dof[j] == v.motor_body[j] + 2);
+  CHECK(std::find(v.motor_body.begin(), v.motor_body.end(), 0) == v.motor_body.end());
+  // bench policy's baselines run on this tree
+  std::vector<int> parent, motor_body;
+  policy::bench_limbs(133, 6, parent, motor_body);
+  CHECK(parent == v.parent);
+  // MorphSpec carries it, observation blocks of 19 per body
+  const rl::MorphSpec s = rl::spec_of(env, m);
+  CHECK(s.obs_dim() == 19 * int(s.parent.size()));
+  CHECK(s.motor_body == v.motor_body);
+}
+
+TEST_CASE("max_children of the benchmark tasks' training bodies") {
+  auto of_task = [](const std::string& task) {
+    std::vector<morph::Morphology> ms;
+    for (const auto& n : morph::find_task(task).train) ms.push_back(morph::make_benchmark(n));
+    return morph::max_children(ms);
+  };
+  CHECK(of_task("cheetahs") == 2);
+  // Every body of every benchmark morphology has at most the most children of its template.
+  for (const auto& n : morph::benchmark_names()) {
+    const morph::Morphology m = morph::make_benchmark(n);
+    CHECK(morph::limb_view(m).max_children() <=
+          morph::limb_view(morph::family_template(m.family)).max_children());
+  }
+}
+
+TEST_CASE("amorpheus and smp train a few hundred steps with finite losses and moved weights") {
+  for (const std::string model : {"amorpheus", "smp"}) {
+    INFO(model);
+    const auto dir = fresh_dir("smoke_" + model);
+    const rl::Td3Config cfg = tiny(model);
+    rl::Td3Learner fresh(cfg, rl::network_spec_for(cfg, 1));
+    const std::vector<float> before(fresh.actor().params().begin(), fresh.actor().params().end());
+    rl::TrainOptions opt;
+    opt.out_dir = dir.string();
+    opt.quiet = true;
+    const auto s = rl::train(cfg, opt);
+    CHECK(s.env_steps == 300);
+    CHECK(s.updates == 300);
+    const auto log = rl::read_log((dir / "log.csv").string());
+    const int cl = log.column("critic_loss"), al = log.column("actor_loss");
+    REQUIRE(cl >= 0);
+    for (const auto& r : log.rows) {
+      CHECK(std::isfinite(r[cl]));
+      CHECK(std::isfinite(r[al]));
+    }
+    const auto actor = rl::load_policy(dir.string());
+    CHECK(actor->family() == model);
+    REQUIRE(actor->params().size() == before.size());
+    double moved = 0;
+    for (std::size_t i = 0; i < before.size(); ++i)
+      moved = std::max(moved, double(std::abs(actor->params()[i] - before[i])));
+    CHECK(moved > 1e-4);
+    // AnyMorph-only tools say so instead of misreading the file.
+    CHECK_THROWS_WITH(rl::load_actor(dir.string()), Catch::Contains("cross-attention"));
+    fs::remove_all(dir);
+  }
+}
+
+TEST_CASE("per-model learning rate and clipping unless given explicitly") {
+  rl::Td3Config c;
+  CHECK(rl::effective_lr(c) == 5e-5);
+  CHECK(rl::effective_grad_clip(c) == 0.1);
+  c.model = "amorpheus";
+  CHECK(rl::effective_lr(c) == 1e-4);
+  CHECK(rl::effective_grad_clip(c) == 0.1);
+  c.model = "smp";
+  CHECK(rl::effective_lr(c) == 1e-4);
+  CHECK(rl::effective_grad_clip(c) == 0.0);
+  c.lr = 3e-4;
+  c.grad_clip = 0.5;
+  CHECK(rl::effective_lr(c) == 3e-4);
+  CHECK(rl::effective_grad_clip(c) == 0.5);
+}
+
+TEST_CASE("a baseline run resumed from its checkpoint reaches the same weights") {
+  for (const std::string model : {"amorpheus", "smp"}) {
+    INFO(model);
+    const auto a = fresh_dir("straight_" + model), b = fresh_dir("resumed_" + model);
+    rl::Td3Config cfg = tiny(model);
+    cfg.morphs = {"cheetah_2_back", "cheetah_3_front"};
+    cfg.total_steps = 400;
+    rl::TrainOptions opt;
+    opt.quiet = true;
+    opt.out_dir = a.string();
+    rl::train(cfg, opt);
+    // The same run, stopped (as if killed) right after its checkpoint at step 200, then resumed.
+    struct Stop {};
+    opt.out_dir = b.string();
+    opt.on_checkpoint = [](int64_t step) {
+      if (step >= 200) throw Stop{};
+    };
+    CHECK_THROWS_AS(rl::train(cfg, opt), Stop);
+    opt.on_checkpoint = nullptr;
+    opt.resume = true;
+    rl::train(cfg, opt);
+    CHECK(slurp(a / "actor.safetensors") == slurp(b / "actor.safetensors"));
+    // A checkpoint of one model is not resumed as another.
+    rl::Td3Config other = cfg;
+    other.model = model == "smp" ? "amorpheus" : "smp";
+    CHECK_THROWS_WITH(rl::train(other, opt),
+                      Catch::Contains("holds a " + model + " run, not " + other.model));
+    fs::remove_all(a);
+    fs::remove_all(b);
+  }
+}
+
+TEST_CASE("the CLI trains an smp run, then evaluates it and acts with it on another body") {
+  const fs::path dir = fresh_dir("cli");
+  const std::string runp = (dir / "run").string();
+  Run t =
+      run("train --model smp --morphs cheetah_2_back --preset tiny --steps 150 --start-steps 100"
+          " --max-episode-steps 50 --batch-size 8 --threads 1 --out " +
+          runp);
+  INFO(t.out);
+  REQUIRE(t.code == 0);
+  CHECK_THAT(t.out, Catch::Contains("model smp (preset tiny): lr 0.0001, gradient clip none"));
+  CHECK_THAT(slurp(dir / "run" / "config.toml"), Catch::Contains("model = \"smp\""));
+  Run e = run("eval --run " + runp + " --split train --episodes 2 --json");
+  INFO(e.out);
+  REQUIRE(e.code == 0);
+  CHECK_THAT(e.out, Catch::Contains("\"morph\":\"cheetah_2_back\""));
+  // A body with a two-child torso, for a model trained with one message slot: a clear error.
+  Run a = run("act --weights " + runp + "/actor.safetensors --morph cheetah_7_full --json");
+  CHECK(a.code != 0);
+  CHECK_THAT(a.out, Catch::Contains("max_children"));
+  // A body nobody trained on, within the slots.
+  Run r = run("act --run " + runp + " --morph cheetah_3_front --json");
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("\"morph\":\"cheetah_3_front\""));
+  Run att = run("attention --run " + runp + " --morph cheetah_2_back");
+  CHECK(att.code != 0);
+  CHECK_THAT(att.out, Catch::Contains("smp run, which has none"));
+  Run bad =
+      run("train --model foo --morphs cheetah_2_back --steps 10 --out " + (dir / "bad").string());
+  CHECK(bad.code != 0);
+  CHECK_THAT(bad.out, Catch::Contains("available: anymorph, amorpheus, smp"));
+  Run bench = run("bench policy --model amorpheus --size small --reps 1 --no-td3 --threads 1");
+  INFO(bench.out);
+  CHECK(bench.code == 0);
+  CHECK_THAT(bench.out, Catch::Contains("actor forward, batch 100"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("experiment puts anymorph, amorpheus and smp side by side") {
+  const fs::path d = fresh_dir("experiment");
+  const Run r =
+      run("experiment --models anymorph,amorpheus,smp --morphs cheetah_3_front --seeds 0 --steps 60"
+          " --preset tiny --start-steps 40 --max-episode-steps 20 --batch-size 8"
+          " --checkpoint-every 40 --replay-total 1000 --threads 1 --fractions 0,1 --quiet --out " +
+          d.string());
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  const std::string md = slurp(d / "summary.md");
+  for (const char* m : {"anymorph", "amorpheus", "smp"}) {
+    CHECK_THAT(md, Catch::Contains(std::string("| ") + m + " | 1 | 60 |"));
+    CHECK_THAT(md, Catch::Contains(std::string("| ") + m + " | cheetah_3_front |"));
+    CHECK(fs::exists(d / m / "seed0" / "actor.safetensors"));
+  }
+  CHECK_THAT(md, Catch::Contains("amorpheus by random"));
+  CHECK_THAT(md, Catch::Contains("anymorph by cross-attention"));
+  fs::remove_all(d);
+}

@@ -232,8 +232,8 @@ std::string summary_markdown(const ExperimentResult& r) {
     std::string orders;
     for (const auto& model : o.models)
       if (const auto v = runs_of(model); !v.empty())
-        orders += (orders.empty() ? "" : ", ") + model + " by " + v[0]->robust.order_by;
-    md += "\nCorruption order: " + orders + ".\n";
+        orders += (orders.empty() ? "" : "; ") + model + ": " + v[0]->robust.order_by;
+    md += "\nCorruption order per model: " + orders + ".\n";
   }
   // Runs.
   md +=

@@ -55,7 +55,7 @@ template <class Cfg, class Visitor>
 void visit_fields(Cfg& c, Visitor&& v) {
   v("task", c.task, "benchmark task whose train split is trained on");
   v("morphs", c.morphs, "training morphologies (names or MJCF paths), instead of the task's");
-  v("model", c.model, "policy family");
+  v("model", c.model, "policy family: anymorph, amorpheus or smp");
   v("preset", c.preset, "model size: paper or small");
   v("steps", c.total_steps, "environment steps, summed over morphologies");
   v("seed", c.seed, "random seed");

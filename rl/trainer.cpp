@@ -154,6 +154,14 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
                                ck.get("network") + "versus\n" + network_record);
     ctr = counters_from_string(ck.get("counters"));
     learner.deserialize(ck.get("learner"));
+    if (ck.has("replay_capacity")) {
+      // A run resumed with a larger --steps keeps the buffers it was started with (their size
+      // follows the step budget, which may change on resume).
+      const int64_t cap = std::stoll(ck.get("replay_capacity"));
+      buffers.clear();
+      for (int k = 0; k < K; ++k)
+        buffers.emplace_back(std::size_t(cap), specs[k].obs_dim(), specs[k].act_dim());
+    }
     if (ck.has("replay.0")) {
       for (int k = 0; k < K; ++k) {
         std::istringstream is(ck.get("replay." + std::to_string(k)), std::ios::binary);
@@ -176,6 +184,7 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
     Checkpoint ck;
     ck.put("config", config_to_toml(cfg));
     ck.put("network", network_record);
+    ck.put("replay_capacity", std::to_string(buffers[0].capacity()));
     ck.put("counters", counters_to_string(ctr));
     ck.put("learner", learner.serialize());
     if (cfg.save_replay)

@@ -101,6 +101,9 @@ void add_rl_commands(CLI::App& app) {
         // The run's saved configuration, with a new step budget if one is given.
         rl::Td3Config saved = rl::read_run_config(*out);
         if (flags->opts.at("steps")->count() > 0) saved.total_steps = cfg.total_steps;
+        if (flags->opts.at("model")->count() > 0 && cfg.model != saved.model)
+          throw std::invalid_argument("cannot resume " + *out + " as --model " + cfg.model +
+                                      ": it is a " + saved.model + " run");
         cfg = saved;
       }
       rl::TrainOptions opt;

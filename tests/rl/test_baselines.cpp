@@ -161,6 +161,10 @@ TEST_CASE("a baseline run resumed from its checkpoint reaches the same weights")
     opt.resume = true;
     rl::train(cfg, opt);
     CHECK(slurp(a / "actor.safetensors") == slurp(b / "actor.safetensors"));
+    // More steps on resume: the run goes on with the buffers it was started with.
+    rl::Td3Config longer = cfg;
+    longer.total_steps = 600;
+    CHECK(rl::train(longer, opt).env_steps == 600);
     // A checkpoint of one model is not resumed as another.
     rl::Td3Config other = cfg;
     other.model = model == "smp" ? "amorpheus" : "smp";
@@ -224,7 +228,7 @@ TEST_CASE("experiment puts anymorph, amorpheus and smp side by side") {
     CHECK_THAT(md, Catch::Contains(std::string("| ") + m + " | cheetah_3_front |"));
     CHECK(fs::exists(d / m / "seed0" / "actor.safetensors"));
   }
-  CHECK_THAT(md, Catch::Contains("amorpheus by random"));
-  CHECK_THAT(md, Catch::Contains("anymorph by cross-attention"));
+  CHECK_THAT(md, Catch::Contains(
+                     "order per model: anymorph: cross-attention; amorpheus: random; smp: random"));
   fs::remove_all(d);
 }

@@ -10,11 +10,11 @@
 // per-body Q values are one per motor, on the same [B, N_A] grid as AnyMorph's token critic, and
 // TD3 (rl/td3.cpp) treats both alike. The torso's action input is 0.
 //
-// The encoder layers are policy/transformer.h's, the code AnyMorph's encoder runs on; their
-// forward and backward are parity-tested against torch.nn.TransformerEncoderLayer through the
-// AnyMorph fixture (tests/policy/test_parity.cpp). The layers around them (input projection,
-// scale, head, gather) are checked by finite differences (tests/policy/test_baselines.cpp); there
-// is no PyTorch on the build machines to dump an Amorpheus fixture from.
+// The encoder layers are policy/transformer.h's, the code AnyMorph's encoder runs on. The whole
+// network (outputs, every parameter gradient, d state, d action) agrees with the same module
+// written with torch.nn.TransformerEncoder to 1e-9 in double (tests/policy/
+// test_amorpheus_parity.cpp, fixture from tests/data/make_amorpheus_fixture.py, PyTorch 1.13),
+// and its backward with finite differences (tests/policy/test_baselines.cpp).
 // Parameter names are those of the authors' TransformerModel: encoder.*, transformer_encoder.*,
 // decoder.*.
 #pragma once

@@ -3,7 +3,7 @@
 # task, both at once (one thread each), for MINUTES of wall time each, then evaluates the trained
 # actor, a uniform random policy and the zero policy the same way (deterministic episodes, same
 # seeds) on the training bodies and the held-out ones. Writes bench/learn_results.md.
-#   MINUTES=50 STEPS=1000000 bench/learn.sh
+#   MINUTES=50 STEPS=1000000 LR=3e-4 TAU=0.005 BATCH=64 CRITIC=amorpheus bench/learn.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/tools/anymorph}
@@ -12,8 +12,10 @@ MINUTES=${MINUTES:-50}
 STEPS=${STEPS:-1000000}
 EPISODES=${EPISODES:-5}
 LR=${LR:-3e-4}
+TAU=${TAU:-0.005}
+CRITIC=${CRITIC:-}   # empty: the token critic of ANYMORPH.md; amorpheus: the authors' limb critic
 BATCH=${BATCH:-64}
-COMMON=(--preset small --steps "$STEPS" --start-steps 5000 --threads 1 --seed 0 --quiet --lr "$LR" --batch-size "$BATCH"
+COMMON=(--preset small --steps "$STEPS" --start-steps 5000 --threads 1 --seed 0 --quiet --lr "$LR" --tau "$TAU" --batch-size "$BATCH" --critic "$CRITIC"
         --checkpoint-every 10000 --max-minutes "$MINUTES")
 mkdir -p "$OUT"
 run() {  # name, train flags...
@@ -28,11 +30,11 @@ run cheetah --morphs cheetah_7_full > "$OUT/cheetah.train.txt" 2>&1 &
 run cheetahs --task cheetahs > "$OUT/cheetahs.train.txt" 2>&1 &
 wait
 
-report="bench/learn_results.md"
+report=${REPORT:-bench/learn_results.md}
 {
   echo "# Learning benchmark: $(date -u +%Y-%m-%d), $MINUTES min per run, small preset"
   echo
-  echo "Command: \`MINUTES=$MINUTES LR=$LR BATCH=$BATCH bench/learn.sh\` (other TD3 settings as ANYMORPH.md, start steps 5000); $EPISODES deterministic episodes per body."
+  echo "Command: \`MINUTES=$MINUTES LR=$LR TAU=$TAU BATCH=$BATCH CRITIC=$CRITIC bench/learn.sh\` (other TD3 settings as ANYMORPH.md, start steps 5000); $EPISODES deterministic episodes per body."
   for name in cheetah cheetahs; do
     if [ ! -f "$OUT/$name/actor.safetensors" ]; then
       echo; echo "## $name: no checkpoint yet (the run did not finish a collection round)"; continue

@@ -176,12 +176,12 @@ ZeroShot zero_shot(const std::vector<RunGroup>& groups, const std::string& split
       const std::string path = run + "/eval_" + split + "_actor.json";
       if (!fs::exists(path)) {
         const Td3Config cfg = read_run_config(run);
-        const policy::Model<float> actor = load_actor(run);
+        const std::unique_ptr<policy::Network<float>> actor = load_policy(run);
         EvalOptions opt;
         opt.episodes = episodes;
         opt.threads = threads;
         opt.max_episode_steps = cfg.max_episode_steps;
-        EvalResult r = evaluate(&actor, split_morphologies(cfg, split), opt);
+        EvalResult r = evaluate(actor.get(), split_morphologies(cfg, split), opt);
         r.split = split;
         write_text_file(path, eval_json(r) + "\n");
       }

@@ -60,13 +60,21 @@ policy::NetworkSpec network_spec_for(const Td3Config& cfg, int max_children) {
 Td3Learner::Td3Learner(const Td3Config& cfg, const policy::NetworkSpec& spec)
     : cfg_(cfg),
       spec_(spec),
+      critic_spec_([&] {
+        policy::NetworkSpec c = spec;
+        if (!cfg.critic.empty()) {
+          policy::check_family(cfg.critic, "--critic");
+          c.family = cfg.critic;
+        }
+        return c;
+      }()),
       grad_clip_(effective_grad_clip(cfg)),
       actor_(policy::make_network<float>(spec, Kind::Actor)),
       actor_target_(policy::make_network<float>(spec, Kind::Actor)),
-      critic1_(policy::make_network<float>(spec, Kind::Critic)),
-      critic2_(policy::make_network<float>(spec, Kind::Critic)),
-      critic1_target_(policy::make_network<float>(spec, Kind::Critic)),
-      critic2_target_(policy::make_network<float>(spec, Kind::Critic)),
+      critic1_(policy::make_network<float>(critic_spec_, Kind::Critic)),
+      critic2_(policy::make_network<float>(critic_spec_, Kind::Critic)),
+      critic1_target_(policy::make_network<float>(critic_spec_, Kind::Critic)),
+      critic2_target_(policy::make_network<float>(critic_spec_, Kind::Critic)),
       actor_opt_(actor_->params().size(), {.lr = effective_lr(cfg)}),
       critic_opt_(critic1_->params().size() + critic2_->params().size(), {.lr = effective_lr(cfg)}),
       sample_rng_(cfg.seed * 0x9E3779B97F4A7C15ull + 11),

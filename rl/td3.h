@@ -22,7 +22,10 @@ struct Td3Config {
   std::vector<std::string> morphs;  // explicit training morphologies (overrides the task)
   std::string model = "anymorph";   // policy family: anymorph, amorpheus or smp (policy/networks.h)
   std::string preset = "small";     // model size: "paper", "small" or "tiny" (model_config_for)
-  int64_t total_steps = 200'000;    // environment steps, summed over morphologies
+  // Critic family: empty = the model's own (AnyMorph: the token critic of ANYMORPH.md); e.g.
+  // "amorpheus" pairs the AnyMorph actor with Amorpheus's limb critic, as the authors' runs did.
+  std::string critic;
+  int64_t total_steps = 200'000;  // environment steps, summed over morphologies
   uint64_t seed = 0;
   int threads = 2;                    // environment and learner threads
   int64_t checkpoint_every = 20'000;  // environment steps between checkpoints
@@ -57,6 +60,7 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("morphs", c.morphs, "training morphologies (names or MJCF paths), instead of the task's");
   v("model", c.model, "policy family: anymorph, amorpheus or smp");
   v("preset", c.preset, "model size: paper or small");
+  v("critic", c.critic, "critic family (empty: the model's own; amorpheus: the authors' runs)");
   v("steps", c.total_steps, "environment steps, summed over morphologies");
   v("seed", c.seed, "random seed");
   v("threads", c.threads, "threads for environments and learner");
@@ -126,6 +130,7 @@ class Td3Learner {
 
   policy::Network<float>& actor() { return *actor_; }
   const policy::Network<float>& actor() const { return *actor_; }
+  const policy::Network<float>& critic() const { return *critic1_; }
   const policy::NetworkSpec& spec() const { return spec_; }
 
   // Every network, optimiser moment and counter, for checkpoints.
@@ -142,7 +147,8 @@ class Td3Learner {
 
   Td3Config cfg_;
   policy::NetworkSpec spec_;
-  double grad_clip_ = 0;  // effective_grad_clip(cfg_)
+  policy::NetworkSpec critic_spec_;  // spec_ with the critic's family
+  double grad_clip_ = 0;             // effective_grad_clip(cfg_)
   std::unique_ptr<policy::Network<float>> actor_, actor_target_;
   std::unique_ptr<policy::Network<float>> critic1_, critic2_, critic1_target_, critic2_target_;
   policy::Adam<float> actor_opt_, critic_opt_;

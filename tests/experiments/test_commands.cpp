@@ -88,7 +88,7 @@ TEST_CASE("experiment commands name what an incomplete run directory lacks") {
   CHECK_THAT(x.out, Catch::Contains((e / "anymorph" / "seed0" / "checkpoint.bin").string()));
   const Result m = run("experiment --task cheetahs --models mlp --out " + e.string());
   CHECK(m.rc == 1);
-  CHECK_THAT(m.out, Catch::Contains("unknown model 'mlp' (known: anymorph)"));
+  CHECK_THAT(m.out, Catch::Contains("unknown model 'mlp' (known: anymorph, amorpheus, smp)"));
   const Result f = run("robustness --run " + e.string() + " --fractions 0,2");
   CHECK(f.rc == 1);
 }

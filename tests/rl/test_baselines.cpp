@@ -123,6 +123,38 @@ TEST_CASE("amorpheus and smp train a few hundred steps with finite losses and mo
   }
 }
 
+TEST_CASE("the anymorph actor trains with amorpheus's limb critic as in the authors' runs") {
+  const auto dir = fresh_dir("critic");
+  rl::Td3Config cfg = tiny("anymorph");
+  cfg.critic = "amorpheus";
+  rl::Td3Learner fresh(cfg, rl::network_spec_for(cfg, 1));
+  CHECK(fresh.actor().family() == "anymorph");
+  CHECK(fresh.critic().family() == "amorpheus");
+  CHECK(fresh.critic().kind() == policy::Kind::Critic);
+  const std::vector<float> before(fresh.actor().params().begin(), fresh.actor().params().end());
+  rl::TrainOptions opt;
+  opt.out_dir = dir.string();
+  opt.quiet = true;
+  const auto s = rl::train(cfg, opt);
+  CHECK(s.updates == 300);
+  const auto log = rl::read_log((dir / "log.csv").string());
+  const int cl = log.column("critic_loss");
+  REQUIRE(cl >= 0);
+  for (const auto& r : log.rows) CHECK(std::isfinite(r[cl]));
+  // The exported actor is a plain AnyMorph actor: eval and act need no limbs.
+  const policy::Model<float> actor = rl::load_actor(dir.string());
+  double moved = 0;
+  for (std::size_t i = 0; i < before.size(); ++i)
+    moved = std::max(moved, double(std::abs(actor.params()[i] - before[i])));
+  CHECK(moved > 1e-4);
+  CHECK(rl::read_run_config(dir.string()).critic == "amorpheus");
+  rl::Td3Config bad = cfg;
+  bad.critic = "mlp";
+  CHECK_THROWS_WITH(rl::Td3Learner(bad, rl::network_spec_for(bad, 1)),
+                    Catch::Contains("unknown") && Catch::Contains("amorpheus"));
+  fs::remove_all(dir);
+}
+
 TEST_CASE("per-model learning rate and clipping unless given explicitly") {
   rl::Td3Config c;
   CHECK(rl::effective_lr(c) == 5e-5);

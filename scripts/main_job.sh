@@ -11,7 +11,7 @@ if [ -f "$RUN/checkpoint.bin" ]; then
 else
   # The AnyMorph actor with the authors' limb critic (--critic amorpheus): with the token critic
   # the actor learned to stand still, not to run (bench/README.md, "Learning").
-  "$BIN" train --task cheetahs --preset small --steps "${STEPS:-3600}" --start-steps 1200 \
+  "$BIN" train --task cheetahs --preset small --steps "${STEPS:-9600}" --start-steps 1200 \
     --max-episode-steps 100 --batch-size 64 --seed 0 --critic amorpheus --lr 3e-4 --tau 0.005 \
     --out "$RUN" "$@"
 fi

@@ -4,6 +4,8 @@
 # actor, a uniform random policy and the zero policy the same way (deterministic episodes, same
 # seeds) on the training bodies and the held-out ones. Writes bench/learn_results.md.
 #   MINUTES=50 STEPS=1000000 LR=3e-4 TAU=0.005 BATCH=64 CRITIC=amorpheus bench/learn.sh
+# MODEL picks the family (anymorph, amorpheus, smp), ORDER the update order (sequential as
+# ANYMORPH.md, or interleaved), RUNS which of the two runs ("cheetah cheetahs") to do.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/tools/anymorph}
@@ -15,7 +17,10 @@ LR=${LR:-3e-4}
 TAU=${TAU:-0.005}
 CRITIC=${CRITIC:-}   # empty: the token critic of ANYMORPH.md; amorpheus: the authors' limb critic
 BATCH=${BATCH:-64}
-COMMON=(--preset small --steps "$STEPS" --start-steps 5000 --threads 1 --seed 0 --quiet --lr "$LR" --tau "$TAU" --batch-size "$BATCH" --critic "$CRITIC"
+MODEL=${MODEL:-anymorph}
+ORDER=${ORDER:-sequential}
+RUNS=${RUNS:-cheetah cheetahs}
+COMMON=(--model "$MODEL" --update-order "$ORDER" --preset small --steps "$STEPS" --start-steps 5000 --threads 1 --seed 0 --quiet --lr "$LR" --tau "$TAU" --batch-size "$BATCH" --critic "$CRITIC"
         --checkpoint-every 10000 --max-minutes "$MINUTES")
 mkdir -p "$OUT"
 run() {  # name, train flags...
@@ -26,16 +31,21 @@ run() {  # name, train flags...
     "$BIN" train "$@" "${COMMON[@]}" --out "$OUT/$name"
   fi
 }
-run cheetah --morphs cheetah_7_full > "$OUT/cheetah.train.txt" 2>&1 &
-run cheetahs --task cheetahs > "$OUT/cheetahs.train.txt" 2>&1 &
+for name in $RUNS; do
+  case $name in
+    cheetah) run cheetah --morphs cheetah_7_full > "$OUT/cheetah.train.txt" 2>&1 & ;;
+    cheetahs) run cheetahs --task cheetahs > "$OUT/cheetahs.train.txt" 2>&1 & ;;
+    *) echo "unknown run '$name' (cheetah or cheetahs)" >&2; exit 2 ;;
+  esac
+done
 wait
 
 report=${REPORT:-bench/learn_results.md}
 {
   echo "# Learning benchmark: $(date -u +%Y-%m-%d), $MINUTES min per run, small preset"
   echo
-  echo "Command: \`MINUTES=$MINUTES LR=$LR TAU=$TAU BATCH=$BATCH CRITIC=$CRITIC bench/learn.sh\` (other TD3 settings as ANYMORPH.md, start steps 5000); $EPISODES deterministic episodes per body."
-  for name in cheetah cheetahs; do
+  echo "Command: \`MINUTES=$MINUTES LR=$LR TAU=$TAU BATCH=$BATCH MODEL=$MODEL CRITIC=$CRITIC ORDER=$ORDER RUNS=\"$RUNS\" bench/learn.sh\` (other TD3 settings as ANYMORPH.md, start steps 5000); $EPISODES deterministic episodes per body."
+  for name in $RUNS; do
     if [ ! -f "$OUT/$name/actor.safetensors" ]; then
       echo; echo "## $name: no checkpoint yet (the run did not finish a collection round)"; continue
     fi

@@ -209,6 +209,25 @@ void Td3Learner::train(const MorphSpec& spec, const ReplayBuffer& buffer, int64_
   }
 }
 
+void Td3Learner::train_interleaved(std::span<const MorphSpec> specs,
+                                   std::span<const ReplayBuffer> buffers, int64_t n,
+                                   UpdateStats& stats) {
+  if (specs.size() != buffers.size())
+    throw std::logic_error("Td3Learner::train_interleaved: one buffer per morphology");
+  for (std::size_t k = 0; k < specs.size(); ++k)
+    if (buffers[k].obs_dim() != specs[k].obs_dim() || buffers[k].act_dim() != specs[k].act_dim())
+      throw std::logic_error("Td3Learner::train_interleaved: buffer and morphology sizes differ for " +
+                             specs[k].name);
+  for (int64_t it = 0; it < n; ++it) {
+    const bool actor_round = (it + 1) % cfg_.policy_freq == 0;
+    for (std::size_t k = 0; k < specs.size(); ++k) {
+      buffers[k].sample(cfg_.batch_size, sample_rng_, batch_);
+      critic_update(specs[k], batch_, stats);
+      if (actor_round) actor_update(specs[k], batch_, stats);
+    }
+  }
+}
+
 // --- checkpoint state
 // ---------------------------------------------------------------------------------
 namespace {

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -41,6 +42,11 @@ struct Td3Config {
   int policy_freq = 2;                // critic updates per actor (and target) update
   int64_t start_steps = 10'000;       // initial steps of uniform random actions
   int64_t replay_total = 10'000'000;  // transitions, split evenly over the morphologies
+  // Order of a round's updates. "sequential" (ANYMORPH.md, the authors' code): all of one
+  // morphology's updates, then the next's. "interleaved": the same updates on the same buffers,
+  // one morphology after another per update, so the shared networks are not pulled towards each
+  // body in turn for a thousand steps at a time.
+  std::string update_order = "sequential";
   // The two settings the paper gives per model. A negative value (the default) means the model's
   // own, from effective_lr / effective_grad_clip: AnyMorph lr 5e-5, clip 0.1; Amorpheus lr 1e-4,
   // clip 0.1; SMP lr 1e-4, no clipping. An explicit value applies to any model.
@@ -76,6 +82,8 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("policy_freq", c.policy_freq, "critic updates per actor update");
   v("start_steps", c.start_steps, "initial steps of uniform random actions");
   v("replay_total", c.replay_total, "replay capacity, split over morphologies");
+  v("update_order", c.update_order,
+    "sequential (ANYMORPH.md: one morphology's updates after another's) or interleaved");
   v("lr", c.lr, "Adam learning rate (< 0: the model's, anymorph 5e-5, amorpheus and smp 1e-4)");
   v("grad_clip", c.grad_clip,
     "gradient-norm clip (0: none; < 0: the model's, 0.1 for anymorph and amorpheus, none for smp)");
@@ -124,6 +132,11 @@ class Td3Learner {
   // critic update (counted over the whole run) is followed by an actor update and the Polyak
   // update of all three targets.
   void train(const MorphSpec& spec, const ReplayBuffer& buffer, int64_t n, UpdateStats& stats);
+  // `n` rounds of one update per morphology, in order (update_order = interleaved). In every
+  // policy_freq-th round each morphology's critic update is followed by its actor update, so
+  // every body trains the actor whatever the number of bodies.
+  void train_interleaved(std::span<const MorphSpec> specs, std::span<const ReplayBuffer> buffers,
+                         int64_t n, UpdateStats& stats);
 
   // Deterministic action of the current actor: state [B, N_S] -> action [B, N_A].
   void act(const MorphSpec& spec, const float* state, int batch, float* action);

@@ -103,6 +103,9 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
   if (cfg.threads < 1) throw std::invalid_argument("--threads must be at least 1");
   if (cfg.batch_size < 1 || cfg.policy_freq < 1 || cfg.max_episode_steps < 1)
     throw std::invalid_argument("batch_size, policy_freq and max_episode_steps must be positive");
+  if (cfg.update_order != "sequential" && cfg.update_order != "interleaved")
+    throw std::invalid_argument("--update-order must be sequential or interleaved, not '" +
+                                cfg.update_order + "'");
   if (opt.out_dir.empty()) throw std::invalid_argument("--out is required");
   omp_set_num_threads(cfg.threads);
 
@@ -274,11 +277,14 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
     const double collect_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t_round).count();
 
-    // --- learn: for each morphology in turn, round_steps / K updates on its buffer ---
+    // --- learn: round_steps / K updates on each morphology's buffer ---
     const auto t_learn = std::chrono::steady_clock::now();
     UpdateStats stats;
     const int64_t per = round_steps / K;
-    for (int k = 0; k < K; ++k) learner.train(specs[k], buffers[k], per, stats);
+    if (cfg.update_order == "interleaved")
+      learner.train_interleaved(specs, buffers, per, stats);
+    else
+      for (int k = 0; k < K; ++k) learner.train(specs[k], buffers[k], per, stats);
     ctr.updates += stats.critic_updates;
     const double learn_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t_learn).count();

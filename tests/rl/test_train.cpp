@@ -8,13 +8,16 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <sstream>
 #include <thread>
 
+#include "morphologies/library.h"
 #include "policy/safetensors.h"
 #include "rl/checkpoint.h"
 #include "rl/run_io.h"
 #include "rl/trainer.h"
+#include "sim/env.h"
 
 namespace fs = std::filesystem;
 using namespace anymorph;
@@ -159,4 +162,75 @@ TEST_CASE("a run killed mid-way resumes from its checkpoint to the same weights"
   CHECK(rl::read_log((b / "log.csv").string()).rows.size() == std::size_t(rounds_b));
   fs::remove_all(a);
   fs::remove_all(b);
+}
+
+TEST_CASE("interleaved updates: same count per body, every body trains the actor") {
+  rl::Td3Config cfg = tiny_config();
+  cfg.policy_freq = 2;
+  const std::vector<std::string> names = {"cheetah_2_back", "cheetah_3_front", "cheetah_2_front"};
+  std::vector<rl::MorphSpec> specs;
+  std::vector<rl::ReplayBuffer> buffers;
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (const auto& n : names) {
+    const auto m = morph::resolve_morphology(n);
+    sim::Env env(m);
+    specs.push_back(rl::spec_of(env, m));
+    buffers.emplace_back(64, specs.back().obs_dim(), specs.back().act_dim());
+    std::vector<double> s(specs.back().obs_dim()), a(specs.back().act_dim()), s2(s.size());
+    for (int i = 0; i < 64; ++i) {
+      for (auto* v : {&s, &a, &s2})
+        for (double& x : *v) x = u(rng);
+      buffers.back().add(s, a, u(rng), s2, false);
+    }
+  }
+  rl::Td3Learner seq(cfg, rl::model_config_for(cfg)), inter(cfg, rl::model_config_for(cfg));
+  REQUIRE(std::equal(seq.actor().params().begin(), seq.actor().params().end(),
+                     inter.actor().params().begin()));
+  rl::UpdateStats s_seq, s_int;
+  for (std::size_t k = 0; k < specs.size(); ++k) seq.train(specs[k], buffers[k], 4, s_seq);
+  inter.train_interleaved(specs, buffers, 4, s_int);
+  // Three bodies, four updates each: twelve critic updates and six actor updates either way;
+  // interleaved, each body's second and fourth updates are its actor updates.
+  CHECK(s_seq.critic_updates == 12);
+  CHECK(s_seq.actor_updates == 6);
+  CHECK(s_int.critic_updates == 12);
+  CHECK(s_int.actor_updates == 6);
+  CHECK(std::isfinite(s_int.critic_loss));
+  CHECK(std::isfinite(s_int.actor_loss));
+  // The order is not cosmetic: the same updates in another order end in other weights.
+  double diff = 0;
+  for (std::size_t i = 0; i < seq.actor().params().size(); ++i)
+    diff = std::max(diff, double(std::abs(seq.actor().params()[i] - inter.actor().params()[i])));
+  CHECK(diff > 1e-6);
+  // Mismatched inputs are refused.
+  CHECK_THROWS(inter.train_interleaved(std::span(specs).first(2), buffers, 1, s_int));
+  // And the trainer names the field when the order is unknown.
+  const auto dir = fresh_dir("order");
+  cfg.update_order = "random";
+  rl::TrainOptions opt;
+  opt.out_dir = dir.string();
+  opt.quiet = true;
+  CHECK_THROWS_WITH(rl::train(cfg, opt), Catch::Contains("--update-order"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("an interleaved run of two bodies trains with finite losses") {
+  const auto dir = fresh_dir("interleaved");
+  rl::Td3Config cfg = tiny_config();
+  cfg.morphs = {"cheetah_2_back", "cheetah_3_front"};
+  cfg.update_order = "interleaved";
+  cfg.total_steps = 200;
+  rl::TrainOptions opt;
+  opt.out_dir = dir.string();
+  opt.quiet = true;
+  const auto s = rl::train(cfg, opt);
+  CHECK(s.env_steps == 200);
+  CHECK(s.updates == 200);
+  const auto log = rl::read_log((dir / "log.csv").string());
+  const int cl = log.column("critic_loss");
+  REQUIRE(cl >= 0);
+  for (const auto& r : log.rows) CHECK(std::isfinite(r[cl]));
+  CHECK(rl::read_run_config(dir.string()).update_order == "interleaved");
+  fs::remove_all(dir);
 }

@@ -53,18 +53,7 @@ struct AmorpheusWorkspace final : NetWorkspace {
   Buffer<T> dy, dz, dhin, dh, de, dx;
 };
 
-template <class T>
-AmorpheusWorkspace<T>& cast(NetWorkspace& ws) {
-  auto* w = dynamic_cast<AmorpheusWorkspace<T>*>(&ws);
-  if (!w) throw std::invalid_argument("amorpheus: workspace of another model");
-  return *w;
-}
-
 }  // namespace
-
-template <class T>
-Amorpheus<T>::Amorpheus(const AmorpheusConfig& cfg, Kind kind)
-    : layout_(cfg, kind), params_(layout_.tensors.total()), grads_(layout_.tensors.total()) {}
 
 template <class T>
 const std::string& Amorpheus<T>::family() const {
@@ -94,19 +83,6 @@ AmorpheusConfig Amorpheus<T>::config_from_metadata(const std::map<std::string, s
   c.ff = metadata_int(md, "ff", path);
   c.layers = metadata_int(md, "layers", path);
   return c;
-}
-
-template <class T>
-void Amorpheus<T>::zero_grad() {
-  std::fill(grads_.begin(), grads_.end(), T(0));
-}
-
-template <class T>
-void Amorpheus<T>::copy_params_from(const Network<T>& other) {
-  const auto* o = dynamic_cast<const Amorpheus<T>*>(&other);
-  if (!o || !(o->config() == config()) || o->kind() != kind())
-    throw std::invalid_argument("copy_params_from: networks differ in family, sizes or kind");
-  params_ = o->params_;
 }
 
 template <class T>
@@ -154,7 +130,7 @@ std::unique_ptr<NetWorkspace> Amorpheus<T>::make_workspace() const {
 
 template <class T>
 void Amorpheus<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) const {
-  AmorpheusWorkspace<T>& ws = cast<T>(wsb);
+  AmorpheusWorkspace<T>& ws = workspace_as<AmorpheusWorkspace<T>>(wsb, "amorpheus");
   const AmorpheusLayout& L = layout_;
   const bool critic = L.kind == Kind::Critic;
   const int B = in.batch, Nb = static_cast<int>(in.limbs.parent.size()),
@@ -211,9 +187,9 @@ void Amorpheus<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) co
 
 template <class T>
 void Amorpheus<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>& req) {
-  AmorpheusWorkspace<T>& ws = cast<T>(wsb);
+  AmorpheusWorkspace<T>& ws = workspace_as<AmorpheusWorkspace<T>>(wsb, "amorpheus");
   if (ws.B == 0) throw std::logic_error("amorpheus backward: no forward pass on this workspace");
-  if (req.d_action && kind() != Kind::Critic)
+  if (req.d_action && this->kind() != Kind::Critic)
     throw std::invalid_argument("amorpheus backward: only the critic has d_action");
   const AmorpheusLayout& L = layout_;
   const bool critic = L.kind == Kind::Critic;

@@ -57,28 +57,16 @@ struct AmorpheusLayout {
 };
 
 template <class T>
-class Amorpheus final : public Network<T> {
+class Amorpheus final : public LayoutNetwork<T, AmorpheusLayout> {
  public:
-  Amorpheus(const AmorpheusConfig& cfg, Kind kind);
-
-  const AmorpheusConfig& config() const { return layout_.cfg; }
-  const AmorpheusLayout& layout() const { return layout_; }
+  Amorpheus(const AmorpheusConfig& cfg, Kind kind) : LayoutNetwork<T, AmorpheusLayout>(cfg, kind) {}
 
   const std::string& family() const override;
-  Kind kind() const override { return layout_.kind; }
-  bool needs_limbs() const override { return true; }
-  const TensorList& tensors() const override { return layout_.tensors; }
   std::map<std::string, std::string> metadata() const override;
-  std::span<T> params() override { return params_; }
-  std::span<const T> params() const override { return params_; }
-  std::span<T> grads() override { return grads_; }
-  std::span<const T> grads() const override { return grads_; }
-  void zero_grad() override;
   // Amorpheus's init_weights: encoder and decoder weights U(-0.1, 0.1), decoder bias 0; the
   // encoder layers keep PyTorch's TransformerEncoderLayer defaults (xavier in-projection, zero
   // attention biases, Linear defaults elsewhere, LayerNorm 1/0).
   void init(uint64_t seed) override;
-  void copy_params_from(const Network<T>& other) override;
 
   std::unique_ptr<NetWorkspace> make_workspace() const override;
   void forward(NetWorkspace& ws, const NetInputs<T>& in, T* out) const override;
@@ -88,8 +76,9 @@ class Amorpheus final : public Network<T> {
                                               const std::string& path);
 
  private:
-  AmorpheusLayout layout_;
-  Buffer<T> params_, grads_;
+  using LayoutNetwork<T, AmorpheusLayout>::layout_;
+  using LayoutNetwork<T, AmorpheusLayout>::params_;
+  using LayoutNetwork<T, AmorpheusLayout>::grads_;
 };
 
 extern template class Amorpheus<float>;

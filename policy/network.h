@@ -9,10 +9,12 @@
 //   net->forward(*ws, in, out);                       // out [B, N_A]
 //   net->zero_grad();  net->backward(*ws, dout, {});  // grads() += d(sum(out * dout))/d theta
 #pragma once
+#include <algorithm>
 #include <cstdint>
 #include <map>
 #include <memory>
 #include <span>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -76,6 +78,48 @@ class Network {
   virtual bool has_cross_attention() const { return false; }
   virtual void cross_attention_last(const NetWorkspace&, T*) const {}
 };
+
+// The plumbing the limb-based baselines share: a layout (config, kind, tensors) built from the
+// config, and flat parameter and gradient buffers over its tensors. A family derives from it and
+// adds family(), metadata(), init, forward and backward. `Layout` has members cfg, kind, tensors
+// and a constructor Layout(cfg, kind).
+template <class T, class Layout>
+class LayoutNetwork : public Network<T> {
+ public:
+  using Config = decltype(Layout::cfg);
+  LayoutNetwork(const Config& cfg, Kind kind)
+      : layout_(cfg, kind), params_(layout_.tensors.total()), grads_(layout_.tensors.total()) {}
+
+  const Config& config() const { return layout_.cfg; }
+  const Layout& layout() const { return layout_; }
+
+  Kind kind() const override { return layout_.kind; }
+  bool needs_limbs() const override { return true; }
+  const TensorList& tensors() const override { return layout_.tensors; }
+  std::span<T> params() override { return params_; }
+  std::span<const T> params() const override { return params_; }
+  std::span<T> grads() override { return grads_; }
+  std::span<const T> grads() const override { return grads_; }
+  void zero_grad() override { std::fill(grads_.begin(), grads_.end(), T(0)); }
+  void copy_params_from(const Network<T>& other) override {
+    const auto* o = dynamic_cast<const LayoutNetwork*>(&other);
+    if (!o || !(o->config() == config()) || o->kind() != kind())
+      throw std::invalid_argument("copy_params_from: networks differ in family, sizes or kind");
+    params_ = o->params_;
+  }
+
+ protected:
+  Layout layout_;
+  Buffer<T> params_, grads_;
+};
+
+// ws as the workspace type W of the family `who`; throws when it is another family's.
+template <class W>
+W& workspace_as(NetWorkspace& ws, const char* who) {
+  auto* w = dynamic_cast<W*>(&ws);
+  if (!w) throw std::invalid_argument(std::string(who) + ": workspace of another model");
+  return *w;
+}
 
 // Checks a limb view against the sizes of a forward; throws std::invalid_argument naming the
 // problem (`who` names the model in the message).

@@ -27,12 +27,6 @@ template <class T>
 struct AnyMorphWorkspace final : NetWorkspace {
   Workspace<T> ws;
 };
-template <class T>
-AnyMorphWorkspace<T>& cast(NetWorkspace& w) {
-  auto* p = dynamic_cast<AnyMorphWorkspace<T>*>(&w);
-  if (!p) throw std::invalid_argument("anymorph: workspace of another model");
-  return *p;
-}
 }  // namespace
 
 template <class T>
@@ -70,17 +64,19 @@ std::unique_ptr<NetWorkspace> AnyMorphNetwork<T>::make_workspace() const {
 
 template <class T>
 void AnyMorphNetwork<T>::forward(NetWorkspace& ws, const NetInputs<T>& in, T* out) const {
-  m_.forward(cast<T>(ws).ws, {in.obs_ids, in.act_ids, in.state, in.action, in.batch}, out);
+  m_.forward(workspace_as<AnyMorphWorkspace<T>>(ws, "anymorph").ws,
+             {in.obs_ids, in.act_ids, in.state, in.action, in.batch}, out);
 }
 
 template <class T>
 void AnyMorphNetwork<T>::backward(NetWorkspace& ws, const T* dout, const BackwardRequest<T>& req) {
-  m_.backward(cast<T>(ws).ws, dout, req);
+  m_.backward(workspace_as<AnyMorphWorkspace<T>>(ws, "anymorph").ws, dout, req);
 }
 
 template <class T>
 void AnyMorphNetwork<T>::cross_attention_last(const NetWorkspace& ws, T* out) const {
-  m_.cross_attention_last(cast<T>(const_cast<NetWorkspace&>(ws)).ws, out);
+  m_.cross_attention_last(
+      workspace_as<AnyMorphWorkspace<T>>(const_cast<NetWorkspace&>(ws), "anymorph").ws, out);
 }
 
 template class AnyMorphNetwork<float>;

@@ -94,13 +94,6 @@ struct SmpWorkspace final : NetWorkspace {
   Buffer<T> dy, dz, da1, da2, dt2, dmm1, dmm2, dm3, ddown, dup, dh3, dh2, dc, dn1, dh1, dx;
 };
 
-template <class T>
-SmpWorkspace<T>& cast(NetWorkspace& ws) {
-  auto* w = dynamic_cast<SmpWorkspace<T>*>(&ws);
-  if (!w) throw std::invalid_argument("smp: workspace of another model");
-  return *w;
-}
-
 // out [R, L3.out] = L3(relu(L2(relu(L1(x))))); h1 [R, L1.out], h2 [R, L2.out] keep the hiddens.
 template <class T>
 void mlp_forward(T* out, T* h1, T* h2, const T* x, const T* P, const LinearLayout& L1,
@@ -126,10 +119,6 @@ void mlp_backward(T* dx, T* dP, const T* dout, const T* h1, const T* h2, const T
 }
 
 }  // namespace
-
-template <class T>
-Smp<T>::Smp(const SmpConfig& cfg, Kind kind)
-    : layout_(cfg, kind), params_(layout_.tensors.total()), grads_(layout_.tensors.total()) {}
 
 template <class T>
 const std::string& Smp<T>::family() const {
@@ -164,19 +153,6 @@ SmpConfig Smp<T>::config_from_metadata(const std::map<std::string, std::string>&
 }
 
 template <class T>
-void Smp<T>::zero_grad() {
-  std::fill(grads_.begin(), grads_.end(), T(0));
-}
-
-template <class T>
-void Smp<T>::copy_params_from(const Network<T>& other) {
-  const auto* o = dynamic_cast<const Smp<T>*>(&other);
-  if (!o || !(o->config() == config()) || o->kind() != kind())
-    throw std::invalid_argument("copy_params_from: networks differ in family, sizes or kind");
-  params_ = o->params_;
-}
-
-template <class T>
 void Smp<T>::init(uint64_t seed) {
   Rng rng(seed);
   T* P = params_.data();
@@ -196,7 +172,7 @@ std::unique_ptr<NetWorkspace> Smp<T>::make_workspace() const {
 
 template <class T>
 void Smp<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) const {
-  SmpWorkspace<T>& ws = cast<T>(wsb);
+  SmpWorkspace<T>& ws = workspace_as<SmpWorkspace<T>>(wsb, "smp");
   const SmpLayout& L = layout_;
   const bool critic = L.kind == Kind::Critic;
   const int B = in.batch, Nb = static_cast<int>(in.limbs.parent.size()),
@@ -316,9 +292,9 @@ void Smp<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) const {
 
 template <class T>
 void Smp<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>& req) {
-  SmpWorkspace<T>& ws = cast<T>(wsb);
+  SmpWorkspace<T>& ws = workspace_as<SmpWorkspace<T>>(wsb, "smp");
   if (ws.B == 0) throw std::logic_error("smp backward: no forward pass on this workspace");
-  if (req.d_action && kind() != Kind::Critic)
+  if (req.d_action && this->kind() != Kind::Critic)
     throw std::invalid_argument("smp backward: only the critic has d_action");
   const SmpLayout& L = layout_;
   const bool critic = L.kind == Kind::Critic;

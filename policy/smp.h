@@ -55,24 +55,13 @@ struct SmpLayout {
 };
 
 template <class T>
-class Smp final : public Network<T> {
+class Smp final : public LayoutNetwork<T, SmpLayout> {
  public:
-  Smp(const SmpConfig& cfg, Kind kind);
-
-  const SmpConfig& config() const { return layout_.cfg; }
+  Smp(const SmpConfig& cfg, Kind kind) : LayoutNetwork<T, SmpLayout>(cfg, kind) {}
 
   const std::string& family() const override;
-  Kind kind() const override { return layout_.kind; }
-  bool needs_limbs() const override { return true; }
-  const TensorList& tensors() const override { return layout_.tensors; }
   std::map<std::string, std::string> metadata() const override;
-  std::span<T> params() override { return params_; }
-  std::span<const T> params() const override { return params_; }
-  std::span<T> grads() override { return grads_; }
-  std::span<const T> grads() const override { return grads_; }
-  void zero_grad() override;
   void init(uint64_t seed) override;  // nn.Linear defaults: U(+-1/sqrt(in)) for weight and bias
-  void copy_params_from(const Network<T>& other) override;
 
   std::unique_ptr<NetWorkspace> make_workspace() const override;
   // Throws when a body has more children than max_children (a held-out body the model has no
@@ -84,8 +73,9 @@ class Smp final : public Network<T> {
                                         const std::string& path);
 
  private:
-  SmpLayout layout_;
-  Buffer<T> params_, grads_;
+  using LayoutNetwork<T, SmpLayout>::layout_;
+  using LayoutNetwork<T, SmpLayout>::params_;
+  using LayoutNetwork<T, SmpLayout>::grads_;
 };
 
 extern template class Smp<float>;

@@ -1,40 +1,24 @@
 // The real binary: every experiment command fails with a clear message on a missing or
 // incomplete run directory, and produces its files on a real (tiny) run.
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <catch2/catch.hpp>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include "cli_run.h"
 #include "rl/run_io.h"
+#include "test_dirs.h"
 
 namespace fs = std::filesystem;
 
 namespace {
 
-struct Result {
-  int rc = -1;
-  std::string out;
-};
+using anymorph::test::Run;
+using anymorph::test::run;
 
-Result run(const std::string& args) {
-  // Per process: ctest runs the cases of this suite in parallel processes.
-  const fs::path log = fs::temp_directory_path() /
-                       ("anymorph_test_experiments_cmd_" + std::to_string(::getpid()) + ".txt");
-  const std::string cmd = std::string(ANYMORPH_BIN) + " " + args + " > " + log.string() + " 2>&1";
-  const int st = std::system(cmd.c_str());
-  std::ifstream f(log);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, ss.str()};
-}
-
+// An empty, existing scratch directory for this process.
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
+  const fs::path d = anymorph::test::fresh_dir(name);
   fs::create_directories(d);
   return d;
 }
@@ -55,93 +39,92 @@ TEST_CASE("experiment commands name the missing run directory") {
        {"robustness --run " + missing, "attention --run " + missing + " --morph cheetah_2_back",
         "plot --runs " + missing, "render --morph cheetah_2_back --run " + missing}) {
     INFO(args);
-    const Result r = run(args);
-    CHECK(r.rc == 1);
+    const Run r = run(args);
+    CHECK(r.code == 1);
     CHECK_THAT(r.out,
                Catch::Contains("anymorph: error: run directory " + missing + " does not exist"));
   }
 }
 
 TEST_CASE("experiment commands name what an incomplete run directory lacks") {
-  const fs::path d = fresh_dir("anymorph_incomplete_run");
+  const fs::path d = fresh_dir("incomplete_run");
   anymorph::rl::write_text_file((d / "config.toml").string(),
                                 anymorph::rl::config_to_toml(anymorph::rl::Td3Config{}));
   for (const std::string& args : {"robustness --run " + d.string(),
                                   "attention --run " + d.string() + " --morph cheetah_2_back",
                                   "render --morph cheetah_2_back --run " + d.string()}) {
     INFO(args);
-    const Result r = run(args);
-    CHECK(r.rc == 1);
+    const Run r = run(args);
+    CHECK(r.code == 1);
     CHECK_THAT(r.out, Catch::Contains("is not a complete run: " +
                                       (d / "actor.safetensors").string() + " is missing"));
   }
-  const Result p = run("plot --runs " + d.string());
-  CHECK(p.rc == 1);
+  const Run p = run("plot --runs " + d.string());
+  CHECK(p.code == 1);
   CHECK_THAT(p.out,
              Catch::Contains("is not a complete run: " + (d / "log.csv").string() + " is missing"));
   // A seed directory holding a damaged checkpoint is not silently retrained over.
-  const fs::path e = fresh_dir("anymorph_incomplete_experiment");
+  const fs::path e = fresh_dir("incomplete_experiment");
   fs::create_directories(e / "anymorph" / "seed0");
   std::ofstream(e / "anymorph" / "seed0" / "checkpoint.bin") << "not a checkpoint";
-  const Result x = run("experiment --task cheetahs --seeds 0 --steps 100 --out " + e.string());
-  CHECK(x.rc == 1);
+  const Run x = run("experiment --task cheetahs --seeds 0 --steps 100 --out " + e.string());
+  CHECK(x.code == 1);
   CHECK_THAT(x.out, Catch::Contains((e / "anymorph" / "seed0" / "checkpoint.bin").string()));
-  const Result m = run("experiment --task cheetahs --models mlp --out " + e.string());
-  CHECK(m.rc == 1);
+  const Run m = run("experiment --task cheetahs --models mlp --out " + e.string());
+  CHECK(m.code == 1);
   CHECK_THAT(m.out, Catch::Contains("unknown model 'mlp' (known: anymorph, amorpheus, smp)"));
-  const Result f = run("robustness --run " + e.string() + " --fractions 0,2");
-  CHECK(f.rc == 1);
+  const Run f = run("robustness --run " + e.string() + " --fractions 0,2");
+  CHECK(f.code == 1);
 }
 
 TEST_CASE("on a real tiny run every command writes its pictures and numbers") {
-  const fs::path d = fresh_dir("anymorph_tiny_run");
+  const fs::path d = fresh_dir("tiny_run");
   const std::string run_dir = (d / "run").string();
-  const Result t =
+  const Run t =
       run("train --morphs cheetah_2_back,cheetah_3_front --preset tiny --steps 160 "
           "--start-steps 80 --max-episode-steps 20 --batch-size 8 --checkpoint-every 80 "
           "--replay-total 1000 --threads 1 --quiet --out " +
           run_dir);
-  REQUIRE(t.rc == 0);
-  const Result r =
-      run("robustness --run " + run_dir + " --fractions 0,0.5,1 --seeds 0,1 --threads 1");
+  REQUIRE(t.code == 0);
+  const Run r = run("robustness --run " + run_dir + " --fractions 0,0.5,1 --seeds 0,1 --threads 1");
   INFO(r.out);
-  REQUIRE(r.rc == 0);
+  REQUIRE(r.code == 0);
   CHECK(is_png(run_dir + "/robustness_train.png"));
   std::ifstream csv(run_dir + "/robustness_train.csv");
   int rows = 0;
   for (std::string line; std::getline(csv, line);) ++rows;
   CHECK(rows == 1 + 2 * 2 * 3);  // header + morphs x seeds x fractions
-  const Result a = run("attention --run " + run_dir + " --morph cheetah_3_front --out " +
-                       (d / "att.png").string());
+  const Run a = run("attention --run " + run_dir + " --morph cheetah_3_front --out " +
+                    (d / "att.png").string());
   INFO(a.out);
-  REQUIRE(a.rc == 0);
+  REQUIRE(a.code == 0);
   CHECK(is_png(d / "att.png"));
   CHECK(fs::exists(d / "att.csv"));
-  const Result p = run("plot --runs " + run_dir + " --threads 1 --out " + (d / "plots").string());
+  const Run p = run("plot --runs " + run_dir + " --threads 1 --out " + (d / "plots").string());
   INFO(p.out);
-  REQUIRE(p.rc == 0);
+  REQUIRE(p.code == 0);
   CHECK(is_png(d / "plots" / "training_curves.png"));
   CHECK_THAT(p.out, Catch::Contains("no zero-shot bars"));  // --morphs runs have no test split
-  const Result s = run("render --morph cheetah_3_front --run " + run_dir + " --frames 3 --out " +
-                       (d / "strip.png").string());
+  const Run s = run("render --morph cheetah_3_front --run " + run_dir + " --frames 3 --out " +
+                    (d / "strip.png").string());
   INFO(s.out);
-  REQUIRE(s.rc == 0);
+  REQUIRE(s.code == 0);
   CHECK(is_png(d / "strip.png"));
-  const Result n = run("render --morph cheetah_3_front --names --out " + (d / "pose.jpg").string());
-  CHECK(n.rc == 1);
+  const Run n = run("render --morph cheetah_3_front --names --out " + (d / "pose.jpg").string());
+  CHECK(n.code == 1);
   CHECK_THAT(n.out, Catch::Contains("must be a .png file"));
 }
 
 TEST_CASE("experiment trains every seed, then resumes them, and writes the summary tables") {
-  const fs::path d = fresh_dir("anymorph_tiny_experiment");
+  const fs::path d = fresh_dir("tiny_experiment");
   const std::string args =
       "experiment --morphs cheetah_3_front --seeds 0,1 --steps 80 --preset tiny --start-steps 40 "
       "--max-episode-steps 20 --batch-size 8 --checkpoint-every 40 --replay-total 1000 "
       "--threads 1 --fractions 0,0.5,1 --out " +
       d.string();
-  const Result first = run(args);
+  const Run first = run(args);
   INFO(first.out);
-  REQUIRE(first.rc == 0);
+  REQUIRE(first.code == 0);
   CHECK_THAT(first.out, Catch::Contains("anymorph seed 1: training"));
   for (const char* seed : {"seed0", "seed1"}) {
     CHECK(fs::exists(d / "anymorph" / seed / "actor.safetensors"));
@@ -157,7 +140,7 @@ TEST_CASE("experiment trains every seed, then resumes them, and writes the summa
   CHECK_THAT(md, Catch::Contains("| anymorph | 2 | 80 |"));
   CHECK_THAT(md, Catch::Contains("| anymorph | cheetah_3_front |"));
   CHECK_THAT(md, Catch::Contains("![plots/robustness.png](plots/robustness.png)"));
-  const Result again = run(args);
-  REQUIRE(again.rc == 0);
+  const Run again = run(args);
+  REQUIRE(again.code == 0);
   CHECK_THAT(again.out, Catch::Contains("anymorph seed 0: resuming"));
 }

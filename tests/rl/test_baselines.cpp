@@ -1,12 +1,10 @@
 // The baselines end to end: limb views from the morphology library, short TD3 runs of Amorpheus
 // and SMP, an exact resume, the CLI (train, eval, act, errors) and the three-model experiment.
-#include <unistd.h>
 
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 
 #include "cli_run.h"
 #include "morphologies/library.h"
@@ -15,44 +13,18 @@
 #include "rl/run_io.h"
 #include "rl/trainer.h"
 #include "sim/env.h"
+#include "test_dirs.h"
+#include "tiny_run.h"
 
 namespace fs = std::filesystem;
 using namespace anymorph;
 using anymorph::test::run;
 using anymorph::test::Run;
 
-namespace {
+using anymorph::test::fresh_dir;
+using anymorph::test::slurp;
 
-rl::Td3Config tiny(const std::string& model) {
-  rl::Td3Config c;
-  c.model = model;
-  c.morphs = {"cheetah_2_back"};
-  c.preset = "tiny";
-  c.total_steps = 300;
-  c.start_steps = 100;
-  c.max_episode_steps = 50;
-  c.checkpoint_every = 100;
-  c.batch_size = 16;
-  c.threads = 1;
-  c.seed = 3;
-  return c;
-}
-
-fs::path fresh_dir(const std::string& name) {
-  auto p =
-      fs::temp_directory_path() / ("anymorph_baselines_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  return p;
-}
-
-std::string slurp(const fs::path& p) {
-  std::ifstream f(p);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
-
-}  // namespace
+using anymorph::test::tiny_config;
 
 TEST_CASE("limb view of cheetah_7_full: 7 bodies in pre-order, a torso without motor, 6 motors") {
   const morph::Morphology m = morph::make_benchmark("cheetah_7_full");
@@ -94,7 +66,7 @@ TEST_CASE("amorpheus and smp train a few hundred steps with finite losses and mo
   for (const std::string model : {"amorpheus", "smp"}) {
     INFO(model);
     const auto dir = fresh_dir("smoke_" + model);
-    const rl::Td3Config cfg = tiny(model);
+    const rl::Td3Config cfg = tiny_config(model);
     rl::Td3Learner fresh(cfg, rl::network_spec_for(cfg, 1));
     const std::vector<float> before(fresh.actor().params().begin(), fresh.actor().params().end());
     rl::TrainOptions opt;
@@ -125,7 +97,7 @@ TEST_CASE("amorpheus and smp train a few hundred steps with finite losses and mo
 
 TEST_CASE("the anymorph actor trains with amorpheus's limb critic as in the authors' runs") {
   const auto dir = fresh_dir("critic");
-  rl::Td3Config cfg = tiny("anymorph");
+  rl::Td3Config cfg = tiny_config("anymorph");
   cfg.critic = "amorpheus";
   rl::Td3Learner fresh(cfg, rl::network_spec_for(cfg, 1));
   CHECK(fresh.actor().family() == "anymorph");
@@ -175,7 +147,7 @@ TEST_CASE("a baseline run resumed from its checkpoint reaches the same weights")
   for (const std::string model : {"amorpheus", "smp"}) {
     INFO(model);
     const auto a = fresh_dir("straight_" + model), b = fresh_dir("resumed_" + model);
-    rl::Td3Config cfg = tiny(model);
+    rl::Td3Config cfg = tiny_config(model);
     cfg.morphs = {"cheetah_2_back", "cheetah_3_front"};
     cfg.total_steps = 400;
     rl::TrainOptions opt;

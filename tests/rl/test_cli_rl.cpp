@@ -1,6 +1,5 @@
 // The real binary: train -> eval (train and held-out splits) -> act on a body generated after
 // training; and the errors a user sees for missing or incomplete runs.
-#include <unistd.h>
 
 #include <array>
 #include <catch2/catch.hpp>
@@ -9,6 +8,7 @@
 #include <string>
 
 #include "cli_run.h"
+#include "test_dirs.h"
 
 using anymorph::test::run;
 using anymorph::test::Run;
@@ -16,9 +16,7 @@ using anymorph::test::Run;
 namespace fs = std::filesystem;
 
 TEST_CASE("train then evaluate then act on a body made after training") {
-  const fs::path dir =
-      fs::temp_directory_path() / ("anymorph_cli_rl_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = anymorph::test::fresh_dir("cli_rl");
   const std::string runp = (dir / "run").string();
   Run t =
       run("train --task cheetahs --morphs cheetah_2_back,cheetah_3_front --preset tiny --steps 200"
@@ -58,9 +56,7 @@ TEST_CASE("train then evaluate then act on a body made after training") {
 }
 
 TEST_CASE("eval and resume fail clearly on missing or incomplete run directories") {
-  const fs::path dir =
-      fs::temp_directory_path() / ("anymorph_cli_rl_bad_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = anymorph::test::fresh_dir("cli_rl_bad");
   Run a = run("eval --run " + (dir / "nope").string());
   CHECK(a.code != 0);
   CHECK_THAT(a.out, Catch::Contains("does not exist"));

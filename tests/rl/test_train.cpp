@@ -18,36 +18,15 @@
 #include "rl/run_io.h"
 #include "rl/trainer.h"
 #include "sim/env.h"
+#include "test_dirs.h"
+#include "tiny_run.h"
 
 namespace fs = std::filesystem;
 using namespace anymorph;
 
-static rl::Td3Config tiny_config() {
-  rl::Td3Config c;
-  c.morphs = {"cheetah_2_back"};
-  c.preset = "tiny";
-  c.total_steps = 300;
-  c.start_steps = 100;
-  c.max_episode_steps = 50;
-  c.checkpoint_every = 100;
-  c.batch_size = 16;
-  c.threads = 1;
-  c.seed = 3;
-  return c;
-}
-
-static fs::path fresh_dir(const std::string& name) {
-  auto p = fs::temp_directory_path() / ("anymorph_rl_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  return p;
-}
-
-static std::string slurp(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
+using anymorph::test::fresh_dir;
+using anymorph::test::slurp;
+using anymorph::test::tiny_config;
 
 TEST_CASE("a short training run has finite losses and moves the weights") {
   const auto dir = fresh_dir("smoke");

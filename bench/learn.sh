@@ -5,7 +5,8 @@
 # seeds) on the training bodies and the held-out ones. Writes bench/learn_results.md.
 #   MINUTES=50 STEPS=1000000 LR=3e-4 TAU=0.005 BATCH=64 CRITIC=amorpheus bench/learn.sh
 # MODEL picks the family (anymorph, amorpheus, smp), ORDER the update order (sequential as
-# ANYMORPH.md, or interleaved), RUNS which of the two runs ("cheetah cheetahs") to do.
+# ANYMORPH.md, or interleaved), RUNS which of the two runs ("cheetah cheetahs") to do;
+# EVAL_ONLY=1 skips training and evaluates the runs already in OUT.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/tools/anymorph}
@@ -32,6 +33,7 @@ run() {  # name, train flags...
   fi
 }
 for name in $RUNS; do
+  [ "${EVAL_ONLY:-0}" = 1 ] && break
   case $name in
     cheetah) run cheetah --morphs cheetah_7_full > "$OUT/cheetah.train.txt" 2>&1 & ;;
     cheetahs) run cheetahs --task cheetahs > "$OUT/cheetahs.train.txt" 2>&1 & ;;
@@ -42,9 +44,9 @@ wait
 
 report=${REPORT:-bench/learn_results.md}
 {
-  echo "# Learning benchmark: $(date -u +%Y-%m-%d), $MINUTES min per run, small preset"
+  echo "# Learning benchmark: $(date -u +%Y-%m-%d), $MINUTES min or $STEPS steps per run, small preset"
   echo
-  echo "Command: \`MINUTES=$MINUTES LR=$LR TAU=$TAU BATCH=$BATCH MODEL=$MODEL CRITIC=$CRITIC ORDER=$ORDER RUNS=\"$RUNS\" bench/learn.sh\` (other TD3 settings as ANYMORPH.md, start steps 5000); $EPISODES deterministic episodes per body."
+  echo "Command: \`MINUTES=$MINUTES STEPS=$STEPS LR=$LR TAU=$TAU BATCH=$BATCH MODEL=$MODEL CRITIC=$CRITIC ORDER=$ORDER RUNS=\"$RUNS\" bench/learn.sh\` (other TD3 settings as ANYMORPH.md, start steps 5000); $EPISODES deterministic episodes per body."
   for name in $RUNS; do
     if [ ! -f "$OUT/$name/actor.safetensors" ]; then
       echo; echo "## $name: no checkpoint yet (the run did not finish a collection round)"; continue

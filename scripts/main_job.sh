@@ -10,9 +10,11 @@ if [ -f "$RUN/checkpoint.bin" ]; then
   echo "reusing the finished run in $RUN (delete it to train again)"
 else
   # The AnyMorph actor with the authors' limb critic (--critic amorpheus): with the token critic
-  # the actor learned to stand still, not to run (bench/README.md, "Learning").
+  # the actor learned to stand still, not to run. Updates interleaved over the bodies: in turns
+  # of a thousand updates per body the 12-body task did not take off (bench/README.md, "Learning").
   "$BIN" train --task cheetahs --preset small --steps "${STEPS:-9600}" --start-steps 1200 \
     --max-episode-steps 100 --batch-size 64 --seed 0 --critic amorpheus --lr 3e-4 --tau 0.005 \
+    --update-order interleaved \
     --out "$RUN" "$@"
 fi
 echo

@@ -77,6 +77,9 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
       s.dir = opt.out_dir + "/" + model + "/seed" + std::to_string(seed);
       Td3Config cfg = opt.base;
       cfg.model = model;
+      // --critic chooses the AnyMorph actor's critic; the baselines are compared with their own
+      // critics, as in the paper (an SMP actor under Amorpheus's critic is not SMP).
+      if (model != "anymorph") cfg.critic.clear();
       cfg.seed = seed;
       TrainOptions to;
       to.out_dir = s.dir;

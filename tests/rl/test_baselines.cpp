@@ -221,6 +221,7 @@ TEST_CASE("experiment puts anymorph, amorpheus and smp side by side") {
   const fs::path d = fresh_dir("experiment");
   const Run r =
       run("experiment --models anymorph,amorpheus,smp --morphs cheetah_3_front --seeds 0 --steps 60"
+          " --critic amorpheus --update-order interleaved"
           " --preset tiny --start-steps 40 --max-episode-steps 20 --batch-size 8"
           " --checkpoint-every 40 --replay-total 1000 --threads 1 --fractions 0,1 --quiet --out " +
           d.string());
@@ -234,5 +235,10 @@ TEST_CASE("experiment puts anymorph, amorpheus and smp side by side") {
   }
   CHECK_THAT(md, Catch::Contains(
                      "order per model: anymorph: cross-attention; amorpheus: random; smp: random"));
+  // --critic is the AnyMorph actor's: the baselines keep their own critics.
+  CHECK(rl::read_run_config((d / "anymorph" / "seed0").string()).critic == "amorpheus");
+  CHECK(rl::read_run_config((d / "smp" / "seed0").string()).critic.empty());
+  CHECK(rl::read_run_config((d / "amorpheus" / "seed0").string()).critic.empty());
+  CHECK(rl::read_run_config((d / "smp" / "seed0").string()).update_order == "interleaved");
   fs::remove_all(d);
 }

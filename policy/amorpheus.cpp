@@ -10,9 +10,7 @@ namespace anymorph::policy {
 
 void AmorpheusConfig::validate() const {
   auto need = [](bool ok, const char* field, int v, const char* what) {
-    if (!ok)
-      throw std::invalid_argument(std::string("amorpheus config: ") + field + " = " +
-                                  std::to_string(v) + " " + what);
+    require_field(ok, "amorpheus", field, v, what);
   };
   need(in == 19, "in", in, "must be 19 (observation values per body)");
   need(d_model > 0, "d_model", d_model, "must be positive");

@@ -34,9 +34,7 @@ const char* kind_name(Kind k) {
 
 void ModelConfig::validate() const {
   auto need = [](bool ok, const char* field, int v, const char* what) {
-    if (!ok)
-      throw std::invalid_argument(std::string("model config: ") + field + " = " +
-                                  std::to_string(v) + " " + what);
+    require_field(ok, "model", field, v, what);
   };
   need(V_obs > 0, "V_obs", V_obs, "must be positive");
   need(V_act > 0, "V_act", V_act, "must be positive");

@@ -85,4 +85,10 @@ DecoderLayerLayout add_decoder_layer(TensorList& t, const std::string& prefix, i
   return l;
 }
 
+void require_field(bool ok, const char* config, const char* field, int value, const char* what) {
+  if (!ok)
+    throw std::invalid_argument(std::string(config) + " config: " + field + " = " +
+                                std::to_string(value) + " " + what);
+}
+
 }  // namespace anymorph::policy

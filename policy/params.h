@@ -79,4 +79,8 @@ EncoderLayerLayout add_encoder_layer(TensorList& t, const std::string& prefix, i
 DecoderLayerLayout add_decoder_layer(TensorList& t, const std::string& prefix, int d, int heads,
                                      int ff);
 
+// The one message shape of every model config's validate(): throws std::invalid_argument
+// "<config> config: <field> = <value> <what>" unless ok.
+void require_field(bool ok, const char* config, const char* field, int value, const char* what);
+
 }  // namespace anymorph::policy

@@ -13,9 +13,7 @@ namespace anymorph::policy {
 
 void SmpConfig::validate() const {
   auto need = [](bool ok, const char* field, int v, const char* what) {
-    if (!ok)
-      throw std::invalid_argument(std::string("smp config: ") + field + " = " + std::to_string(v) +
-                                  " " + what);
+    require_field(ok, "smp", field, v, what);
   };
   need(in == 19, "in", in, "must be 19 (observation values per body)");
   need(msg > 0, "msg", msg, "must be positive");

@@ -20,10 +20,14 @@ void layernorm_forward(T* out, T* mean, T* rstd, const T* x, const T* P, const L
   for (int r = 0; r < R; ++r) {
     const T* xr = x + static_cast<std::size_t>(r) * C;
     T* yr = out + static_cast<std::size_t>(r) * C;
+    // simd reductions: sums in vector lanes (a fixed order, so still deterministic), which
+    // plain loops cannot vectorise without reassociating.
     T m = 0;
+#pragma omp simd reduction(+ : m)
     for (int c = 0; c < C; ++c) m += xr[c];
     m /= C;
     T v = 0;
+#pragma omp simd reduction(+ : v)
     for (int c = 0; c < C; ++c) v += (xr[c] - m) * (xr[c] - m);
     const T s = T(1) / std::sqrt(v / C + T(kLayerNormEps));
     for (int c = 0; c < C; ++c) yr[c] = (xr[c] - m) * s * g[c] + bb[c];
@@ -46,6 +50,7 @@ void layernorm_backward(T* dx, T* dP, const T* dout, const T* x, const T* mean, 
       T* dxr = dx + static_cast<std::size_t>(r) * C;
       const T m = mean[r], s = rstd[r];
       T dmean = 0, dnorm_mean = 0;
+#pragma omp simd reduction(+ : dmean, dnorm_mean)
       for (int c = 0; c < C; ++c) {
         const T dn = dyr[c] * g[c];
         dmean += dn;

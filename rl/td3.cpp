@@ -197,11 +197,16 @@ void Td3Learner::actor_update(const MorphSpec& spec, const Batch& b, UpdateStats
   ++stats.actor_updates;
 }
 
+namespace {
+void check_buffer(const MorphSpec& spec, const ReplayBuffer& buffer) {
+  if (buffer.obs_dim() != spec.obs_dim() || buffer.act_dim() != spec.act_dim())
+    throw std::logic_error("Td3Learner: buffer and morphology sizes differ for " + spec.name);
+}
+}  // namespace
+
 void Td3Learner::train(const MorphSpec& spec, const ReplayBuffer& buffer, int64_t n,
                        UpdateStats& stats) {
-  if (buffer.obs_dim() != spec.obs_dim() || buffer.act_dim() != spec.act_dim())
-    throw std::logic_error("Td3Learner::train: buffer and morphology sizes differ for " +
-                           spec.name);
+  check_buffer(spec, buffer);
   for (int64_t it = 0; it < n; ++it) {
     buffer.sample(cfg_.batch_size, sample_rng_, batch_);
     critic_update(spec, batch_, stats);
@@ -214,10 +219,7 @@ void Td3Learner::train_interleaved(std::span<const MorphSpec> specs,
                                    UpdateStats& stats) {
   if (specs.size() != buffers.size())
     throw std::logic_error("Td3Learner::train_interleaved: one buffer per morphology");
-  for (std::size_t k = 0; k < specs.size(); ++k)
-    if (buffers[k].obs_dim() != specs[k].obs_dim() || buffers[k].act_dim() != specs[k].act_dim())
-      throw std::logic_error("Td3Learner::train_interleaved: buffer and morphology sizes differ for " +
-                             specs[k].name);
+  for (std::size_t k = 0; k < specs.size(); ++k) check_buffer(specs[k], buffers[k]);
   for (int64_t it = 0; it < n; ++it) {
     const bool actor_round = (it + 1) % cfg_.policy_freq == 0;
     for (std::size_t k = 0; k < specs.size(); ++k) {

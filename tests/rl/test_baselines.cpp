@@ -24,6 +24,7 @@ using anymorph::test::Run;
 using anymorph::test::fresh_dir;
 using anymorph::test::slurp;
 
+using anymorph::test::quiet_options;
 using anymorph::test::tiny_config;
 
 TEST_CASE("limb view of cheetah_7_full: 7 bodies in pre-order, a torso without motor, 6 motors") {
@@ -69,9 +70,7 @@ TEST_CASE("amorpheus and smp train a few hundred steps with finite losses and mo
     const rl::Td3Config cfg = tiny_config(model);
     rl::Td3Learner fresh(cfg, rl::network_spec_for(cfg, 1));
     const std::vector<float> before(fresh.actor().params().begin(), fresh.actor().params().end());
-    rl::TrainOptions opt;
-    opt.out_dir = dir.string();
-    opt.quiet = true;
+    rl::TrainOptions opt = quiet_options(dir);
     const auto s = rl::train(cfg, opt);
     CHECK(s.env_steps == 300);
     CHECK(s.updates == 300);
@@ -104,9 +103,7 @@ TEST_CASE("the anymorph actor trains with amorpheus's limb critic as in the auth
   CHECK(fresh.critic().family() == "amorpheus");
   CHECK(fresh.critic().kind() == policy::Kind::Critic);
   const std::vector<float> before(fresh.actor().params().begin(), fresh.actor().params().end());
-  rl::TrainOptions opt;
-  opt.out_dir = dir.string();
-  opt.quiet = true;
+  rl::TrainOptions opt = quiet_options(dir);
   const auto s = rl::train(cfg, opt);
   CHECK(s.updates == 300);
   const auto log = rl::read_log((dir / "log.csv").string());
@@ -150,9 +147,7 @@ TEST_CASE("a baseline run resumed from its checkpoint reaches the same weights")
     rl::Td3Config cfg = tiny_config(model);
     cfg.morphs = {"cheetah_2_back", "cheetah_3_front"};
     cfg.total_steps = 400;
-    rl::TrainOptions opt;
-    opt.quiet = true;
-    opt.out_dir = a.string();
+    rl::TrainOptions opt = quiet_options(a);
     rl::train(cfg, opt);
     // The same run, stopped (as if killed) right after its checkpoint at step 200, then resumed.
     struct Stop {};

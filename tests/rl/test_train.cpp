@@ -25,6 +25,7 @@ namespace fs = std::filesystem;
 using namespace anymorph;
 
 using anymorph::test::fresh_dir;
+using anymorph::test::quiet_options;
 using anymorph::test::slurp;
 using anymorph::test::tiny_config;
 
@@ -35,9 +36,7 @@ TEST_CASE("a short training run has finite losses and moves the weights") {
   rl::Td3Learner fresh(cfg, rl::model_config_for(cfg));
   std::vector<float> before(fresh.actor().params().begin(), fresh.actor().params().end());
 
-  rl::TrainOptions opt;
-  opt.out_dir = dir.string();
-  opt.quiet = true;
+  rl::TrainOptions opt = quiet_options(dir);
   const auto s = rl::train(cfg, opt);
   CHECK(s.env_steps == 300);
   CHECK(s.rounds == 6);  // 50-step episodes of one body
@@ -65,9 +64,7 @@ TEST_CASE("training refuses to overwrite a run and rejects a changed config on r
   const auto dir = fresh_dir("guard");
   rl::Td3Config cfg = tiny_config();
   cfg.total_steps = 100;
-  rl::TrainOptions opt;
-  opt.out_dir = dir.string();
-  opt.quiet = true;
+  rl::TrainOptions opt = quiet_options(dir);
   rl::train(cfg, opt);
   CHECK_THROWS_WITH(rl::train(cfg, opt), Catch::Contains("already holds a run"));
   opt.resume = true;
@@ -187,9 +184,7 @@ TEST_CASE("interleaved updates: same count per body, every body trains the actor
   // And the trainer names the field when the order is unknown.
   const auto dir = fresh_dir("order");
   cfg.update_order = "random";
-  rl::TrainOptions opt;
-  opt.out_dir = dir.string();
-  opt.quiet = true;
+  rl::TrainOptions opt = quiet_options(dir);
   CHECK_THROWS_WITH(rl::train(cfg, opt), Catch::Contains("--update-order"));
   fs::remove_all(dir);
 }
@@ -200,9 +195,7 @@ TEST_CASE("an interleaved run of two bodies trains with finite losses") {
   cfg.morphs = {"cheetah_2_back", "cheetah_3_front"};
   cfg.update_order = "interleaved";
   cfg.total_steps = 200;
-  rl::TrainOptions opt;
-  opt.out_dir = dir.string();
-  opt.quiet = true;
+  rl::TrainOptions opt = quiet_options(dir);
   const auto s = rl::train(cfg, opt);
   CHECK(s.env_steps == 200);
   CHECK(s.updates == 200);

@@ -2,9 +2,11 @@
 // 50-step episodes, 300 steps of which 100 random, a checkpoint every 100 steps.
 #pragma once
 
+#include <filesystem>
 #include <string>
 
 #include "rl/td3.h"
+#include "rl/trainer.h"
 
 namespace anymorph::test {
 
@@ -21,6 +23,14 @@ inline rl::Td3Config tiny_config(const std::string& model = "anymorph") {
   c.threads = 1;
   c.seed = 3;
   return c;
+}
+
+// Options of a test run into `dir`: no progress lines.
+inline rl::TrainOptions quiet_options(const std::filesystem::path& dir) {
+  rl::TrainOptions opt;
+  opt.out_dir = dir.string();
+  opt.quiet = true;
+  return opt;
 }
 
 }  // namespace anymorph::test

@@ -63,18 +63,14 @@ void attention_core_forward(T* ctx, T* p, const T* Q, int ldq, const T* K, int l
     collapse(2) if (static_cast <long>(B) * H * Nq * Nk * dh > 32768)
   for (int b = 0; b < B; ++b)
     for (int h = 0; h < H; ++h) {
-      CSMatMap<T> q(Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh, Nq, dh,
-                    Eigen::OuterStride<>(ldq));
-      CSMatMap<T> k(K + static_cast<std::size_t>(b) * Nk * ldk + h * dh, Nk, dh,
-                    Eigen::OuterStride<>(ldk));
-      CSMatMap<T> v(V + static_cast<std::size_t>(b) * Nk * ldv + h * dh, Nk, dh,
-                    Eigen::OuterStride<>(ldv));
-      MatMap<T> s(p + (static_cast<std::size_t>(b) * H + h) * Nq * Nk, Nq, Nk);
-      s.noalias() = (q * scale) * k.transpose();
-      softmax_rows(&s(0, 0), Nq, Nk);
-      SMatMap<T>(ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, Nq, dh,
-                 Eigen::OuterStride<>(d))
-          .noalias() = s * v;
+      const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;         // [Nq, dh]
+      const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;         // [Nk, dh]
+      const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;         // [Nk, dh]
+      T* s = p + (static_cast<std::size_t>(b) * H + h) * Nq * Nk;               // [Nq, Nk]
+      gemm<T>(Nq, Nk, dh, scale, q, ldq, 1, k, 1, ldk, false, nullptr, s, Nk);  // q k^T
+      softmax_rows(s, Nq, Nk);
+      gemm<T>(Nq, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr,
+              ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, d);  // p v
     }
 }
 
@@ -90,34 +86,30 @@ void attention_core_backward(T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv, 
     collapse(2) if (static_cast <long>(B) * H * Nq * Nk * dh > 32768)
   for (int b = 0; b < B; ++b)
     for (int h = 0; h < H; ++h) {
-      CSMatMap<T> q(Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh, Nq, dh,
-                    Eigen::OuterStride<>(ldq));
-      CSMatMap<T> k(K + static_cast<std::size_t>(b) * Nk * ldk + h * dh, Nk, dh,
-                    Eigen::OuterStride<>(ldk));
-      CSMatMap<T> v(V + static_cast<std::size_t>(b) * Nk * ldv + h * dh, Nk, dh,
-                    Eigen::OuterStride<>(ldv));
+      const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;  // [Nq, dh]
+      const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;  // [Nk, dh]
+      const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;  // [Nk, dh]
       const std::size_t po = (static_cast<std::size_t>(b) * H + h) * Nq * Nk;
-      CMatMap<T> pm(p + po, Nq, Nk);
-      MatMap<T> g(ds + po, Nq, Nk);
-      CSMatMap<T> dc(dctx + static_cast<std::size_t>(b) * Nq * d + h * dh, Nq, dh,
-                     Eigen::OuterStride<>(d));
-      g.noalias() = dc * v.transpose();  // d p
-      if (dV)
-        SMatMap<T>(dV + static_cast<std::size_t>(b) * Nk * lddv + h * dh, Nk, dh,
-                   Eigen::OuterStride<>(lddv))
-            .noalias() += pm.transpose() * dc;
+      const T* pm = p + po;  // [Nq, Nk]
+      T* g = ds + po;        // [Nq, Nk]: d p, then d scores
+      const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;     // [Nq, dh]
+      gemm<T>(Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g, Nk);  // dc v^T
+      if (dV)                                                                 // dV += p^T dc
+        gemm<T>(Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, true, nullptr,
+                dV + static_cast<std::size_t>(b) * Nk * lddv + h * dh, lddv);
       // softmax backward, with the 1/sqrt(dh) of the scores folded in
       for (int i = 0; i < Nq; ++i) {
-        const T dot = g.row(i).dot(pm.row(i));
-        g.row(i).array() = pm.row(i).array() * (g.row(i).array() - dot) * scale;
+        Eigen::Map<Eigen::Array<T, 1, Eigen::Dynamic>> gi(g + static_cast<std::size_t>(i) * Nk, Nk);
+        Eigen::Map<const Eigen::Array<T, 1, Eigen::Dynamic>> pi(
+            pm + static_cast<std::size_t>(i) * Nk, Nk);
+        const T dot = (gi * pi).sum();
+        gi = pi * (gi - dot) * scale;
       }
-      SMatMap<T>(dQ + static_cast<std::size_t>(b) * Nq * lddq + h * dh, Nq, dh,
-                 Eigen::OuterStride<>(lddq))
-          .noalias() += g * k;
-      if (dK)
-        SMatMap<T>(dK + static_cast<std::size_t>(b) * Nk * lddk + h * dh, Nk, dh,
-                   Eigen::OuterStride<>(lddk))
-            .noalias() += g.transpose() * q;
+      gemm<T>(Nq, dh, Nk, T(1), g, Nk, 1, k, ldk, 1, true, nullptr,
+              dQ + static_cast<std::size_t>(b) * Nq * lddq + h * dh, lddq);  // dQ += g k
+      if (dK)                                                                // dK += g^T q
+        gemm<T>(Nk, dh, Nq, T(1), g, 1, Nk, q, ldq, 1, true, nullptr,
+                dK + static_cast<std::size_t>(b) * Nk * lddk + h * dh, lddk);
     }
 }
 

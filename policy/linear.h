@@ -1,5 +1,6 @@
 // Linear layer (torch.nn.Linear): y = x W^T + b. Forward and backward side by side.
 #pragma once
+#include "policy/gemm.h"
 #include "policy/params.h"
 #include "policy/tensor.h"
 
@@ -8,11 +9,8 @@ namespace anymorph::policy {
 // out [R, L.out] = in [R, L.in] (row stride ldin) W^T + b.   P: parameter buffer.
 template <class T>
 void linear_forward(T* out, const T* in, int ldin, const T* P, const LinearLayout& L, int R) {
-  MatMap<T> y(out, R, L.out);
-  CSMatMap<T> x(in, R, L.in, Eigen::OuterStride<>(ldin));
-  CMatMap<T> w(P + L.w, L.out, L.in);
-  y.rowwise() = CRowVecMap<T>(P + L.b, L.out);
-  y.noalias() += x * w.transpose();
+  // B = W^T: element (k, n) is W[n, k]
+  gemm<T>(R, L.out, L.in, T(1), in, ldin, 1, P + L.w, 1, L.in, false, P + L.b, out, L.out);
 }
 template <class T>
 void linear_forward(T* out, const T* in, const T* P, const LinearLayout& L, int R) {
@@ -24,14 +22,11 @@ void linear_forward(T* out, const T* in, const T* P, const LinearLayout& L, int 
 template <class T>
 void linear_backward(T* din, int lddin, T* dP, const T* dout, const T* in, int ldin, const T* P,
                      const LinearLayout& L, int R) {
-  CMatMap<T> dy(dout, R, L.out);
-  if (din) {
-    SMatMap<T> dx(din, R, L.in, Eigen::OuterStride<>(lddin));
-    dx.noalias() += dy * CMatMap<T>(P + L.w, L.out, L.in);
-  }
+  if (din)  // din [R, in] += dout [R, out] W [out, in]
+    gemm<T>(R, L.in, L.out, T(1), dout, L.out, 1, P + L.w, L.in, 1, true, nullptr, din, lddin);
   if (dP) {
-    MatMap<T>(dP + L.w, L.out, L.in).noalias() +=
-        dy.transpose() * CSMatMap<T>(in, R, L.in, Eigen::OuterStride<>(ldin));
+    // dW [out, in] += dout^T [out, R] x [R, in]
+    gemm<T>(L.out, L.in, R, T(1), dout, 1, L.out, in, ldin, 1, true, nullptr, dP + L.w, L.in);
     colsum_accumulate(dP + L.b, dout, R, L.out, L.out);
   }
 }

@@ -1,0 +1,55 @@
+// One matrix product for every layer: C [M, N] = alpha * A [M, K] B [K, N] (+ C, or + a bias row).
+// Operands are strided views (element (i, j) of A at A[i * a_rs + j * a_cs]), so a transposed
+// operand is the same call with the strides swapped: x W^T, dy W, dy^T x, q k^T, p^T dc.
+//
+// Why not Eigen's product: at our shapes (K = 64..256, weights of a few hundred KB) Eigen packs
+// both operands on every call, zero-fills C before accumulating, and reaches ~55% of an AVX-512
+// core. gemm_f32 packs only B (small: a weight matrix, or one head's keys), reads A in place,
+// keeps a 6 x 64 block of C in 24 registers, and writes C once. It is single-threaded: callers
+// parallelise over batch slices and heads. Without AVX-512 (ANYMORPH_NATIVE off on an older CPU)
+// and for double it falls back to Eigen, so the double-precision tests check the same call sites.
+#pragma once
+#include <Eigen/Core>
+#include <type_traits>
+
+namespace anymorph::policy {
+
+// The reference implementation on Eigen (double, and float without AVX-512).
+template <class T>
+void gemm_eigen(int M, int N, int K, T alpha, const T* A, long a_rs, long a_cs, const T* B,
+                long b_rs, long b_cs, bool accumulate, const T* bias, T* C, long ldc) {
+  {
+    using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    using Strided = Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>;
+    Eigen::Map<const Mat, 0, Strided> a(A, M, K, Strided(a_rs, a_cs)),
+        b(B, K, N, Strided(b_rs, b_cs));
+    Eigen::Map<Mat, 0, Eigen::OuterStride<>> c(C, M, N, Eigen::OuterStride<>(ldc));
+    if (!accumulate) {
+      if (bias)
+        c.rowwise() = Eigen::Map<const Eigen::Matrix<T, 1, Eigen::Dynamic>>(bias, N);
+      else
+        c.setZero();
+    } else if (bias) {
+      c.rowwise() += Eigen::Map<const Eigen::Matrix<T, 1, Eigen::Dynamic>>(bias, N);
+    }
+    if (K > 0) c.noalias() += alpha * (a * b);
+  }
+}
+
+// float: the AVX-512 kernel when compiled for it, else gemm_eigen. Deterministic: the summation
+// order depends only on the shapes.
+void gemm_f32(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
+              const float* B, long b_rs, long b_cs, bool accumulate, const float* bias, float* C,
+              long ldc);
+
+// C [M, N] (row stride ldc) = alpha A B + (accumulate ? C : 0) + (bias ? bias[j] : 0).
+template <class T>
+void gemm(int M, int N, int K, T alpha, const T* A, long a_rs, long a_cs, const T* B, long b_rs,
+          long b_cs, bool accumulate, const T* bias, T* C, long ldc) {
+  if constexpr (std::is_same_v<T, float>)
+    gemm_f32(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc);
+  else
+    gemm_eigen(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc);
+}
+
+}  // namespace anymorph::policy

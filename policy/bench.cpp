@@ -240,17 +240,20 @@ PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
     res.td3_unit_flops = 2 * (fa + 4 * fc + 2 * 2 * fc) + 3 * fa + 3 * fc;
   }
 
-  res.actor_fwd_b100_ms = median_ms(o.reps, [&] {
-    actor.forward(ws, {obs, act, limbs, state.data(), nullptr, B}, out.data());
-  });
-  res.actor_fwdbwd_b100_ms = median_ms(o.reps, [&] {
-    actor.forward(ws, {obs, act, limbs, state.data(), nullptr, B}, out.data());
-    actor.zero_grad();
-    actor.backward(ws, ones.data(), {});
-  });
-  res.actor_fwd_b1_ms = median_ms(20 * o.reps, [&] {
-    actor.forward(ws1, {obs, act, limbs, state.data(), nullptr, 1}, out.data());
-  });
+  if (o.fwd)
+    res.actor_fwd_b100_ms = median_ms(o.reps, [&] {
+      actor.forward(ws, {obs, act, limbs, state.data(), nullptr, B}, out.data());
+    });
+  if (o.fwdbwd)
+    res.actor_fwdbwd_b100_ms = median_ms(o.reps, [&] {
+      actor.forward(ws, {obs, act, limbs, state.data(), nullptr, B}, out.data());
+      actor.zero_grad();
+      actor.backward(ws, ones.data(), {});
+    });
+  if (o.fwd_b1)
+    res.actor_fwd_b1_ms = median_ms(20 * o.reps, [&] {
+      actor.forward(ws1, {obs, act, limbs, state.data(), nullptr, 1}, out.data());
+    });
   if (o.td3) {
     Td3Unit td3(spec, B, Ns, Na, parent, motor_body);
     res.td3_unit_ms = median_ms(std::max(3, o.reps / 2), [&] {

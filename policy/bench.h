@@ -21,7 +21,9 @@ struct PolicyBenchOptions {
   int batch = 100;
   int reps = 5;     // timed repetitions per measurement (median reported); batch 1 uses 20x
   int threads = 0;  // 0: all cores (omp_get_num_procs)
-  bool td3 = true;  // include the TD3 unit (the slowest measurement)
+  // which measurements to run (profiling one of them: `--only`)
+  bool fwd = true, fwdbwd = true, fwd_b1 = true;
+  bool td3 = true;  // the TD3 unit (the slowest measurement)
 };
 
 struct PolicyBenchResult {

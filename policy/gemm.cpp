@@ -4,6 +4,8 @@
 #include <cstddef>
 #include <vector>
 
+#include <omp.h>
+
 #ifdef __AVX512F__
 #include <immintrin.h>
 #endif
@@ -23,12 +25,39 @@ constexpr int rows_for(int nv) {
   return nv == 4 ? 6 : nv == 3 ? 8 : nv == 2 ? 12 : 16;
 }
 
+// out[j] = column j of the 16 x 16 block whose rows are in[0..15] (three shuffle stages).
+inline void transpose16(__m512 r[16]) {
+  __m512 t[16], u[16];
+  for (int i = 0; i < 8; ++i) {
+    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  // u[4g + c], 128-bit lane L: rows 4g..4g+3 of column 4L + c
+  for (int g = 0; g < 4; ++g) {
+    u[4 * g + 0] = _mm512_shuffle_ps(t[4 * g + 0], t[4 * g + 2], _MM_SHUFFLE(1, 0, 1, 0));
+    u[4 * g + 1] = _mm512_shuffle_ps(t[4 * g + 0], t[4 * g + 2], _MM_SHUFFLE(3, 2, 3, 2));
+    u[4 * g + 2] = _mm512_shuffle_ps(t[4 * g + 1], t[4 * g + 3], _MM_SHUFFLE(1, 0, 1, 0));
+    u[4 * g + 3] = _mm512_shuffle_ps(t[4 * g + 1], t[4 * g + 3], _MM_SHUFFLE(3, 2, 3, 2));
+  }
+  for (int c = 0; c < 4; ++c) {
+    const __m512 x01 = _mm512_shuffle_f32x4(u[c], u[4 + c], _MM_SHUFFLE(1, 0, 1, 0));
+    const __m512 x23 = _mm512_shuffle_f32x4(u[8 + c], u[12 + c], _MM_SHUFFLE(1, 0, 1, 0));
+    const __m512 y01 = _mm512_shuffle_f32x4(u[c], u[4 + c], _MM_SHUFFLE(3, 2, 3, 2));
+    const __m512 y23 = _mm512_shuffle_f32x4(u[8 + c], u[12 + c], _MM_SHUFFLE(3, 2, 3, 2));
+    r[0 + c] = _mm512_shuffle_f32x4(x01, x23, _MM_SHUFFLE(2, 0, 2, 0));
+    r[4 + c] = _mm512_shuffle_f32x4(x01, x23, _MM_SHUFFLE(3, 1, 3, 1));
+    r[8 + c] = _mm512_shuffle_f32x4(y01, y23, _MM_SHUFFLE(2, 0, 2, 0));
+    r[12 + c] = _mm512_shuffle_f32x4(y01, y23, _MM_SHUFFLE(3, 1, 3, 1));
+  }
+}
+
 // B [k0, k0 + kc) x [0, N) into panels of 64 columns, each kc rows of 64 contiguous floats,
 // zero-padded past N (the kernel then needs no column tail in its loop, only in the stores).
-void pack_b(float* dst, const float* B, long b_rs, long b_cs, int k0, int kc, int N) {
-  const int panels = (N + kNR - 1) / kNR;
-  for (int p = 0; p < panels; ++p) {
-    float* d = dst + static_cast<std::size_t>(p) * kc * kNR;
+// Panels [p0, p1) only; dst holds them from its start.
+void pack_b(float* dst, const float* B, long b_rs, long b_cs, int k0, int kc, int N, int p0,
+            int p1) {
+  for (int p = p0; p < p1; ++p) {
+    float* d = dst + static_cast<std::size_t>(p - p0) * kc * kNR;
     const int n0 = p * kNR, nw = std::min(kNR, N - n0);
     if (b_cs == 1) {
       for (int k = 0; k < kc; ++k) {
@@ -37,14 +66,28 @@ void pack_b(float* dst, const float* B, long b_rs, long b_cs, int k0, int kc, in
         std::copy(src, src + nw, row);
         std::fill(row + nw, row + kNR, 0.f);
       }
-    } else {
-      // Transposed operand (x W^T, q k^T): read along k, which is contiguous there.
-      for (int n = 0; n < nw; ++n) {
-        const float* src = B + (n0 + n) * b_cs + k0 * b_rs;
-        for (int k = 0; k < kc; ++k) d[k * kNR + n] = src[k * b_rs];
-      }
-      for (int k = 0; k < kc; ++k) std::fill(d + k * kNR + nw, d + (k + 1) * kNR, 0.f);
+      continue;
     }
+    // Transposed operand (x W^T, q k^T): rows of B^T are contiguous along k when b_rs == 1;
+    // whole 16 x 16 blocks go through registers, the tails element by element.
+    int nb = 0, kb = 0;
+    if (b_rs == 1) {
+      for (; nb + 16 <= nw; nb += 16) {
+        for (kb = 0; kb + 16 <= kc; kb += 16) {
+          __m512 r[16];
+          for (int i = 0; i < 16; ++i) r[i] = _mm512_loadu_ps(B + (n0 + nb + i) * b_cs + k0 + kb);
+          transpose16(r);
+          for (int j = 0; j < 16; ++j) _mm512_store_ps(d + (kb + j) * kNR + nb, r[j]);
+        }
+        for (int n = nb; n < nb + 16; ++n)
+          for (int k = kb; k < kc; ++k) d[k * kNR + n] = B[(n0 + n) * b_cs + (k0 + k)];
+      }
+    }
+    for (int n = nb; n < nw; ++n) {
+      const float* src = B + (n0 + n) * b_cs + k0 * b_rs;
+      for (int k = 0; k < kc; ++k) d[k * kNR + n] = src[k * b_rs];
+    }
+    for (int k = 0; k < kc; ++k) std::fill(d + k * kNR + nw, d + (k + 1) * kNR, 0.f);
   }
 }
 
@@ -108,37 +151,26 @@ void panel_rows(int i0, int i1, int kc, const float* A, long a_rs, long a_cs, co
   }
 }
 
-}  // namespace
-
-void gemm_f32(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
-              const float* B, long b_rs, long b_cs, bool accumulate, const float* bias, float* C,
-              long ldc) {
-  if (M <= 0 || N <= 0) return;
-  if (K <= 0) {
-    for (int i = 0; i < M; ++i)
-      for (int j = 0; j < N; ++j) {
-        float& c = C[i * ldc + j];
-        c = (accumulate ? c : 0.f) + (bias ? bias[j] : 0.f);
-      }
-    return;
-  }
+// The columns of panels [p0, p1) of C.
+void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
+                 const float* B, long b_rs, long b_cs, bool accumulate, const float* bias, float* C,
+                 long ldc, int p0, int p1) {
   // Per-thread scratch for the packed B, grown once: a cache, not state (results do not depend
   // on what it held before).
   thread_local std::vector<float, Eigen::aligned_allocator<float>> packed;
-  const int panels = (N + kNR - 1) / kNR;
-  const std::size_t need = static_cast<std::size_t>(panels) * std::min(K, kKC) * kNR;
+  const std::size_t need = static_cast<std::size_t>(p1 - p0) * std::min(K, kKC) * kNR;
   if (packed.size() < need) packed.resize(need);
   for (int k0 = 0; k0 < K; k0 += kKC) {
     const int kc = std::min(kKC, K - k0);
-    pack_b(packed.data(), B, b_rs, b_cs, k0, kc, N);
+    pack_b(packed.data(), B, b_rs, b_cs, k0, kc, N, p0, p1);
     const bool first = k0 == 0;
     const bool load_c = first ? accumulate : true;
     const float* a = A + k0 * a_cs;
     for (int i0 = 0; i0 < M; i0 += kMC) {
       const int i1 = std::min(M, i0 + kMC);
-      for (int p = 0; p < panels; ++p) {
+      for (int p = p0; p < p1; ++p) {
         const int n0 = p * kNR, ncols = std::min(kNR, N - n0);
-        const float* Bp = packed.data() + static_cast<std::size_t>(p) * kc * kNR;
+        const float* Bp = packed.data() + static_cast<std::size_t>(p - p0) * kc * kNR;
         const float* bp = first && bias ? bias + n0 : nullptr;
         float* c = C + n0;
         switch ((ncols + 15) / 16) {
@@ -157,6 +189,37 @@ void gemm_f32(int M, int N, int K, float alpha, const float* A, long a_rs, long 
       }
     }
   }
+}
+
+}  // namespace
+
+void gemm_f32(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
+              const float* B, long b_rs, long b_cs, bool accumulate, const float* bias, float* C,
+              long ldc) {
+  if (M <= 0 || N <= 0) return;
+  if (K <= 0) {
+    for (int i = 0; i < M; ++i)
+      for (int j = 0; j < N; ++j) {
+        float& c = C[i * ldc + j];
+        c = (accumulate ? c : 0.f) + (bias ? bias[j] : 0.f);
+      }
+    return;
+  }
+  const int panels = (N + kNR - 1) / kNR;
+  // A product called outside any parallel region (batch 1: nothing else to split) shares its
+  // column panels among the threads; every element is computed by the same code either way,
+  // so the result does not depend on the thread count.
+  const int threads = omp_in_parallel() ? 1 : std::min(omp_get_max_threads(), panels);
+  if (threads > 1 && 2.0 * M * N * K >= 2e6) {
+#pragma omp parallel num_threads(threads)
+    {
+      const int t = omp_get_thread_num(), nt = omp_get_num_threads();
+      gemm_panels(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc,
+                  panels * t / nt, panels * (t + 1) / nt);
+    }
+    return;
+  }
+  gemm_panels(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc, 0, panels);
 }
 
 #else  // no AVX-512: Eigen's product

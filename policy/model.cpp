@@ -171,9 +171,8 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
     ws.begin[c] = static_cast<int>(static_cast<long>(B) * c / slices);
   ws.parts.resize(slices);
   if (slices == 1) {
-    // Too few samples to slice: the GEMMs are then small (N_S x d by d x 3d at batch 1), and a
-    // second thread only adds synchronisation. Run on this thread alone.
-    const SerialGuard serial;
+    // Too few samples to slice: the threads share each product's columns and the attention
+    // heads instead (gemm_f32, attention_core_forward).
     forward_pass(ws.parts[0], in, out);
     ws.B = B;
     return;

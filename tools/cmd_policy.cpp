@@ -1,9 +1,11 @@
 // `anymorph policy check`: parity of a model with reference outputs (PyTorch fixtures);
 // `anymorph bench policy`: actor and TD3-update timings.
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "commands.h"
 #include "policy/bench.h"
@@ -48,6 +50,7 @@ struct BenchArgs {
   int threads = 0, reps = 5;
   bool json = false, no_td3 = false;
   std::string size = "paper", model = "anymorph";
+  std::vector<std::string> only;  // empty: all measurements
 };
 
 void run_bench(const BenchArgs& a) {
@@ -60,22 +63,31 @@ void run_bench(const BenchArgs& a) {
   o.smp = small ? SmpConfig::small() : SmpConfig::paper();
   o.threads = a.threads;
   o.reps = a.reps;
-  o.td3 = !a.no_td3;
+  auto wanted = [&](const char* m) {
+    return a.only.empty() || std::find(a.only.begin(), a.only.end(), m) != a.only.end();
+  };
+  o.fwd = wanted("fwd");
+  o.fwdbwd = wanted("fwdbwd");
+  o.fwd_b1 = wanted("b1");
+  o.td3 = !a.no_td3 && wanted("td3");
   const PolicyBenchResult r = run_policy_bench(o);
   auto gflops = [](double flops, double ms) { return ms > 0 ? flops / (ms * 1e6) : 0.0; };
   if (a.json) {
+    // a measurement that was not run is null
+    auto num = [](bool ran, double v) { return ran ? std::to_string(v) : std::string("null"); };
     std::printf(
         "{\"bench\": \"policy\", \"model\": \"%s\", \"size\": \"%s\", \"threads\": %d, \"n_obs\": "
-        "%d, \"n_act\": %d, "
-        "\"batch\": %d, \"actor_fwd_b100_ms\": %.3f, \"actor_fwdbwd_b100_ms\": %.3f, "
-        "\"actor_fwd_b1_ms\": %.4f, \"td3_unit_ms\": %.2f, \"actor_fwd_b100_gflops\": %.1f, "
-        "\"actor_fwdbwd_b100_gflops\": %.1f, \"actor_fwd_b1_gflops\": %.1f, "
-        "\"td3_unit_gflops\": %.1f}\n",
-        a.model.c_str(), a.size.c_str(), r.threads, o.n_obs, o.n_act, o.batch, r.actor_fwd_b100_ms,
-        r.actor_fwdbwd_b100_ms, r.actor_fwd_b1_ms, r.td3_unit_ms,
-        gflops(r.actor_fwd_flops, r.actor_fwd_b100_ms),
-        gflops(r.actor_fwdbwd_flops, r.actor_fwdbwd_b100_ms),
-        gflops(r.actor_fwd_b1_flops, r.actor_fwd_b1_ms), gflops(r.td3_unit_flops, r.td3_unit_ms));
+        "%d, \"n_act\": %d, \"batch\": %d, \"actor_fwd_b100_ms\": %s, \"actor_fwdbwd_b100_ms\": "
+        "%s, "
+        "\"actor_fwd_b1_ms\": %s, \"td3_unit_ms\": %s, \"actor_fwd_b100_gflops\": %s, "
+        "\"actor_fwdbwd_b100_gflops\": %s, \"actor_fwd_b1_gflops\": %s, \"td3_unit_gflops\": %s}\n",
+        a.model.c_str(), a.size.c_str(), r.threads, o.n_obs, o.n_act, o.batch,
+        num(o.fwd, r.actor_fwd_b100_ms).c_str(), num(o.fwdbwd, r.actor_fwdbwd_b100_ms).c_str(),
+        num(o.fwd_b1, r.actor_fwd_b1_ms).c_str(), num(o.td3, r.td3_unit_ms).c_str(),
+        num(o.fwd, gflops(r.actor_fwd_flops, r.actor_fwd_b100_ms)).c_str(),
+        num(o.fwdbwd, gflops(r.actor_fwdbwd_flops, r.actor_fwdbwd_b100_ms)).c_str(),
+        num(o.fwd_b1, gflops(r.actor_fwd_b1_flops, r.actor_fwd_b1_ms)).c_str(),
+        num(o.td3, gflops(r.td3_unit_flops, r.td3_unit_ms)).c_str());
     return;
   }
   std::printf("policy bench: %s, %s size, float, N_S=%d N_A=%d, threads=%d (medians)\n",
@@ -83,9 +95,10 @@ void run_bench(const BenchArgs& a) {
   auto row = [&](const char* what, double ms, double flops) {
     std::printf("  %-48s %10.3f ms  %7.1f GFLOP/s\n", what, ms, gflops(flops, ms));
   };
-  row("actor forward, batch 100", r.actor_fwd_b100_ms, r.actor_fwd_flops);
-  row("actor forward+backward, batch 100", r.actor_fwdbwd_b100_ms, r.actor_fwdbwd_flops);
-  row("actor forward, batch 1", r.actor_fwd_b1_ms, r.actor_fwd_b1_flops);
+  if (o.fwd) row("actor forward, batch 100", r.actor_fwd_b100_ms, r.actor_fwd_flops);
+  if (o.fwdbwd)
+    row("actor forward+backward, batch 100", r.actor_fwdbwd_b100_ms, r.actor_fwdbwd_flops);
+  if (o.fwd_b1) row("actor forward, batch 1", r.actor_fwd_b1_ms, r.actor_fwd_b1_flops);
   if (o.td3)
     row("TD3 unit (2 critic + 1 actor update), batch 100", r.td3_unit_ms, r.td3_unit_flops);
 }
@@ -120,6 +133,10 @@ void add_policy_commands(CLI::App& app, CLI::App& bench) {
       ->check(CLI::PositiveNumber);
   b->add_flag("--json", bench_args->json, "print one JSON line");
   b->add_flag("--no-td3", bench_args->no_td3, "skip the TD3 unit");
+  b->add_option("--only", bench_args->only,
+                "run only these measurements (fwd, fwdbwd, b1, td3), e.g. to profile one")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"fwd", "fwdbwd", "b1", "td3"}));
   b->add_option("--model", bench_args->model,
                 "anymorph (default), amorpheus or smp (on cheetah_7_full's body tree)")
       ->check(CLI::IsMember({"anymorph", "amorpheus", "smp"}));

@@ -84,3 +84,16 @@ TEST_CASE("bench policy prints one JSON line with the timings", "[cli]") {
     CHECK_THAT(r.out, Catch::Contains(key));
   CHECK(std::count(r.out.begin(), r.out.end(), '\n') == 1);
 }
+
+TEST_CASE("bench policy --only runs the named measurements and reports the others as null",
+          "[cli]") {
+  const Run r = run("bench policy --size small --reps 1 --threads 1 --json --only b1");
+  INFO(r.out);
+  CHECK(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("\"actor_fwd_b100_ms\": null"));
+  CHECK_THAT(r.out, Catch::Contains("\"td3_unit_ms\": null"));
+  CHECK_THAT(r.out, !Catch::Contains("\"actor_fwd_b1_ms\": null"));
+  const Run bad = run("bench policy --only b2");
+  CHECK(bad.code != 0);
+  CHECK_THAT(bad.out, Catch::Contains("b2"));
+}

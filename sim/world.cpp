@@ -120,6 +120,11 @@ class MultiBodyWorld final : public btMultiBodyDynamicsWorld {
     internalSingleStepSimulation(h);
     clearForces();
   }
+
+ protected:
+  // The predicted transforms serve continuous collision of rigid bodies; this world has none,
+  // and discrete collision reads the current transforms.
+  void predictUnconstraintMotion(btScalar) override {}
 };
 
 }  // namespace
@@ -242,37 +247,67 @@ World::World(const Model& model) : model_(model), bt_(std::make_unique<Bullet>()
     b.link_to_body[i] = bt(inv);
   }
 
-  // Colliders: one compound per body in its link frame, floor contacts only.
+  // Colliders, floor contacts only: per body, its geom itself when it sits at the link frame's
+  // origin along one of its axes (one geom of uniform density always does: the COM frame is
+  // the geom's own), otherwise a compound of its geoms in the link frame. Bullet's compound
+  // path costs a child dispatch per contact query; the result is the same shape.
   b.world_to_local.resize(nb + 1);
   b.local_origin.resize(nb + 1);
   mb.forwardKinematics(b.world_to_local, b.local_origin);
   for (int i = 0; i < nb; ++i) {
     if (m.geoms[i].empty()) continue;
-    auto compound = std::make_unique<btCompoundShape>(false, static_cast<int>(m.geoms[i].size()));
+    const Eigen::Quaterniond inv = m.link[i].principal.conjugate();
     double friction = 0;
-    for (const ColliderGeom& g : m.geoms[i]) {
+    for (const ColliderGeom& g : m.geoms[i]) friction = std::max(friction, g.friction);
+    btCollisionShape* shape = nullptr;
+    if (m.geoms[i].size() == 1) {
+      const ColliderGeom& g = m.geoms[i][0];
+      const Eigen::Vector3d offset = inv * (g.pos - m.link[i].com);
+      const Eigen::Vector3d axis = (inv * g.quat) * Eigen::Vector3d::UnitZ();
+      int along = -1;
+      for (int k = 0; k < 3; ++k)
+        if (std::abs(std::abs(axis[k]) - 1) < 1e-12) along = k;
       std::unique_ptr<btCollisionShape> s;
-      if (g.type == morph::GeomType::Sphere)
-        s = std::make_unique<btSphereShape>(g.radius);
-      else
-        s = std::make_unique<btCapsuleShapeZ>(g.radius, 2 * g.half_length);
-      const Eigen::Quaterniond inv = m.link[i].principal.conjugate();
-      btTransform local(bt(Eigen::Quaterniond(inv * g.quat)),
-                        bt(Eigen::Vector3d(inv * (g.pos - m.link[i].com))));
-      compound->addChildShape(local, s.get());
-      b.shapes.push_back(std::move(s));
-      // Bullet has one friction per collider: take the body's largest (they agree in practice).
-      friction = std::max(friction, g.friction);
+      if (offset.norm() < 1e-12 * (1 + g.radius)) {
+        if (g.type == morph::GeomType::Sphere)
+          s = std::make_unique<btSphereShape>(g.radius);
+        else if (along == 0)
+          s = std::make_unique<btCapsuleShapeX>(g.radius, 2 * g.half_length);
+        else if (along == 1)
+          s = std::make_unique<btCapsuleShape>(g.radius, 2 * g.half_length);
+        else if (along == 2)
+          s = std::make_unique<btCapsuleShapeZ>(g.radius, 2 * g.half_length);
+      }
+      if (s) {
+        shape = s.get();
+        b.shapes.push_back(std::move(s));
+      }
     }
+    if (!shape) {
+      auto compound = std::make_unique<btCompoundShape>(false, static_cast<int>(m.geoms[i].size()));
+      for (const ColliderGeom& g : m.geoms[i]) {
+        std::unique_ptr<btCollisionShape> s;
+        if (g.type == morph::GeomType::Sphere)
+          s = std::make_unique<btSphereShape>(g.radius);
+        else
+          s = std::make_unique<btCapsuleShapeZ>(g.radius, 2 * g.half_length);
+        btTransform local(bt(Eigen::Quaterniond(inv * g.quat)),
+                          bt(Eigen::Vector3d(inv * (g.pos - m.link[i].com))));
+        compound->addChildShape(local, s.get());
+        b.shapes.push_back(std::move(s));
+      }
+      shape = compound.get();
+      b.compounds.push_back(std::move(compound));
+    }
+    // Bullet has one friction per collider: the body's largest (they agree in practice).
     auto col = std::make_unique<btMultiBodyLinkCollider>(&mb, i);
-    col->setCollisionShape(compound.get());
+    col->setCollisionShape(shape);
     col->setWorldTransform(mb.getLink(i).m_cachedWorldTransform);
     col->setFriction(friction);
     col->setRestitution(0);
     col->setActivationState(DISABLE_DEACTIVATION);
     b.world.addCollisionObject(col.get(), kRobotGroup, kFloorGroup);
     mb.getLink(i).m_collider = col.get();
-    b.compounds.push_back(std::move(compound));
     b.colliders.push_back(std::move(col));
   }
 

@@ -93,8 +93,8 @@ void pack_b(float* dst, const float* B, long b_rs, long b_cs, int k0, int kc, in
 
 // C [MR, ncols] of one panel = alpha A [MR, kc] Bp [kc, 64] (+ bias) (+ C when load_c).
 template <int MR, int NV>
-void kernel(int kc, const float* A, long a_rs, long a_cs, const float* Bp, float* C, long ldc,
-            int ncols, float alpha, bool load_c, const float* bias) {
+void kernel(int kc, const float* A, long a_rs, long a_cs, const float* Bp, long ldbp, float* C,
+            long ldc, int ncols, float alpha, bool load_c, const float* bias) {
   __m512 acc[MR][NV];
   for (int r = 0; r < MR; ++r)
     for (int v = 0; v < NV; ++v) acc[r][v] = _mm512_setzero_ps();
@@ -102,7 +102,7 @@ void kernel(int kc, const float* A, long a_rs, long a_cs, const float* Bp, float
   for (int r = 0; r < MR; ++r) arow[r] = A + r * a_rs;
   for (int k = 0; k < kc; ++k) {
     __m512 b[NV];
-    for (int v = 0; v < NV; ++v) b[v] = _mm512_load_ps(Bp + k * kNR + 16 * v);
+    for (int v = 0; v < NV; ++v) b[v] = _mm512_loadu_ps(Bp + k * ldbp + 16 * v);
     const long ko = k * a_cs;
     for (int r = 0; r < MR; ++r) {
       const __m512 a = _mm512_set1_ps(arow[r][ko]);
@@ -126,28 +126,29 @@ void kernel(int kc, const float* A, long a_rs, long a_cs, const float* Bp, float
 
 // kernel<m, NV> for a run-time row count m in [1, MR].
 template <int NV, int MR>
-void kernel_rows(int m, int kc, const float* A, long a_rs, long a_cs, const float* Bp, float* C,
-                 long ldc, int ncols, float alpha, bool load_c, const float* bias) {
+void kernel_rows(int m, int kc, const float* A, long a_rs, long a_cs, const float* Bp, long ldbp,
+                 float* C, long ldc, int ncols, float alpha, bool load_c, const float* bias) {
   if constexpr (MR > 0) {
     if (m == MR)
-      kernel<MR, NV>(kc, A, a_rs, a_cs, Bp, C, ldc, ncols, alpha, load_c, bias);
+      kernel<MR, NV>(kc, A, a_rs, a_cs, Bp, ldbp, C, ldc, ncols, alpha, load_c, bias);
     else
-      kernel_rows<NV, MR - 1>(m, kc, A, a_rs, a_cs, Bp, C, ldc, ncols, alpha, load_c, bias);
+      kernel_rows<NV, MR - 1>(m, kc, A, a_rs, a_cs, Bp, ldbp, C, ldc, ncols, alpha, load_c, bias);
   }
 }
 
 template <int NV>
 void panel_rows(int i0, int i1, int kc, const float* A, long a_rs, long a_cs, const float* Bp,
-                float* C, long ldc, int ncols, float alpha, bool load_c, const float* bias) {
+                long ldbp, float* C, long ldc, int ncols, float alpha, bool load_c,
+                const float* bias) {
   constexpr int MR = rows_for(NV);
   for (int i = i0; i < i1; i += MR) {
     const int m = std::min(MR, i1 - i);
     const float* a = A + i * a_rs;
     float* c = C + i * ldc;
     if (m == MR)
-      kernel<MR, NV>(kc, a, a_rs, a_cs, Bp, c, ldc, ncols, alpha, load_c, bias);
+      kernel<MR, NV>(kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bias);
     else
-      kernel_rows<NV, MR - 1>(m, kc, a, a_rs, a_cs, Bp, c, ldc, ncols, alpha, load_c, bias);
+      kernel_rows<NV, MR - 1>(m, kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bias);
   }
 }
 
@@ -158,11 +159,14 @@ void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, lo
   // Per-thread scratch for the packed B, grown once: a cache, not state (results do not depend
   // on what it held before).
   thread_local std::vector<float, Eigen::aligned_allocator<float>> packed;
-  const std::size_t need = static_cast<std::size_t>(p1 - p0) * std::min(K, kKC) * kNR;
+  // A row-major B whose columns fill whole vectors is read in place (dy W, dy^T x, p v): the
+  // kernel then needs neither padding nor a copy.
+  const bool direct = b_cs == 1 && N % 16 == 0;
+  const std::size_t need = direct ? 0 : static_cast<std::size_t>(p1 - p0) * std::min(K, kKC) * kNR;
   if (packed.size() < need) packed.resize(need);
   for (int k0 = 0; k0 < K; k0 += kKC) {
     const int kc = std::min(kKC, K - k0);
-    pack_b(packed.data(), B, b_rs, b_cs, k0, kc, N, p0, p1);
+    if (!direct) pack_b(packed.data(), B, b_rs, b_cs, k0, kc, N, p0, p1);
     const bool first = k0 == 0;
     const bool load_c = first ? accumulate : true;
     const float* a = A + k0 * a_cs;
@@ -170,21 +174,23 @@ void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, lo
       const int i1 = std::min(M, i0 + kMC);
       for (int p = p0; p < p1; ++p) {
         const int n0 = p * kNR, ncols = std::min(kNR, N - n0);
-        const float* Bp = packed.data() + static_cast<std::size_t>(p - p0) * kc * kNR;
+        const float* Bp = direct ? B + k0 * b_rs + n0
+                                 : packed.data() + static_cast<std::size_t>(p - p0) * kc * kNR;
+        const long ldbp = direct ? b_rs : kNR;
         const float* bp = first && bias ? bias + n0 : nullptr;
         float* c = C + n0;
         switch ((ncols + 15) / 16) {
           case 4:
-            panel_rows<4>(i0, i1, kc, a, a_rs, a_cs, Bp, c, ldc, ncols, alpha, load_c, bp);
+            panel_rows<4>(i0, i1, kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bp);
             break;
           case 3:
-            panel_rows<3>(i0, i1, kc, a, a_rs, a_cs, Bp, c, ldc, ncols, alpha, load_c, bp);
+            panel_rows<3>(i0, i1, kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bp);
             break;
           case 2:
-            panel_rows<2>(i0, i1, kc, a, a_rs, a_cs, Bp, c, ldc, ncols, alpha, load_c, bp);
+            panel_rows<2>(i0, i1, kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bp);
             break;
           default:
-            panel_rows<1>(i0, i1, kc, a, a_rs, a_cs, Bp, c, ldc, ncols, alpha, load_c, bp);
+            panel_rows<1>(i0, i1, kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bp);
         }
       }
     }

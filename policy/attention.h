@@ -75,11 +75,13 @@ void attention_core_forward(T* ctx, T* p, const T* Q, int ldq, const T* K, int l
 }
 
 // Given dctx [B*Nq, d]: dQ += (stride lddq), and when dK is not null dK += and dV += (strides
-// lddk, lddv). ds [B, H, Nq, Nk] is scratch.
+// lddk, lddv); with accumulate false they are overwritten instead (every element is written once).
+// ds [B, H, Nq, Nk] is scratch.
 template <class T>
 void attention_core_backward(T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv, T* ds,
                              const T* dctx, const T* p, const T* Q, int ldq, const T* K, int ldk,
-                             const T* V, int ldv, int B, int Nq, int Nk, int H, int dh) {
+                             const T* V, int ldv, int B, int Nq, int Nk, int H, int dh,
+                             bool accumulate = true) {
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
   const int d = H * dh;
 #pragma omp parallel for schedule(static) \
@@ -95,7 +97,7 @@ void attention_core_backward(T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv, 
       const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;     // [Nq, dh]
       gemm<T>(Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g, Nk);  // dc v^T
       if (dV)                                                                 // dV += p^T dc
-        gemm<T>(Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, true, nullptr,
+        gemm<T>(Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, accumulate, nullptr,
                 dV + static_cast<std::size_t>(b) * Nk * lddv + h * dh, lddv);
       // softmax backward, with the 1/sqrt(dh) of the scores folded in
       for (int i = 0; i < Nq; ++i) {
@@ -105,10 +107,10 @@ void attention_core_backward(T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv, 
         const T dot = (gi * pi).sum();
         gi = pi * (gi - dot) * scale;
       }
-      gemm<T>(Nq, dh, Nk, T(1), g, Nk, 1, k, ldk, 1, true, nullptr,
+      gemm<T>(Nq, dh, Nk, T(1), g, Nk, 1, k, ldk, 1, accumulate, nullptr,
               dQ + static_cast<std::size_t>(b) * Nq * lddq + h * dh, lddq);  // dQ += g k
       if (dK)                                                                // dK += g^T q
-        gemm<T>(Nk, dh, Nq, T(1), g, 1, Nk, q, ldq, 1, true, nullptr,
+        gemm<T>(Nk, dh, Nq, T(1), g, 1, Nk, q, ldq, 1, accumulate, nullptr,
                 dK + static_cast<std::size_t>(b) * Nk * lddk + h * dh, lddk);
     }
 }
@@ -151,26 +153,27 @@ void mha_backward(T* dxq, T* dxkv, T* dP, const T* dout, const AttentionCache<T>
                   const T* xkv, const T* P, const AttentionLayout& L, AttentionScratch<T>& s) {
   const int d = L.d, H = L.heads, dh = d / H, B = c.B, Nq = c.Nq, Nk = c.Nk;
   const std::size_t Rq = static_cast<std::size_t>(B) * Nq, Rk = static_cast<std::size_t>(B) * Nk;
-  detail::zero_resize(s.dctx, Rq * d);
-  linear_backward(s.dctx.data(), dP, dout, c.ctx.data(), P, L.out(), static_cast<int>(Rq));
+  // Fresh scratch is overwritten, not zeroed and accumulated into.
+  s.dctx.resize(Rq * d);
+  linear_backward(s.dctx.data(), dP, dout, c.ctx.data(), P, L.out(), static_cast<int>(Rq), false);
   s.ds.resize(c.p.size());
   if (c.self) {
-    detail::zero_resize(s.dq, Rq * 3 * d);
+    s.dq.resize(Rq * 3 * d);
     T* dqkv = s.dq.data();
     const T* qkv = c.q.data();
     attention_core_backward(dqkv, 3 * d, dqkv + d, 3 * d, dqkv + 2 * d, 3 * d, s.ds.data(),
                             s.dctx.data(), c.p.data(), qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d,
-                            3 * d, B, Nq, Nk, H, dh);
+                            3 * d, B, Nq, Nk, H, dh, false);
     linear_backward(dxq, dP, dqkv, xq, P, L.qkv(), static_cast<int>(Rq));
   } else {
     const bool need_kv = dxkv != nullptr || dP != nullptr;
-    detail::zero_resize(s.dq, Rq * d);
-    if (need_kv) detail::zero_resize(s.dkv, Rk * 2 * d);
+    s.dq.resize(Rq * d);
+    if (need_kv) s.dkv.resize(Rk * 2 * d);
     T* dkv = need_kv ? s.dkv.data() : nullptr;
     const T* kv = c.kv.data();
     attention_core_backward(s.dq.data(), d, dkv, 2 * d, dkv ? dkv + d : nullptr, 2 * d, s.ds.data(),
                             s.dctx.data(), c.p.data(), c.q.data(), d, kv, 2 * d, kv + d, 2 * d, B,
-                            Nq, Nk, H, dh);
+                            Nq, Nk, H, dh, false);
     linear_backward(dxq, dP, s.dq.data(), xq, P, L.q(), static_cast<int>(Rq));
     if (need_kv) linear_backward(dxkv, dP, dkv, xkv, P, L.kv(), static_cast<int>(Rk));
   }

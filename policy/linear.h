@@ -17,13 +17,15 @@ void linear_forward(T* out, const T* in, const T* P, const LinearLayout& L, int 
   linear_forward(out, in, L.in, P, L, R);
 }
 
-// Accumulates din [R, L.in] (row stride lddin) += dout W, and, when dP is not null,
+// Accumulates din [R, L.in] (row stride lddin) += dout W (or overwrites it: din_accumulate false,
+// which spares the caller zeroing a fresh buffer), and, when dP is not null,
 // dW [out, in] += dout^T x, db [out] += column sums of dout. din may be null (not needed).
 template <class T>
 void linear_backward(T* din, int lddin, T* dP, const T* dout, const T* in, int ldin, const T* P,
-                     const LinearLayout& L, int R) {
-  if (din)  // din [R, in] += dout [R, out] W [out, in]
-    gemm<T>(R, L.in, L.out, T(1), dout, L.out, 1, P + L.w, L.in, 1, true, nullptr, din, lddin);
+                     const LinearLayout& L, int R, bool din_accumulate = true) {
+  if (din)  // din [R, in] (+)= dout [R, out] W [out, in]
+    gemm<T>(R, L.in, L.out, T(1), dout, L.out, 1, P + L.w, L.in, 1, din_accumulate, nullptr, din,
+            lddin);
   if (dP) {
     // dW [out, in] += dout^T [out, R] x [R, in]
     gemm<T>(L.out, L.in, R, T(1), dout, 1, L.out, in, ldin, 1, true, nullptr, dP + L.w, L.in);
@@ -32,8 +34,8 @@ void linear_backward(T* din, int lddin, T* dP, const T* dout, const T* in, int l
 }
 template <class T>
 void linear_backward(T* din, T* dP, const T* dout, const T* in, const T* P, const LinearLayout& L,
-                     int R) {
-  linear_backward(din, L.in, dP, dout, in, L.in, P, L, R);
+                     int R, bool din_accumulate = true) {
+  linear_backward(din, L.in, dP, dout, in, L.in, P, L, R, din_accumulate);
 }
 
 }  // namespace anymorph::policy

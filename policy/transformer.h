@@ -61,8 +61,8 @@ void feed_forward(T* out, Buffer<T>& h, const T* x, const T* P, const LinearLayo
 template <class T>
 void feed_forward_backward(T* dx, T* dP, const T* dout, const Buffer<T>& h, const T* x, const T* P,
                            const LinearLayout& l1, const LinearLayout& l2, int R, Buffer<T>& dh) {
-  zero_resize(dh, h.size());
-  linear_backward(dh.data(), dP, dout, h.data(), P, l2, R);
+  dh.resize(h.size());
+  linear_backward(dh.data(), dP, dout, h.data(), P, l2, R, false);
   relu_backward(dh.data(), h.data(), h.size());
   linear_backward(dx, dP, dh.data(), x, P, l1, R);
 }

@@ -36,10 +36,11 @@ void layernorm_forward(T* out, T* mean, T* rstd, const T* x, const T* P, const L
   }
 }
 
-// dx [R, C] += d/dx; when dP is not null, dg += sum_r dout * xhat, db += sum_r dout.
+// dx [R, C] += d/dx (= with accumulate false); when dP is not null, dg += sum_r dout * xhat,
+// db += sum_r dout.
 template <class T>
 void layernorm_backward(T* dx, T* dP, const T* dout, const T* x, const T* mean, const T* rstd,
-                        const T* P, const LayerNormLayout& L, int R) {
+                        const T* P, const LayerNormLayout& L, int R, bool accumulate = true) {
   const int C = L.dim;
   const T* g = P + L.g;
   if (dx) {
@@ -58,8 +59,12 @@ void layernorm_backward(T* dx, T* dP, const T* dout, const T* x, const T* mean, 
       }
       dmean /= C;
       dnorm_mean /= C;
-      for (int c = 0; c < C; ++c)
-        dxr[c] += (dyr[c] * g[c] - dmean - (xr[c] - m) * s * dnorm_mean) * s;
+      if (accumulate)
+        for (int c = 0; c < C; ++c)
+          dxr[c] += (dyr[c] * g[c] - dmean - (xr[c] - m) * s * dnorm_mean) * s;
+      else
+        for (int c = 0; c < C; ++c)
+          dxr[c] = (dyr[c] * g[c] - dmean - (xr[c] - m) * s * dnorm_mean) * s;
     }
   }
   if (dP) {

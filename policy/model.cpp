@@ -339,15 +339,24 @@ void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T
   }
   if (!need_encoder) return;
 
-  detail::zero_resize(ws.dsrc, static_cast<std::size_t>(Rs) * d);
+  // Fresh buffers below are overwritten by their first writer, not zeroed.
+  ws.dsrc.resize(static_cast<std::size_t>(Rs) * d);
   encoder_backward(ws.dsrc.data(), dP, ws.dmem.data(), ws.enc, ws.src.data(), P, L.encoder,
-                   L.encoder_norm, ws.scratch);
-  detail::zero_resize(ws.dsrc0, static_cast<std::size_t>(Rs) * d);
+                   L.encoder_norm, ws.scratch, false);
+  ws.dsrc0.resize(static_cast<std::size_t>(Rs) * d);
   layernorm_backward(ws.dsrc0.data(), dP, ws.dsrc.data(), ws.src0.data(), ws.src_m.data(),
-                     ws.src_s.data(), P, L.obs_norm, Rs);
+                     ws.src_s.data(), P, L.obs_norm, Rs, false);
   const int wo = D + M;
-  detail::zero_resize(ws.dxo, static_cast<std::size_t>(Rs) * wo);
-  linear_backward(ws.dxo.data(), dP, ws.dsrc0.data(), ws.xo.data(), P, L.obs_proj, Rs);
+  ws.dxo.resize(static_cast<std::size_t>(Rs) * wo);
+  if (req.d_state) {
+    linear_backward(ws.dxo.data(), dP, ws.dsrc0.data(), ws.xo.data(), P, L.obs_proj, Rs, false);
+  } else {
+    // Only the embedding columns of the input gradient are used (the phi columns would be
+    // d(state)): dxo[:, :D] = dsrc0 W[:, :D].
+    linear_backward(static_cast<T*>(nullptr), dP, ws.dsrc0.data(), ws.xo.data(), P, L.obs_proj, Rs);
+    gemm<T>(Rs, D, L.obs_proj.out, T(1), ws.dsrc0.data(), L.obs_proj.out, 1, P + L.obs_proj.w,
+            L.obs_proj.in, 1, false, nullptr, ws.dxo.data(), wo);
+  }
   if (dP) embedding_backward(dP, ws.dxo.data(), wo, ws.obs_ids.data(), Ns, B, L.obs_embedding);
   if (req.d_state) phi_backward(req.d_state, ws.dxo.data() + D, wo, ws.xo.data() + D, wo, Rs, M);
 }

@@ -95,18 +95,23 @@ void encoder_layer_forward(EncoderLayerCache<T>& c, const T* x, const T* P,
 // dx [B*N, d] += d/dx given dout [B*N, d]; dP (nullable) accumulates parameter gradients.
 template <class T>
 void encoder_layer_backward(T* dx, T* dP, const T* dout, const EncoderLayerCache<T>& c, const T* x,
-                            const T* P, const EncoderLayerLayout& L, LayerScratch<T>& s) {
+                            const T* P, const EncoderLayerLayout& L, LayerScratch<T>& s,
+                            bool dx_accumulate = true) {
   const int R = c.sa.B * c.sa.Nq;
   const std::size_t n = c.r1.size();
-  detail::zero_resize(s.dr, n);
-  layernorm_backward(s.dr.data(), dP, dout, c.r2.data(), c.m2.data(), c.s2.data(), P, L.norm2, R);
+  s.dr.resize(n);
+  layernorm_backward(s.dr.data(), dP, dout, c.r2.data(), c.m2.data(), c.s2.data(), P, L.norm2, R,
+                     false);
   s.dx.assign(s.dr.begin(), s.dr.end());
   detail::feed_forward_backward(s.dx.data(), dP, s.dr.data(), c.h, c.x1.data(), P, L.linear1,
                                 L.linear2, R, s.dh);
-  detail::zero_resize(s.dr, n);
+  s.dr.resize(n);
   layernorm_backward(s.dr.data(), dP, s.dx.data(), c.r1.data(), c.m1.data(), c.s1.data(), P,
-                     L.norm1, R);
-  detail::add_into(dx, s.dr.data(), n);
+                     L.norm1, R, false);
+  if (dx_accumulate)
+    detail::add_into(dx, s.dr.data(), n);
+  else
+    std::copy(s.dr.begin(), s.dr.end(), dx);
   mha_backward(dx, static_cast<T*>(nullptr), dP, s.dr.data(), c.sa, x,
                static_cast<const T*>(nullptr), P, L.self_attn, s.attn);
 }
@@ -135,23 +140,27 @@ void decoder_layer_forward(DecoderLayerCache<T>& c, const T* y, const T* mem, co
 template <class T>
 void decoder_layer_backward(T* dy, T* dmem, T* dP, const T* dout, const DecoderLayerCache<T>& c,
                             const T* y, const T* mem, const T* P, const DecoderLayerLayout& L,
-                            LayerScratch<T>& s) {
+                            LayerScratch<T>& s, bool dy_accumulate = true) {
   const int R = c.sa.B * c.sa.Nq;
   const std::size_t n = c.r1.size();
-  detail::zero_resize(s.dr, n);
-  layernorm_backward(s.dr.data(), dP, dout, c.r3.data(), c.m3.data(), c.s3.data(), P, L.norm3, R);
+  s.dr.resize(n);
+  layernorm_backward(s.dr.data(), dP, dout, c.r3.data(), c.m3.data(), c.s3.data(), P, L.norm3, R,
+                     false);
   s.dx.assign(s.dr.begin(), s.dr.end());
   detail::feed_forward_backward(s.dx.data(), dP, s.dr.data(), c.h, c.x2.data(), P, L.linear1,
                                 L.linear2, R, s.dh);
-  detail::zero_resize(s.dr, n);
+  s.dr.resize(n);
   layernorm_backward(s.dr.data(), dP, s.dx.data(), c.r2.data(), c.m2.data(), c.s2.data(), P,
-                     L.norm2, R);
+                     L.norm2, R, false);
   s.dx.assign(s.dr.begin(), s.dr.end());
   mha_backward(s.dx.data(), dmem, dP, s.dr.data(), c.ca, c.x1.data(), mem, P, L.cross_attn, s.attn);
-  detail::zero_resize(s.dr, n);
+  s.dr.resize(n);
   layernorm_backward(s.dr.data(), dP, s.dx.data(), c.r1.data(), c.m1.data(), c.s1.data(), P,
-                     L.norm1, R);
-  detail::add_into(dy, s.dr.data(), n);
+                     L.norm1, R, false);
+  if (dy_accumulate)
+    detail::add_into(dy, s.dr.data(), n);
+  else
+    std::copy(s.dr.begin(), s.dr.end(), dy);
   mha_backward(dy, static_cast<T*>(nullptr), dP, s.dr.data(), c.sa, y,
                static_cast<const T*>(nullptr), P, L.self_attn, s.attn);
 }
@@ -182,24 +191,25 @@ void encoder_forward(EncoderCache<T>& c, const T* x, const T* P,
   detail::norm_forward(c.out, c.mean, c.rstd, in, P, norm, B * N);
 }
 
-// dx [B*N, d] += d/dx given dout [B*N, d] (the gradient of c.out).
+// dx [B*N, d] += d/dx given dout [B*N, d] (the gradient of c.out); = with dx_accumulate false.
 template <class T>
 void encoder_backward(T* dx, T* dP, const T* dout, const EncoderCache<T>& c, const T* x, const T* P,
                       const std::vector<EncoderLayerLayout>& L, const LayerNormLayout& norm,
-                      LayerScratch<T>& s) {
+                      LayerScratch<T>& s, bool dx_accumulate = true) {
   const std::size_t n = c.out.size();
   const int R = static_cast<int>(c.mean.size());
-  detail::zero_resize(s.g0, n);
+  s.g0.resize(n);
   layernorm_backward(s.g0.data(), dP, dout, c.layers.back().out.data(), c.mean.data(),
-                     c.rstd.data(), P, norm, R);
+                     c.rstd.data(), P, norm, R, false);
   for (std::size_t l = L.size(); l-- > 0;) {
     T* target = dx;
     if (l > 0) {
-      detail::zero_resize(s.g1, n);
+      s.g1.resize(n);  // overwritten by the layer below
       target = s.g1.data();
     }
     const T* in = l > 0 ? c.layers[l - 1].out.data() : x;
-    encoder_layer_backward(target, dP, s.g0.data(), c.layers[l], in, P, L[l], s);
+    encoder_layer_backward(target, dP, s.g0.data(), c.layers[l], in, P, L[l], s,
+                           l == 0 && dx_accumulate);
     if (l > 0) std::swap(s.g0, s.g1);
   }
 }
@@ -224,17 +234,17 @@ void decoder_backward(T* dy, T* dmem, T* dP, const T* dout, const DecoderCache<T
                       const LayerNormLayout& norm, LayerScratch<T>& s) {
   const std::size_t n = c.out.size();
   const int R = static_cast<int>(c.mean.size());
-  detail::zero_resize(s.g0, n);
+  s.g0.resize(n);
   layernorm_backward(s.g0.data(), dP, dout, c.layers.back().out.data(), c.mean.data(),
-                     c.rstd.data(), P, norm, R);
+                     c.rstd.data(), P, norm, R, false);
   for (std::size_t l = L.size(); l-- > 0;) {
     T* target = dy;
     if (l > 0) {
-      detail::zero_resize(s.g1, n);
+      s.g1.resize(n);  // overwritten by the layer below
       target = s.g1.data();
     }
     const T* in = l > 0 ? c.layers[l - 1].out.data() : y;
-    decoder_layer_backward(target, dmem, dP, s.g0.data(), c.layers[l], in, mem, P, L[l], s);
+    decoder_layer_backward(target, dmem, dP, s.g0.data(), c.layers[l], in, mem, P, L[l], s, l == 0);
     if (l > 0) std::swap(s.g0, s.g1);
   }
 }

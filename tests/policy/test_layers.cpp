@@ -263,6 +263,18 @@ TEST_CASE("actor and critic backward match finite differences", "[layers][model]
     dp_name += " dP";
     check_gradient(ds_name, state, ds, loss, 1e-6, 300, 1e-7);
     check_gradient(dp_name, params, dP, loss, 1e-6, 800);
+    {
+      // Without d(state) the obs projection's input gradient is formed for the embedding
+      // columns only: the parameter gradients must not change.
+      loss();
+      m.zero_grad();
+      BackwardRequest<double> params_only;
+      std::vector<double> da_scratch(action.size(), 0.0);
+      if (kind == Kind::Critic) params_only.d_action = da_scratch.data();
+      m.backward(ws, cot.data(), params_only);
+      for (std::size_t i = 0; i < dP.size(); ++i)
+        REQUIRE(m.grads()[i] == Approx(dP[i]).epsilon(1e-12).margin(1e-15));
+    }
     if (kind == Kind::Critic) {
       check_gradient("critic d(action)", action, da, loss, 1e-6, 300, 1e-7);
       // the actor-update path (d(action) only) must agree with the full backward

@@ -9,6 +9,7 @@
 
 #include "policy/linear.h"
 #include "policy/params.h"
+#include "policy/softmax.h"
 #include "policy/tensor.h"
 
 namespace anymorph::policy {
@@ -39,18 +40,6 @@ void zero_resize(V& v, std::size_t n) {
   std::fill(v.begin(), v.end(), typename V::value_type(0));
 }
 }  // namespace detail
-
-// Row-wise softmax of x [R, C] in place. Plain contiguous array maps, so that Eigen uses its
-// vectorised exp (an expression over a matrix row fell back to scalar expf).
-template <class T>
-void softmax_rows(T* x, int R, int C) {
-  for (int i = 0; i < R; ++i) {
-    Eigen::Map<Eigen::Array<T, Eigen::Dynamic, 1>> row(x + static_cast<std::size_t>(i) * C, C);
-    const T m = row.maxCoeff();
-    row = (row - m).exp();
-    row /= row.sum();
-  }
-}
 
 // ctx [B*Nq, d] = concat_h softmax(Q_h K_h^T * scale) V_h; p [B, H, Nq, Nk] keeps the weights.
 // Q rows have stride ldq, K stride ldk, V stride ldv; head h reads columns [h*dh, (h+1)*dh).

@@ -344,6 +344,32 @@ TEST_CASE("batch slicing over threads is exact and deterministic", "[model]") {
   }
 }
 
+TEST_CASE("a float batch-1 forward is bit-identical on 1 and 2 threads", "[model]") {
+  // At batch 1 the threads share each product's column panels (gemm_f32) and the heads: every
+  // output element is still computed by the same instructions.
+  Model<float> m(ModelConfig::paper(), Kind::Actor);
+  m.init(4);
+  std::vector<int64_t> obs(133), act = {0, 1, 2, 3, 4, 5};
+  for (int i = 0; i < 133; ++i) obs[i] = i;
+  std::mt19937_64 g(2);
+  std::normal_distribution<float> nd;
+  std::vector<float> state(133);
+  for (float& x : state) x = nd(g);
+  auto run = [&](int threads) {
+    omp_set_num_threads(threads);
+    Workspace<float> ws;
+    std::vector<float> out(6), attn(6 * 133);
+    m.forward(ws, {obs, act, state.data(), nullptr, 1}, out.data());
+    m.cross_attention_last(ws, attn.data());
+    out.insert(out.end(), attn.begin(), attn.end());
+    return out;
+  };
+  const int saved = omp_get_max_threads();
+  const std::vector<float> one = run(1), two = run(2);
+  omp_set_num_threads(saved);
+  CHECK(one == two);
+}
+
 TEST_CASE("backward after a failed forward is an error, not a stale pass", "[model]") {
   Model<double> m(ModelConfig{20, 9, 4, 8, 8, 2, 10, 1}, Kind::Actor);
   Workspace<double> ws;

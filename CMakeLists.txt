@@ -26,6 +26,8 @@ endif()
 if(ANYMORPH_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  # New elements of policy buffers start as NaN, so a read before the first write fails a test.
+  add_compile_definitions(ANYMORPH_POISON_BUFFERS)
 endif()
 
 find_package(PkgConfig REQUIRED)

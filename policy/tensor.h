@@ -4,6 +4,9 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cstddef>
+#include <limits>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace anymorph::policy {
@@ -11,8 +14,43 @@ namespace anymorph::policy {
 // Activation and parameter storage, 64-byte aligned: Eigen's vectorised reductions peel to the
 // first aligned element, so with arbitrary alignment the summation order (and the last bits of
 // the result) would change from one allocation to the next.
+//
+// Growing a buffer does not zero the new elements: a workspace serves bodies with different
+// numbers of sensors in turn, and value-initialising every regrowth was a memset of the whole
+// activation set per update. Every buffer is written before it is read (zero_resize where a
+// sum starts from zero); sanitizer builds fill new elements with NaN so that a read before the
+// first write shows up in the tests.
 template <class T>
-using Buffer = std::vector<T, Eigen::aligned_allocator<T>>;
+struct BufferAllocator : Eigen::aligned_allocator<T> {
+  template <class U>
+  struct rebind {
+    using other = BufferAllocator<U>;
+  };
+  BufferAllocator() = default;
+  template <class U>
+  BufferAllocator(const BufferAllocator<U>&) noexcept {}
+  template <class U>
+  void construct(U* p) noexcept {
+#ifdef ANYMORPH_POISON_BUFFERS
+    if constexpr (std::is_floating_point_v<U>)
+      ::new (static_cast<void*>(p)) U(std::numeric_limits<U>::quiet_NaN());
+    else
+      ::new (static_cast<void*>(p)) U;
+#else
+    ::new (static_cast<void*>(p)) U;
+#endif
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+template <class T, class U>
+bool operator==(const BufferAllocator<T>&, const BufferAllocator<U>&) noexcept {
+  return true;
+}
+template <class T>
+using Buffer = std::vector<T, BufferAllocator<T>>;
 
 template <class T>
 using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;

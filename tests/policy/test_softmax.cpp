@@ -41,11 +41,16 @@ TEST_CASE("float softmax matches a double reference to a few ulp, rows sum to 1"
     }
 }
 
-TEST_CASE("softmax of a row with one dominant score is one-hot, with exact zeros") {
+TEST_CASE("softmax weights far below the row maximum vanish, and stay finite") {
   std::vector<float> x = {0.f, -200.f, -1000.f, 5.f, -90.f};
   softmax_rows(x.data(), 1, 5);
   CHECK(x[3] == Approx(1 / (1 + std::exp(-5.0))).epsilon(1e-6));
-  CHECK(x[1] == 0.f);
-  CHECK(x[2] == 0.f);
+  // e^-205 is below float's range: the AVX-512 exp gives 0, Eigen's (portable builds) clamps its
+  // argument and gives ~1e-38; either is a weight of nothing.
+  for (int i : {1, 2, 4}) {
+    CHECK(std::isfinite(x[i]));
+    CHECK(x[i] >= 0.f);
+    CHECK(x[i] < 1e-37f);
+  }
   CHECK(x[0] == Approx(std::exp(-5.0) / (1 + std::exp(-5.0))).epsilon(1e-5));
 }

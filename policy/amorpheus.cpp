@@ -1,5 +1,7 @@
 #include "policy/amorpheus.h"
 
+#include <omp.h>
+
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -35,10 +37,10 @@ AmorpheusLayout::AmorpheusLayout(const AmorpheusConfig& c, Kind k) : cfg(c), kin
 
 namespace {
 
-// Everything one forward computes that its backward reads. Rows are samples-major: row
-// i * N_B + b is body b of sample i (transformer.h's layout).
+// Everything one forward over a slice of the batch computes that its backward reads. Rows are
+// samples-major: row i * N_B + b is body b of sample i (transformer.h's layout).
 template <class T>
-struct AmorpheusWorkspace final : NetWorkspace {
+struct AmorpheusPass {
   int B = 0, Nb = 0, Na = 0, Ns = 0;
   std::vector<int> motor_body;  // [N_A]
   Buffer<T> x;                  // [B*N_B, in] per-body inputs
@@ -50,6 +52,25 @@ struct AmorpheusWorkspace final : NetWorkspace {
   LayerScratch<T> scratch;
   Buffer<T> dy, dz, dhin, dh, de, dx;
 };
+
+// The batch cut into one slice per thread, as the AnyMorph model does (model.cpp): each slice
+// runs the whole network with single-threaded products; parameter gradients are summed in
+// slice order, so results depend on the thread count only through rounding, and not at all
+// from run to run.
+template <class T>
+struct AmorpheusWorkspace final : NetWorkspace {
+  int B = 0;
+  std::vector<int> begin;  // [slices + 1] first sample of each slice
+  std::vector<AmorpheusPass<T>> parts;
+  std::vector<Buffer<T>> dparts;  // [slices - 1] gradients of slices 1..
+};
+
+template <class T>
+void forward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
+                  const NetInputs<T>& in, T* out);
+template <class T>
+void backward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P, T* dP, const T* dout,
+                   const BackwardRequest<T>& req);
 
 }  // namespace
 
@@ -130,17 +151,84 @@ template <class T>
 void Amorpheus<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) const {
   AmorpheusWorkspace<T>& ws = workspace_as<AmorpheusWorkspace<T>>(wsb, "amorpheus");
   const AmorpheusLayout& L = layout_;
-  const bool critic = L.kind == Kind::Critic;
   const int B = in.batch, Nb = static_cast<int>(in.limbs.parent.size()),
             Na = static_cast<int>(in.limbs.motor_body.size());
   ws.B = 0;  // a forward that throws leaves nothing for backward to misuse
+  // Validate here, outside the parallel region (exceptions must not cross it).
   if (B <= 0) throw std::invalid_argument("amorpheus forward: batch must be positive");
   if (!in.state) throw std::invalid_argument("amorpheus forward: state is missing");
-  if (critic && !in.action)
+  if (L.kind == Kind::Critic && !in.action)
     throw std::invalid_argument("amorpheus forward: the critic needs the action");
   const int Ns = 19 * Nb;
   check_limbs(in.limbs, Ns, Na, "amorpheus");
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  const int slices = B >= 2 * threads ? threads : 1;
+  ws.begin.resize(slices + 1);
+  for (int c = 0; c <= slices; ++c)
+    ws.begin[c] = static_cast<int>(static_cast<long>(B) * c / slices);
+  ws.parts.resize(slices);
   const T* P = params_.data();
+  if (slices == 1) {
+    forward_pass(ws.parts[0], L, P, in, out);
+  } else {
+#pragma omp parallel for schedule(static, 1) num_threads(slices)
+    for (int c = 0; c < slices; ++c) {
+      const int b0 = ws.begin[c];
+      NetInputs<T> part = in;
+      part.state = in.state + static_cast<std::size_t>(b0) * Ns;
+      if (in.action) part.action = in.action + static_cast<std::size_t>(b0) * Na;
+      part.batch = ws.begin[c + 1] - b0;
+      forward_pass(ws.parts[c], L, P, part, out + static_cast<std::size_t>(b0) * Na);
+    }
+  }
+  ws.B = B;
+}
+
+template <class T>
+void Amorpheus<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>& req) {
+  AmorpheusWorkspace<T>& ws = workspace_as<AmorpheusWorkspace<T>>(wsb, "amorpheus");
+  if (ws.B == 0 || ws.parts.empty())
+    throw std::logic_error("amorpheus backward: no forward pass on this workspace");
+  if (req.d_action && this->kind() != Kind::Critic)
+    throw std::invalid_argument("amorpheus backward: only the critic has d_action");
+  T* dP = req.param_grads ? grads_.data() : nullptr;
+  const T* P = params_.data();
+  const int slices = static_cast<int>(ws.parts.size());
+  if (slices == 1) {
+    backward_pass(ws.parts[0], layout_, P, dP, dout, req);
+    return;
+  }
+  const std::size_t Ns = ws.parts[0].Ns, Na = ws.parts[0].Na;
+  if (dP) {
+    ws.dparts.resize(slices - 1);
+    for (auto& g : ws.dparts) detail::zero_resize(g, grads_.size());
+  }
+#pragma omp parallel for schedule(static, 1) num_threads(slices)
+  for (int c = 0; c < slices; ++c) {
+    const std::size_t b0 = ws.begin[c];
+    BackwardRequest<T> r = req;
+    if (r.d_state) r.d_state += b0 * Ns;
+    if (r.d_action) r.d_action += b0 * Na;
+    backward_pass(ws.parts[c], layout_, P, dP && c > 0 ? ws.dparts[c - 1].data() : dP,
+                  dout + b0 * Na, r);
+  }
+  if (dP) {
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(grads_.size());
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t i = 0; i < n; ++i)
+      for (int c = 0; c + 1 < slices; ++c) dP[i] += ws.dparts[c][i];
+  }
+}
+
+namespace {
+
+template <class T>
+void forward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
+                  const NetInputs<T>& in, T* out) {
+  const bool critic = L.kind == Kind::Critic;
+  const int B = in.batch, Nb = static_cast<int>(in.limbs.parent.size()),
+            Na = static_cast<int>(in.limbs.motor_body.size());
+  const int Ns = 19 * Nb;
   const int d = L.cfg.d_model, w = L.in, R = B * Nb;
   ws.Nb = Nb, ws.Na = Na, ws.Ns = Ns;
   ws.motor_body.assign(in.limbs.motor_body.begin(), in.limbs.motor_body.end());
@@ -184,15 +272,9 @@ void Amorpheus<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) co
 }
 
 template <class T>
-void Amorpheus<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>& req) {
-  AmorpheusWorkspace<T>& ws = workspace_as<AmorpheusWorkspace<T>>(wsb, "amorpheus");
-  if (ws.B == 0) throw std::logic_error("amorpheus backward: no forward pass on this workspace");
-  if (req.d_action && this->kind() != Kind::Critic)
-    throw std::invalid_argument("amorpheus backward: only the critic has d_action");
-  const AmorpheusLayout& L = layout_;
+void backward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P, T* dP, const T* dout,
+                   const BackwardRequest<T>& req) {
   const bool critic = L.kind == Kind::Critic;
-  T* dP = req.param_grads ? grads_.data() : nullptr;
-  const T* P = params_.data();
   const int B = ws.B, Nb = ws.Nb, Na = ws.Na, Ns = ws.Ns, d = L.cfg.d_model, w = L.in;
   const int R = B * Nb, wh = d + w;
 
@@ -241,6 +323,8 @@ void Amorpheus<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequ
         req.d_action[static_cast<std::size_t>(i) * Na + j] +=
             ws.dx[(static_cast<std::size_t>(i) * Nb + ws.motor_body[j]) * w + 19];
 }
+
+}  // namespace
 
 template class Amorpheus<float>;
 template class Amorpheus<double>;

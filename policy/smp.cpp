@@ -1,5 +1,7 @@
 #include "policy/smp.h"
 
+#include <omp.h>
+
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -70,9 +72,10 @@ void l2norm_backward(T* dx, const T* dy, const T* y, const T* n, int R, int C) {
   }
 }
 
-// Rows are body-major: row b * B + i is body b of sample i, so one body's rows are one block.
+// One forward over a slice of the batch. Rows are body-major: row b * B + i is body b of
+// sample i, so one body's rows are one block.
 template <class T>
-struct SmpWorkspace final : NetWorkspace {
+struct SmpPass {
   int B = 0, Nb = 0, Na = 0, Ns = 0;
   std::vector<int> motor_body;  // [N_A]
   std::vector<int> parent;      // [N_B]
@@ -91,6 +94,22 @@ struct SmpWorkspace final : NetWorkspace {
   // backward scratch
   Buffer<T> dy, dz, da1, da2, dt2, dmm1, dmm2, dm3, ddown, dup, dh3, dh2, dc, dn1, dh1, dx;
 };
+
+// The batch cut into one slice per thread, as the AnyMorph model and Amorpheus do: gradients
+// summed in slice order (reproducible for a thread count).
+template <class T>
+struct SmpWorkspace final : NetWorkspace {
+  int B = 0;
+  std::vector<int> begin;  // [slices + 1]
+  std::vector<SmpPass<T>> parts;
+  std::vector<Buffer<T>> dparts;  // [slices - 1] gradients of slices 1..
+};
+
+template <class T>
+void forward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, const NetInputs<T>& in, T* out);
+template <class T>
+void backward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, T* dP, const T* dout,
+                   const BackwardRequest<T>& req);
 
 // out [R, L3.out] = L3(relu(L2(relu(L1(x))))); h1 [R, L1.out], h2 [R, L2.out] keep the hiddens.
 template <class T>
@@ -172,15 +191,91 @@ template <class T>
 void Smp<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) const {
   SmpWorkspace<T>& ws = workspace_as<SmpWorkspace<T>>(wsb, "smp");
   const SmpLayout& L = layout_;
-  const bool critic = L.kind == Kind::Critic;
   const int B = in.batch, Nb = static_cast<int>(in.limbs.parent.size()),
             Na = static_cast<int>(in.limbs.motor_body.size());
   ws.B = 0;  // a forward that throws leaves nothing for backward to misuse
+  // Validate here, outside the parallel region (exceptions must not cross it).
   if (B <= 0) throw std::invalid_argument("smp forward: batch must be positive");
   if (!in.state) throw std::invalid_argument("smp forward: state is missing");
-  if (critic && !in.action) throw std::invalid_argument("smp forward: the critic needs the action");
+  if (L.kind == Kind::Critic && !in.action)
+    throw std::invalid_argument("smp forward: the critic needs the action");
   const int Ns = 19 * Nb;
   check_limbs(in.limbs, Ns, Na, "smp");
+  {
+    std::vector<int> count(Nb, 0);
+    for (int b = 1; b < Nb; ++b)
+      if (++count[in.limbs.parent[b]] > L.cfg.max_children)
+        throw std::invalid_argument("smp: body " + std::to_string(in.limbs.parent[b]) +
+                                    " has more than " + std::to_string(L.cfg.max_children) +
+                                    " children, the max_children this model was built with");
+  }
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  const int slices = B >= 2 * threads ? threads : 1;
+  ws.begin.resize(slices + 1);
+  for (int c = 0; c <= slices; ++c)
+    ws.begin[c] = static_cast<int>(static_cast<long>(B) * c / slices);
+  ws.parts.resize(slices);
+  const T* P = params_.data();
+  if (slices == 1) {
+    forward_pass(ws.parts[0], L, P, in, out);
+  } else {
+#pragma omp parallel for schedule(static, 1) num_threads(slices)
+    for (int c = 0; c < slices; ++c) {
+      const int b0 = ws.begin[c];
+      NetInputs<T> part = in;
+      part.state = in.state + static_cast<std::size_t>(b0) * Ns;
+      if (in.action) part.action = in.action + static_cast<std::size_t>(b0) * Na;
+      part.batch = ws.begin[c + 1] - b0;
+      forward_pass(ws.parts[c], L, P, part, out + static_cast<std::size_t>(b0) * Na);
+    }
+  }
+  ws.B = B;
+}
+
+template <class T>
+void Smp<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>& req) {
+  SmpWorkspace<T>& ws = workspace_as<SmpWorkspace<T>>(wsb, "smp");
+  if (ws.B == 0 || ws.parts.empty())
+    throw std::logic_error("smp backward: no forward pass on this workspace");
+  if (req.d_action && this->kind() != Kind::Critic)
+    throw std::invalid_argument("smp backward: only the critic has d_action");
+  T* dP = req.param_grads ? grads_.data() : nullptr;
+  const T* P = params_.data();
+  const int slices = static_cast<int>(ws.parts.size());
+  if (slices == 1) {
+    backward_pass(ws.parts[0], layout_, P, dP, dout, req);
+    return;
+  }
+  const std::size_t Ns = ws.parts[0].Ns, Na = ws.parts[0].Na;
+  if (dP) {
+    ws.dparts.resize(slices - 1);
+    for (auto& g : ws.dparts) detail::zero_resize(g, grads_.size());
+  }
+#pragma omp parallel for schedule(static, 1) num_threads(slices)
+  for (int c = 0; c < slices; ++c) {
+    const std::size_t b0 = ws.begin[c];
+    BackwardRequest<T> r = req;
+    if (r.d_state) r.d_state += b0 * Ns;
+    if (r.d_action) r.d_action += b0 * Na;
+    backward_pass(ws.parts[c], layout_, P, dP && c > 0 ? ws.dparts[c - 1].data() : dP,
+                  dout + b0 * Na, r);
+  }
+  if (dP) {
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(grads_.size());
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t i = 0; i < n; ++i)
+      for (int c = 0; c + 1 < slices; ++c) dP[i] += ws.dparts[c][i];
+  }
+}
+
+namespace {
+
+template <class T>
+void forward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, const NetInputs<T>& in, T* out) {
+  const bool critic = L.kind == Kind::Critic;
+  const int B = in.batch, Nb = static_cast<int>(in.limbs.parent.size()),
+            Na = static_cast<int>(in.limbs.motor_body.size());
+  const int Ns = 19 * Nb;
   const int C = L.cfg.max_children, msg = L.cfg.msg, up = L.cfg.up_hidden;
   const int h1 = L.cfg.hidden1, h2 = L.cfg.hidden2, w = L.in, R = Nb * B;
   const int wc = up + msg * C;  // fc2's input width
@@ -203,7 +298,6 @@ void Smp<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) const {
     ws.has_child[p] = 1;
   }
   ws.Nb = Nb, ws.Na = Na, ws.Ns = Ns;
-  const T* P = params_.data();
   auto rows = [B](Buffer<T>& buf, int b, int width) {  // body b's block [B, width]
     return buf.data() + static_cast<std::size_t>(b) * B * width;
   };
@@ -289,15 +383,9 @@ void Smp<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) const {
 }
 
 template <class T>
-void Smp<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>& req) {
-  SmpWorkspace<T>& ws = workspace_as<SmpWorkspace<T>>(wsb, "smp");
-  if (ws.B == 0) throw std::logic_error("smp backward: no forward pass on this workspace");
-  if (req.d_action && this->kind() != Kind::Critic)
-    throw std::invalid_argument("smp backward: only the critic has d_action");
-  const SmpLayout& L = layout_;
+void backward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, T* dP, const T* dout,
+                   const BackwardRequest<T>& req) {
   const bool critic = L.kind == Kind::Critic;
-  T* dP = req.param_grads ? grads_.data() : nullptr;
-  const T* P = params_.data();
   const int B = ws.B, Nb = ws.Nb, Na = ws.Na, Ns = ws.Ns;
   const int C = L.cfg.max_children, msg = L.cfg.msg, up = L.cfg.up_hidden, w = L.in, R = Nb * B;
   const int wc = up + msg * C;
@@ -398,6 +486,8 @@ void Smp<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>
         req.d_action[static_cast<std::size_t>(i) * Na + j] +=
             rows(ws.dx, ws.motor_body[j], w)[static_cast<std::size_t>(i) * w + 19];
 }
+
+}  // namespace
 
 template class Smp<float>;
 template class Smp<double>;

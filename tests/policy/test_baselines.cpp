@@ -92,42 +92,46 @@ TEST_CASE("amorpheus actor and critic backward match finite differences", "[base
   }
 }
 
-TEST_CASE("amorpheus batch slicing over threads is exact and deterministic", "[baselines]") {
-  const Tree tree;
-  const int B = 7, Ns = 19 * tree.nb(), Na = tree.na();  // uneven slices
-  auto net = make_network<double>(tiny("amorpheus"), Kind::Critic);
-  net->init(3);
-  std::mt19937_64 g(4);
-  const std::vector<double> state = randn(B * Ns, g), action = randn(B * Na, g, 0.5),
-                            cot = randn(B * Na, g);
-  const std::vector<int64_t> none;
-  struct Result {
-    std::vector<double> out, grads, ds, da;
-  };
-  auto run = [&](int threads) {
-    omp_set_num_threads(threads);
-    Result r;
-    r.out.resize(B * Na);
-    r.ds.assign(B * Ns, 0.0);
-    r.da.assign(B * Na, 0.0);
-    const auto ws = net->make_workspace();
-    net->forward(*ws, {none, none, {tree.parent, tree.motor_body}, state.data(), action.data(), B},
-                 r.out.data());
-    net->zero_grad();
-    net->backward(*ws, cot.data(), {true, r.ds.data(), r.da.data()});
-    r.grads.assign(net->grads().begin(), net->grads().end());
-    return r;
-  };
-  const int saved = omp_get_max_threads();
-  const Result one = run(1), two = run(2), two_again = run(2), three = run(3);
-  omp_set_num_threads(saved);
-  CHECK(two.out == two_again.out);  // bit-identical for a given thread count
-  CHECK(two.grads == two_again.grads);
-  for (const Result* r : {&two, &three}) {
-    CHECK(max_abs_diff(r->out, one.out) < 1e-12);
-    CHECK(max_abs_diff(r->grads, one.grads) < 1e-12);
-    CHECK(max_abs_diff(r->ds, one.ds) < 1e-12);
-    CHECK(max_abs_diff(r->da, one.da) < 1e-12);
+TEST_CASE("baseline batch slicing over threads is exact and deterministic", "[baselines]") {
+  for (const char* family : {"amorpheus", "smp"}) {
+    INFO(family);
+    const Tree tree;
+    const int B = 7, Ns = 19 * tree.nb(), Na = tree.na();  // uneven slices
+    auto net = make_network<double>(tiny(family), Kind::Critic);
+    net->init(3);
+    std::mt19937_64 g(4);
+    const std::vector<double> state = randn(B * Ns, g), action = randn(B * Na, g, 0.5),
+                              cot = randn(B * Na, g);
+    const std::vector<int64_t> none;
+    struct Result {
+      std::vector<double> out, grads, ds, da;
+    };
+    auto run = [&](int threads) {
+      omp_set_num_threads(threads);
+      Result r;
+      r.out.resize(B * Na);
+      r.ds.assign(B * Ns, 0.0);
+      r.da.assign(B * Na, 0.0);
+      const auto ws = net->make_workspace();
+      net->forward(*ws,
+                   {none, none, {tree.parent, tree.motor_body}, state.data(), action.data(), B},
+                   r.out.data());
+      net->zero_grad();
+      net->backward(*ws, cot.data(), {true, r.ds.data(), r.da.data()});
+      r.grads.assign(net->grads().begin(), net->grads().end());
+      return r;
+    };
+    const int saved = omp_get_max_threads();
+    const Result one = run(1), two = run(2), two_again = run(2), three = run(3);
+    omp_set_num_threads(saved);
+    CHECK(two.out == two_again.out);  // bit-identical for a given thread count
+    CHECK(two.grads == two_again.grads);
+    for (const Result* r : {&two, &three}) {
+      CHECK(max_abs_diff(r->out, one.out) < 1e-12);
+      CHECK(max_abs_diff(r->grads, one.grads) < 1e-12);
+      CHECK(max_abs_diff(r->ds, one.ds) < 1e-12);
+      CHECK(max_abs_diff(r->da, one.da) < 1e-12);
+    }
   }
 }
 

@@ -25,7 +25,8 @@ constexpr int rows_for(int nv) {
   return nv == 4 ? 6 : nv == 3 ? 8 : nv == 2 ? 12 : 16;
 }
 
-// out[j] = column j of the 16 x 16 block whose rows are in[0..15] (three shuffle stages).
+// In place: r[j] becomes column j of the 16 x 16 block whose rows were r[0..15] (three shuffle
+// stages).
 inline void transpose16(__m512 r[16]) {
   __m512 t[16], u[16];
   for (int i = 0; i < 8; ++i) {

@@ -4,10 +4,13 @@
 //
 // Why not Eigen's product: at our shapes (K = 64..256, weights of a few hundred KB) Eigen packs
 // both operands on every call, zero-fills C before accumulating, and reaches ~55% of an AVX-512
-// core. gemm_f32 packs only B (small: a weight matrix, or one head's keys), reads A in place,
-// keeps a 6 x 64 block of C in 24 registers, and writes C once. It is single-threaded: callers
-// parallelise over batch slices and heads. Without AVX-512 (ANYMORPH_NATIVE off on an older CPU)
-// and for double it falls back to Eigen, so the double-precision tests check the same call sites.
+// core. gemm_f32 packs only B (small: a weight matrix, or one head's keys; read in place when it
+// is row-major and a whole number of vectors wide), reads A in place,
+// keeps a 6 x 64 block of C in 24 registers, and writes C once. Inside a parallel region it runs
+// on the calling thread (callers parallelise over batch slices and heads); called outside one
+// (batch 1) it shares its column panels among the threads, which changes no bit. Without
+// AVX-512 (ANYMORPH_NATIVE off, or an older CPU) and for double it falls back to Eigen, so the
+// double-precision tests check the same call sites.
 #pragma once
 #include <Eigen/Core>
 #include <type_traits>

@@ -1,7 +1,5 @@
 #include "policy/amorpheus.h"
 
-#include <omp.h>
-
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -53,16 +51,12 @@ struct AmorpheusPass {
   Buffer<T> dy, dz, dhin, dh, de, dx;
 };
 
-// The batch cut into one slice per thread, as the AnyMorph model does (model.cpp): each slice
-// runs the whole network with single-threaded products; parameter gradients are summed in
-// slice order, so results depend on the thread count only through rounding, and not at all
-// from run to run.
+// The batch cut into one slice per thread (slices.h), as the AnyMorph model does.
 template <class T>
 struct AmorpheusWorkspace final : NetWorkspace {
   int B = 0;
-  std::vector<int> begin;  // [slices + 1] first sample of each slice
-  std::vector<AmorpheusPass<T>> parts;
-  std::vector<Buffer<T>> dparts;  // [slices - 1] gradients of slices 1..
+  BatchSlices<T> slices;
+  std::vector<AmorpheusPass<T>> parts;  // [slices]
 };
 
 template <class T>
@@ -161,26 +155,13 @@ void Amorpheus<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) co
     throw std::invalid_argument("amorpheus forward: the critic needs the action");
   const int Ns = 19 * Nb;
   check_limbs(in.limbs, Ns, Na, "amorpheus");
-  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
-  const int slices = B >= 2 * threads ? threads : 1;
-  ws.begin.resize(slices + 1);
-  for (int c = 0; c <= slices; ++c)
-    ws.begin[c] = static_cast<int>(static_cast<long>(B) * c / slices);
-  ws.parts.resize(slices);
+  ws.slices.plan(B);
+  ws.parts.resize(ws.slices.count());
   const T* P = params_.data();
-  if (slices == 1) {
-    forward_pass(ws.parts[0], L, P, in, out);
-  } else {
-#pragma omp parallel for schedule(static, 1) num_threads(slices)
-    for (int c = 0; c < slices; ++c) {
-      const int b0 = ws.begin[c];
-      NetInputs<T> part = in;
-      part.state = in.state + static_cast<std::size_t>(b0) * Ns;
-      if (in.action) part.action = in.action + static_cast<std::size_t>(b0) * Na;
-      part.batch = ws.begin[c + 1] - b0;
-      forward_pass(ws.parts[c], L, P, part, out + static_cast<std::size_t>(b0) * Na);
-    }
-  }
+  ws.slices.run([&](int c, int b0, int n) {
+    forward_pass(ws.parts[c], L, P, slice_limb_inputs(in, b0, n),
+                 out + static_cast<std::size_t>(b0) * Na);
+  });
   ws.B = B;
 }
 
@@ -193,31 +174,11 @@ void Amorpheus<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequ
     throw std::invalid_argument("amorpheus backward: only the critic has d_action");
   T* dP = req.param_grads ? grads_.data() : nullptr;
   const T* P = params_.data();
-  const int slices = static_cast<int>(ws.parts.size());
-  if (slices == 1) {
-    backward_pass(ws.parts[0], layout_, P, dP, dout, req);
-    return;
-  }
   const std::size_t Ns = ws.parts[0].Ns, Na = ws.parts[0].Na;
-  if (dP) {
-    ws.dparts.resize(slices - 1);
-    for (auto& g : ws.dparts) detail::zero_resize(g, grads_.size());
-  }
-#pragma omp parallel for schedule(static, 1) num_threads(slices)
-  for (int c = 0; c < slices; ++c) {
-    const std::size_t b0 = ws.begin[c];
-    BackwardRequest<T> r = req;
-    if (r.d_state) r.d_state += b0 * Ns;
-    if (r.d_action) r.d_action += b0 * Na;
-    backward_pass(ws.parts[c], layout_, P, dP && c > 0 ? ws.dparts[c - 1].data() : dP,
-                  dout + b0 * Na, r);
-  }
-  if (dP) {
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(grads_.size());
-#pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t i = 0; i < n; ++i)
-      for (int c = 0; c + 1 < slices; ++c) dP[i] += ws.dparts[c][i];
-  }
+  ws.slices.run_backward(dP, grads_.size(), [&](int c, int b0, T* dPc) {
+    backward_pass(ws.parts[c], layout_, P, dPc, dout + static_cast<std::size_t>(b0) * Na,
+                  slice_request(req, b0, Ns, Na));
+  });
 }
 
 namespace {

@@ -163,31 +163,18 @@ template <class T>
 void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
   const int B = in.batch;
   if (B <= 0) throw std::invalid_argument("forward: batch must be positive");
-  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
-  const int slices = B >= 2 * threads ? threads : 1;
   ws.B = 0;  // a forward that throws leaves no pass for backward to misuse
-  ws.begin.resize(slices + 1);
-  for (int c = 0; c <= slices; ++c)
-    ws.begin[c] = static_cast<int>(static_cast<long>(B) * c / slices);
-  ws.parts.resize(slices);
-  if (slices == 1) {
-    // Too few samples to slice: the threads share each product's columns and the attention
-    // heads instead (gemm_f32, attention_core_forward).
-    forward_pass(ws.parts[0], in, out);
-    ws.B = B;
-    return;
-  }
+  ws.slices.plan(B);
+  ws.parts.resize(ws.slices.count());
   // Validate once, outside the parallel region (exceptions must not cross it).
   forward_pass(ws.parts[0], {in.obs_ids, in.act_ids, in.state, in.action, 0}, out);
   const std::size_t Ns = in.obs_ids.size(), Na = in.act_ids.size();
-#pragma omp parallel for schedule(static, 1) num_threads(slices)
-  for (int c = 0; c < slices; ++c) {
-    const int b0 = ws.begin[c];
-    forward_pass(ws.parts[c],
-                 {in.obs_ids, in.act_ids, in.state + b0 * Ns,
-                  in.action ? in.action + b0 * Na : nullptr, ws.begin[c + 1] - b0},
-                 out + b0 * Na);
-  }
+  ws.slices.run([&](int c, int b0, int n) {
+    forward_pass(
+        ws.parts[c],
+        {in.obs_ids, in.act_ids, in.state + b0 * Ns, in.action ? in.action + b0 * Na : nullptr, n},
+        out + b0 * Na);
+  });
   ws.B = B;
 }
 
@@ -198,31 +185,15 @@ void Model<T>::backward(Workspace<T>& ws, const T* dout, const BackwardRequest<T
   if (req.d_action && kind() != Kind::Critic)
     throw std::invalid_argument("backward: only the critic has d_action");
   T* dP = req.param_grads ? grads_.data() : nullptr;
-  const int slices = static_cast<int>(ws.parts.size());
-  if (slices == 1) {
+  if (ws.slices.count() == 1) {
     const SerialGuard serial;
     backward_pass(ws.parts[0], dout, req, dP);
     return;
   }
   const std::size_t Ns = ws.parts[0].Ns, Na = ws.parts[0].Na;
-  if (dP) {
-    ws.dparts.resize(slices - 1);
-    for (auto& g : ws.dparts) detail::zero_resize(g, grads_.size());
-  }
-#pragma omp parallel for schedule(static, 1) num_threads(slices)
-  for (int c = 0; c < slices; ++c) {
-    const int b0 = ws.begin[c];
-    BackwardRequest<T> r = req;
-    if (r.d_state) r.d_state += b0 * Ns;
-    if (r.d_action) r.d_action += b0 * Na;
-    backward_pass(ws.parts[c], dout + b0 * Na, r, dP && c > 0 ? ws.dparts[c - 1].data() : dP);
-  }
-  if (dP) {
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(grads_.size());
-#pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t i = 0; i < n; ++i)
-      for (int c = 0; c + 1 < slices; ++c) dP[i] += ws.dparts[c][i];
-  }
+  ws.slices.run_backward(dP, grads_.size(), [&](int c, int b0, T* dPc) {
+    backward_pass(ws.parts[c], dout + b0 * Na, slice_request(req, b0, Ns, Na), dPc);
+  });
 }
 
 template <class T>

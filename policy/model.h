@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "policy/params.h"
+#include "policy/slices.h"
 #include "policy/transformer.h"
 
 namespace anymorph::policy {
@@ -85,6 +86,14 @@ struct BackwardRequest {
   T* d_state = nullptr;     // [B, N_S] accumulated (+=) when not null
   T* d_action = nullptr;    // [B, N_A] accumulated (+=) when not null; critic only
 };
+// req restricted to the batch slice starting at sample b0 (its rows of d_state and d_action).
+template <class T>
+BackwardRequest<T> slice_request(BackwardRequest<T> req, std::size_t b0, std::size_t Ns,
+                                 std::size_t Na) {
+  if (req.d_state) req.d_state += b0 * Ns;
+  if (req.d_action) req.d_action += b0 * Na;
+  return req;
+}
 
 // Everything one forward over a slice of the batch computes and its backward reads, plus backward
 // scratch. Buffers grow to the largest (B, N_S, N_A) seen and are then reused.
@@ -114,9 +123,8 @@ struct Pass {
 template <class T>
 struct Workspace {
   int B = 0;
-  std::vector<int> begin;         // [slices + 1] first sample of each slice
-  std::vector<Pass<T>> parts;     // [slices]
-  std::vector<Buffer<T>> dparts;  // [slices - 1] gradients of slices 1..
+  BatchSlices<T> slices;
+  std::vector<Pass<T>> parts;  // [slices]
 };
 
 template <class T>

@@ -39,6 +39,15 @@ struct NetInputs {
   const T* action = nullptr;         // [B, N_A], critic only
   int batch = 0;                     // B
 };
+// A baseline's inputs (N_S = 19 N_B) restricted to the n samples starting at b0.
+template <class T>
+NetInputs<T> slice_limb_inputs(NetInputs<T> in, int b0, int n) {
+  const std::size_t Ns = 19 * in.limbs.parent.size(), Na = in.limbs.motor_body.size();
+  in.state += b0 * Ns;
+  if (in.action) in.action += b0 * Na;
+  in.batch = n;
+  return in;
+}
 
 // What a forward keeps for its backward; each family derives its own.
 struct NetWorkspace {

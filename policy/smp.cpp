@@ -1,7 +1,5 @@
 #include "policy/smp.h"
 
-#include <omp.h>
-
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -95,14 +93,12 @@ struct SmpPass {
   Buffer<T> dy, dz, da1, da2, dt2, dmm1, dmm2, dm3, ddown, dup, dh3, dh2, dc, dn1, dh1, dx;
 };
 
-// The batch cut into one slice per thread, as the AnyMorph model and Amorpheus do: gradients
-// summed in slice order (reproducible for a thread count).
+// The batch cut into one slice per thread (slices.h), as the AnyMorph model does.
 template <class T>
 struct SmpWorkspace final : NetWorkspace {
   int B = 0;
-  std::vector<int> begin;  // [slices + 1]
-  std::vector<SmpPass<T>> parts;
-  std::vector<Buffer<T>> dparts;  // [slices - 1] gradients of slices 1..
+  BatchSlices<T> slices;
+  std::vector<SmpPass<T>> parts;  // [slices]
 };
 
 template <class T>
@@ -209,26 +205,13 @@ void Smp<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) const {
                                     " has more than " + std::to_string(L.cfg.max_children) +
                                     " children, the max_children this model was built with");
   }
-  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
-  const int slices = B >= 2 * threads ? threads : 1;
-  ws.begin.resize(slices + 1);
-  for (int c = 0; c <= slices; ++c)
-    ws.begin[c] = static_cast<int>(static_cast<long>(B) * c / slices);
-  ws.parts.resize(slices);
+  ws.slices.plan(B);
+  ws.parts.resize(ws.slices.count());
   const T* P = params_.data();
-  if (slices == 1) {
-    forward_pass(ws.parts[0], L, P, in, out);
-  } else {
-#pragma omp parallel for schedule(static, 1) num_threads(slices)
-    for (int c = 0; c < slices; ++c) {
-      const int b0 = ws.begin[c];
-      NetInputs<T> part = in;
-      part.state = in.state + static_cast<std::size_t>(b0) * Ns;
-      if (in.action) part.action = in.action + static_cast<std::size_t>(b0) * Na;
-      part.batch = ws.begin[c + 1] - b0;
-      forward_pass(ws.parts[c], L, P, part, out + static_cast<std::size_t>(b0) * Na);
-    }
-  }
+  ws.slices.run([&](int c, int b0, int n) {
+    forward_pass(ws.parts[c], L, P, slice_limb_inputs(in, b0, n),
+                 out + static_cast<std::size_t>(b0) * Na);
+  });
   ws.B = B;
 }
 
@@ -241,31 +224,11 @@ void Smp<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>
     throw std::invalid_argument("smp backward: only the critic has d_action");
   T* dP = req.param_grads ? grads_.data() : nullptr;
   const T* P = params_.data();
-  const int slices = static_cast<int>(ws.parts.size());
-  if (slices == 1) {
-    backward_pass(ws.parts[0], layout_, P, dP, dout, req);
-    return;
-  }
   const std::size_t Ns = ws.parts[0].Ns, Na = ws.parts[0].Na;
-  if (dP) {
-    ws.dparts.resize(slices - 1);
-    for (auto& g : ws.dparts) detail::zero_resize(g, grads_.size());
-  }
-#pragma omp parallel for schedule(static, 1) num_threads(slices)
-  for (int c = 0; c < slices; ++c) {
-    const std::size_t b0 = ws.begin[c];
-    BackwardRequest<T> r = req;
-    if (r.d_state) r.d_state += b0 * Ns;
-    if (r.d_action) r.d_action += b0 * Na;
-    backward_pass(ws.parts[c], layout_, P, dP && c > 0 ? ws.dparts[c - 1].data() : dP,
-                  dout + b0 * Na, r);
-  }
-  if (dP) {
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(grads_.size());
-#pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t i = 0; i < n; ++i)
-      for (int c = 0; c + 1 < slices; ++c) dP[i] += ws.dparts[c][i];
-  }
+  ws.slices.run_backward(dP, grads_.size(), [&](int c, int b0, T* dPc) {
+    backward_pass(ws.parts[c], layout_, P, dPc, dout + static_cast<std::size_t>(b0) * Na,
+                  slice_request(req, b0, Ns, Na));
+  });
 }
 
 namespace {

@@ -1,9 +1,12 @@
 // Central finite differences in double against analytic gradients.
 #pragma once
+#include <omp.h>
+
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <map>
 #include <random>
 #include <span>
 #include <string>
@@ -60,6 +63,27 @@ inline double max_abs_diff(const std::vector<double>& a, const std::vector<doubl
   double m = 0;
   for (std::size_t i = 0; i < a.size(); ++i) m = std::max(m, std::abs(a[i] - b[i]));
   return m;
+}
+
+// One run's results by name (outputs, parameter gradients, input gradients, ...).
+using NamedResults = std::map<std::string, std::vector<double>>;
+
+// run(threads) on 1, 2, 2 again and 3 OpenMP threads (the setting is restored afterwards): the
+// two 2-thread runs must agree bit for bit, and 2 and 3 threads must agree with 1 to 1e-12.
+inline void check_thread_slicing(const std::function<NamedResults(int)>& run) {
+  const int saved = omp_get_max_threads();
+  auto at = [&](int threads) {
+    omp_set_num_threads(threads);
+    return run(threads);
+  };
+  const NamedResults one = at(1), two = at(2), two_again = at(2), three = at(3);
+  omp_set_num_threads(saved);
+  for (const auto& [name, ref] : one) {
+    INFO(name);
+    CHECK(two.at(name) == two_again.at(name));  // bit-identical for a given thread count
+    CHECK(max_abs_diff(two.at(name), ref) < 1e-12);
+    CHECK(max_abs_diff(three.at(name), ref) < 1e-12);
+  }
 }
 
 }  // namespace anymorph::policy::test

@@ -1,7 +1,6 @@
 // The limb-based baselines (Amorpheus, SMP): every backward against central finite differences
 // in double (parameters, state and action), the output layout (one value per motor, the torso
 // dropped), their errors, and their safetensors files.
-#include <omp.h>
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
@@ -103,35 +102,19 @@ TEST_CASE("baseline batch slicing over threads is exact and deterministic", "[ba
     const std::vector<double> state = randn(B * Ns, g), action = randn(B * Na, g, 0.5),
                               cot = randn(B * Na, g);
     const std::vector<int64_t> none;
-    struct Result {
-      std::vector<double> out, grads, ds, da;
-    };
-    auto run = [&](int threads) {
-      omp_set_num_threads(threads);
-      Result r;
-      r.out.resize(B * Na);
-      r.ds.assign(B * Ns, 0.0);
-      r.da.assign(B * Na, 0.0);
+    check_thread_slicing([&](int) {
+      std::vector<double> out(B * Na), ds(B * Ns, 0.0), da(B * Na, 0.0);
       const auto ws = net->make_workspace();
       net->forward(*ws,
                    {none, none, {tree.parent, tree.motor_body}, state.data(), action.data(), B},
-                   r.out.data());
+                   out.data());
       net->zero_grad();
-      net->backward(*ws, cot.data(), {true, r.ds.data(), r.da.data()});
-      r.grads.assign(net->grads().begin(), net->grads().end());
-      return r;
-    };
-    const int saved = omp_get_max_threads();
-    const Result one = run(1), two = run(2), two_again = run(2), three = run(3);
-    omp_set_num_threads(saved);
-    CHECK(two.out == two_again.out);  // bit-identical for a given thread count
-    CHECK(two.grads == two_again.grads);
-    for (const Result* r : {&two, &three}) {
-      CHECK(max_abs_diff(r->out, one.out) < 1e-12);
-      CHECK(max_abs_diff(r->grads, one.grads) < 1e-12);
-      CHECK(max_abs_diff(r->ds, one.ds) < 1e-12);
-      CHECK(max_abs_diff(r->da, one.da) < 1e-12);
-    }
+      net->backward(*ws, cot.data(), {true, ds.data(), da.data()});
+      return NamedResults{{"out", out},
+                          {"grads", {net->grads().begin(), net->grads().end()}},
+                          {"d_state", ds},
+                          {"d_action", da}};
+    });
   }
 }
 

@@ -312,36 +312,19 @@ TEST_CASE("batch slicing over threads is exact and deterministic", "[model]") {
   std::mt19937_64 g(1);
   const std::vector<double> state = randn(B * 4, g), action = randn(B * 2, g, 0.3),
                             cot = randn(B * 2, g);
-  struct Result {
-    std::vector<double> out, grads, ds, da, attn;
-  };
-  auto run = [&](int threads) {
-    omp_set_num_threads(threads);
-    Result r;
-    r.out.resize(B * 2);
-    r.ds.assign(B * 4, 0.0);
-    r.da.assign(B * 2, 0.0);
-    r.attn.resize(B * 2 * 4);
+  check_thread_slicing([&](int) {
+    std::vector<double> out(B * 2), ds(B * 4, 0.0), da(B * 2, 0.0), attn(B * 2 * 4);
     Workspace<double> ws;
-    m.forward(ws, {obs, act, state.data(), action.data(), B}, r.out.data());
-    m.cross_attention_last(ws, r.attn.data());
+    m.forward(ws, {obs, act, state.data(), action.data(), B}, out.data());
+    m.cross_attention_last(ws, attn.data());
     m.zero_grad();
-    m.backward(ws, cot.data(), {true, r.ds.data(), r.da.data()});
-    r.grads.assign(m.grads().begin(), m.grads().end());
-    return r;
-  };
-  const int saved = omp_get_max_threads();
-  const Result one = run(1), two = run(2), two_again = run(2), three = run(3);
-  omp_set_num_threads(saved);
-  CHECK(two.out == two_again.out);  // bit-identical for a given thread count
-  CHECK(two.grads == two_again.grads);
-  for (const Result* r : {&two, &three}) {
-    CHECK(max_abs_diff(r->out, one.out) < 1e-12);
-    CHECK(max_abs_diff(r->attn, one.attn) < 1e-12);
-    CHECK(max_abs_diff(r->grads, one.grads) < 1e-12);
-    CHECK(max_abs_diff(r->ds, one.ds) < 1e-12);
-    CHECK(max_abs_diff(r->da, one.da) < 1e-12);
-  }
+    m.backward(ws, cot.data(), {true, ds.data(), da.data()});
+    return NamedResults{{"out", out},
+                        {"attention", attn},
+                        {"grads", {m.grads().begin(), m.grads().end()}},
+                        {"d_state", ds},
+                        {"d_action", da}};
+  });
 }
 
 TEST_CASE("a float batch-1 forward is bit-identical on 1 and 2 threads", "[model]") {

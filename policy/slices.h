@@ -1,0 +1,67 @@
+// A batch cut into one slice per thread, for every model family: each slice runs the whole
+// network with single-threaded products, and the slices' parameter gradients are summed in
+// slice order, so results are reproducible for a thread count.
+#pragma once
+#include <omp.h>
+
+#include <algorithm>
+#include <cstddef>
+#include <vector>
+
+#include "policy/tensor.h"
+
+namespace anymorph::policy {
+
+template <class T>
+struct BatchSlices {
+  std::vector<int> begin;         // [slices + 1] first sample of each slice, then the batch size
+  std::vector<Buffer<T>> dparts;  // [slices - 1] parameter gradients of slices 1..
+
+  int count() const { return static_cast<int>(begin.size()) - 1; }
+
+  // One slice per thread with at least two samples each, outside any parallel region; else one
+  // (the threads then share each product's columns instead: gemm_f32).
+  void plan(int batch) {
+    const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+    const int slices = batch >= 2 * threads ? threads : 1;
+    begin.resize(slices + 1);
+    for (int c = 0; c <= slices; ++c)
+      begin[c] = static_cast<int>(static_cast<long>(batch) * c / slices);
+  }
+
+  // f(c, b0, n) for every slice c (samples [b0, b0 + n)), one thread per slice. f must not throw.
+  template <class F>
+  void run(F&& f) const {
+    const int slices = count();
+    if (slices == 1) {
+      f(0, 0, begin[1]);
+      return;
+    }
+#pragma omp parallel for schedule(static, 1) num_threads(slices)
+    for (int c = 0; c < slices; ++c) f(c, begin[c], begin[c + 1] - begin[c]);
+  }
+
+  // The backward over the slices: f(c, b0, dP_c), where slice 0 accumulates into dP itself and
+  // the others into zeroed buffers of n_params, added to dP afterwards in slice order. A null
+  // dP (no parameter gradients wanted) stays null for every slice.
+  template <class F>
+  void run_backward(T* dP, std::size_t n_params, F&& f) {
+    const int slices = count();
+    const bool split = dP && slices > 1;
+    if (split) {
+      dparts.resize(slices - 1);
+      for (auto& g : dparts) {
+        g.resize(n_params);
+        std::fill(g.begin(), g.end(), T(0));
+      }
+    }
+    run([&](int c, int b0, int) { f(c, b0, split && c > 0 ? dparts[c - 1].data() : dP); });
+    if (!split) return;
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(n_params);
+#pragma omp parallel for schedule(static)
+    for (std::ptrdiff_t i = 0; i < n; ++i)
+      for (int c = 0; c + 1 < slices; ++c) dP[i] += dparts[c][i];
+  }
+};
+
+}  // namespace anymorph::policy

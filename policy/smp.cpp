@@ -250,12 +250,8 @@ void forward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, const NetInput
   ws.child.assign(static_cast<std::size_t>(Nb) * C, -1);
   ws.has_child.assign(Nb, 0);
   std::vector<int> count(Nb, 0);
-  for (int b = 1; b < Nb; ++b) {
+  for (int b = 1; b < Nb; ++b) {  // Smp::forward checked that no body has more than C
     const int p = ws.parent[b];
-    if (count[p] >= C)
-      throw std::invalid_argument("smp: body " + std::to_string(p) + " has more than " +
-                                  std::to_string(C) +
-                                  " children, the max_children this model was built with");
     ws.slot[b] = count[p];
     ws.child[static_cast<std::size_t>(p) * C + count[p]++] = b;
     ws.has_child[p] = 1;

@@ -1,5 +1,5 @@
-// Row-major Eigen views over flat buffers: every activation and parameter in policy/ is a
-// plain array, and these maps give the GEMMs and reductions without copies.
+// Flat, aligned storage for every activation and parameter in policy/, and the one reduction
+// the layers share. Products over these buffers go through gemm.h.
 #pragma once
 #include <Eigen/Core>
 #include <algorithm>
@@ -51,24 +51,6 @@ bool operator==(const BufferAllocator<T>&, const BufferAllocator<U>&) noexcept {
 }
 template <class T>
 using Buffer = std::vector<T, BufferAllocator<T>>;
-
-template <class T>
-using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-template <class T>
-using RowVec = Eigen::Matrix<T, 1, Eigen::Dynamic>;
-template <class T>
-using MatMap = Eigen::Map<Mat<T>>;
-template <class T>
-using CMatMap = Eigen::Map<const Mat<T>>;
-// A column block of a wider row-major buffer (one head inside Q|K|V, a slice of a concat).
-template <class T>
-using SMatMap = Eigen::Map<Mat<T>, 0, Eigen::OuterStride<>>;
-template <class T>
-using CSMatMap = Eigen::Map<const Mat<T>, 0, Eigen::OuterStride<>>;
-template <class T>
-using RowVecMap = Eigen::Map<RowVec<T>>;
-template <class T>
-using CRowVecMap = Eigen::Map<const RowVec<T>>;
 
 // acc[c] += sum_r X[r, c] for X [R, C] (row stride ld). Parallel over column blocks, so every
 // column is summed serially in row order: the result does not depend on the thread count.

@@ -29,6 +29,16 @@ Eigen::Vector3d eig(const btVector3& v) {
 Eigen::Quaterniond eig(const btQuaternion& q) {
   return {q.w(), q.x(), q.y(), q.z()};
 }
+// A geom's shape in its own frame, a capsule along local axis `axis` (0 x, 1 y, 2 z: the geom's
+// own axis is z; a link frame may carry it along another).
+std::unique_ptr<btCollisionShape> geom_shape(const ColliderGeom& g, int axis) {
+  if (g.type == morph::GeomType::Sphere) return std::make_unique<btSphereShape>(g.radius);
+  const double h = 2 * g.half_length;
+  if (axis == 0) return std::make_unique<btCapsuleShapeX>(g.radius, h);
+  if (axis == 1) return std::make_unique<btCapsuleShape>(g.radius, h);
+  return std::make_unique<btCapsuleShapeZ>(g.radius, h);
+}
+
 Eigen::Matrix3d rot_y(double a) {
   return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitY()).matrix();
 }
@@ -267,34 +277,19 @@ World::World(const Model& model) : model_(model), bt_(std::make_unique<Bullet>()
       int along = -1;
       for (int k = 0; k < 3; ++k)
         if (std::abs(std::abs(axis[k]) - 1) < 1e-12) along = k;
-      std::unique_ptr<btCollisionShape> s;
-      if (offset.norm() < 1e-12 * (1 + g.radius)) {
-        if (g.type == morph::GeomType::Sphere)
-          s = std::make_unique<btSphereShape>(g.radius);
-        else if (along == 0)
-          s = std::make_unique<btCapsuleShapeX>(g.radius, 2 * g.half_length);
-        else if (along == 1)
-          s = std::make_unique<btCapsuleShape>(g.radius, 2 * g.half_length);
-        else if (along == 2)
-          s = std::make_unique<btCapsuleShapeZ>(g.radius, 2 * g.half_length);
-      }
-      if (s) {
-        shape = s.get();
-        b.shapes.push_back(std::move(s));
+      if (offset.norm() < 1e-12 * (1 + g.radius) &&
+          (g.type == morph::GeomType::Sphere || along >= 0)) {
+        b.shapes.push_back(geom_shape(g, along));
+        shape = b.shapes.back().get();
       }
     }
     if (!shape) {
       auto compound = std::make_unique<btCompoundShape>(false, static_cast<int>(m.geoms[i].size()));
       for (const ColliderGeom& g : m.geoms[i]) {
-        std::unique_ptr<btCollisionShape> s;
-        if (g.type == morph::GeomType::Sphere)
-          s = std::make_unique<btSphereShape>(g.radius);
-        else
-          s = std::make_unique<btCapsuleShapeZ>(g.radius, 2 * g.half_length);
         btTransform local(bt(Eigen::Quaterniond(inv * g.quat)),
                           bt(Eigen::Vector3d(inv * (g.pos - m.link[i].com))));
-        compound->addChildShape(local, s.get());
-        b.shapes.push_back(std::move(s));
+        b.shapes.push_back(geom_shape(g, 2));
+        compound->addChildShape(local, b.shapes.back().get());
       }
       shape = compound.get();
       b.compounds.push_back(std::move(compound));

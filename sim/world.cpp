@@ -120,6 +120,124 @@ class HingeLimit final : public btMultiBodyConstraint {
   double lo_, hi_;
 };
 
+// The floor contacts of a planar robot, with one friction row per contact: the floor's tangent
+// in the plane of motion. Bullet's multibody solver gives every contact two friction rows along
+// a basis of the contact plane that ignores the motion (the multibody world turns
+// SOLVER_USE_2_FRICTION_DIRECTIONS on for that) and clamps the pair to the friction cone. For a
+// body that moves only in the x-z plane the out-of-plane row has a zero Jacobian (the solver
+// disables it), yet it costs a Jacobian and an articulated-body response per contact and step.
+// One row clamped to [-mu N, mu N] in every sweep is the cone of that pair with the idle row
+// left out: the solve below is Bullet's sweep (limits, normals, friction, in its order) with
+// that one change, so a step gives what Bullet's two rows give, to rounding (the colliders have
+// no rolling or spinning friction, and no contact row is warm-started in either). A robot with a
+// hinge about another axis keeps Bullet's two rows (planar off).
+class FloorContactSolver final : public btMultiBodyConstraintSolver {
+ public:
+  // plane_normal: world, the joints' common axis.
+  void set_planar(bool planar, const btVector3& plane_normal) {
+    planar_ = planar;
+    plane_normal_ = plane_normal;
+  }
+  bool planar() const { return planar_; }
+
+ protected:
+  void convertContacts(btPersistentManifold** manifolds, int count,
+                       const btContactSolverInfo& info) override {
+    if (!planar_) {
+      btMultiBodyConstraintSolver::convertContacts(manifolds, count, info);
+      return;
+    }
+    for (int i = 0; i < count; ++i) convert_manifold(*manifolds[i], info);
+    // The joint limits (and any other multibody constraint), not warm-started, as Bullet does
+    // without SOLVER_USE_ARTICULATED_WARMSTARTING.
+    m_data.m_solverBodyPool = &m_tmpSolverBodyPool;
+    m_data.m_fixedBodyId = m_fixedBodyId;
+    for (int i = 0; i < m_tmpNumMultiBodyConstraints; ++i)
+      m_tmpMultiBodyConstraints[i]->createConstraintRows(m_multiBodyNonContactConstraints, m_data,
+                                                         info);
+    for (int i = 0; i < m_multiBodyNonContactConstraints.size(); ++i)
+      m_multiBodyNonContactConstraints[i].m_appliedImpulse = 0;
+  }
+
+ private:
+  void convert_manifold(btPersistentManifold& manifold, const btContactSolverInfo& info) {
+    const btMultiBodyLinkCollider* fcA = btMultiBodyLinkCollider::upcast(manifold.getBody0());
+    const btMultiBodyLinkCollider* fcB = btMultiBodyLinkCollider::upcast(manifold.getBody1());
+    btMultiBody* mbA = fcA ? fcA->m_multiBody : nullptr;
+    btMultiBody* mbB = fcB ? fcB->m_multiBody : nullptr;
+    auto* objA = const_cast<btCollisionObject*>(manifold.getBody0());
+    auto* objB = const_cast<btCollisionObject*>(manifold.getBody1());
+    const int bodyA = mbA ? -1 : getOrInitSolverBody(*objA, info.m_timeStep);
+    const int bodyB = mbB ? -1 : getOrInitSolverBody(*objB, info.m_timeStep);
+    for (int j = 0; j < manifold.getNumContacts(); ++j) {
+      btManifoldPoint& cp = manifold.getContactPoint(j);
+      if (cp.getDistance() > manifold.getContactProcessingThreshold()) {
+        cp.m_appliedImpulse = 0;  // no stale warm start once the point is back in range
+        cp.m_prevRHS = 0;
+        continue;
+      }
+      const int normal_index = m_multiBodyNormalContactConstraints.size();
+      btMultiBodySolverConstraint& row =
+          m_multiBodyNormalContactConstraints.expandNonInitializing();
+      row.m_orgConstraint = nullptr;
+      row.m_orgDofIndex = -1;
+      row.m_solverBodyIdA = bodyA;
+      row.m_solverBodyIdB = bodyB;
+      row.m_multiBodyA = mbA;
+      if (mbA) row.m_linkA = fcA->m_link;
+      row.m_multiBodyB = mbB;
+      if (mbB) row.m_linkB = fcB->m_link;
+      row.m_originalContactPoint = &cp;
+      btScalar relaxation = 1;
+      setupMultiBodyContactConstraint(row, cp.m_normalWorldOnB, cp.m_appliedImpulse, cp, info,
+                                      relaxation, false);
+      row.m_frictionIndex = m_multiBodyFrictionContactConstraints.size();
+      cp.m_lateralFrictionDir1 = cp.m_normalWorldOnB.cross(plane_normal_).normalized();
+      cp.m_lateralFrictionDir2 = plane_normal_;
+      addMultiBodyFrictionConstraint(cp.m_lateralFrictionDir1, cp.m_appliedImpulseLateral1,
+                                     &manifold, normal_index, cp, objA, objB, relaxation, info);
+    }
+  }
+
+  btScalar solveSingleIteration(int iteration, btCollisionObject** bodies, int num_bodies,
+                                btPersistentManifold** manifolds, int num_manifolds,
+                                btTypedConstraint** constraints, int num_constraints,
+                                const btContactSolverInfo& info, btIDebugDraw* draw) override {
+    if (!planar_)
+      return btMultiBodyConstraintSolver::solveSingleIteration(
+          iteration, bodies, num_bodies, manifolds, num_manifolds, constraints, num_constraints,
+          info, draw);
+    // Rigid bodies (none here) as Bullet solves them; then the multibody rows.
+    btScalar residual = btSequentialImpulseConstraintSolver::solveSingleIteration(
+        iteration, bodies, num_bodies, manifolds, num_manifolds, constraints, num_constraints, info,
+        draw);
+    const auto solve = [&](btMultiBodySolverConstraint& row) {
+      const btScalar r = resolveSingleConstraintRowGeneric(row);
+      residual = std::max(residual, r * r);
+      if (row.m_multiBodyA) row.m_multiBodyA->setPosUpdated(false);
+      if (row.m_multiBodyB) row.m_multiBodyB->setPosUpdated(false);
+    };
+    const int n_limits = m_multiBodyNonContactConstraints.size();
+    for (int j = 0; j < n_limits; ++j)
+      solve(m_multiBodyNonContactConstraints[iteration & 1 ? j : n_limits - 1 - j]);
+    if (iteration >= info.m_numIterations) return residual;  // extra sweeps: limits only
+    for (int j = 0; j < m_multiBodyNormalContactConstraints.size(); ++j)
+      solve(m_multiBodyNormalContactConstraints[j]);
+    for (int j = 0; j < m_multiBodyFrictionContactConstraints.size(); ++j) {
+      btMultiBodySolverConstraint& row = m_multiBodyFrictionContactConstraints[j];
+      const btScalar normal =
+          m_multiBodyNormalContactConstraints[row.m_frictionIndex].m_appliedImpulse;
+      row.m_lowerLimit = -row.m_friction * normal;
+      row.m_upperLimit = row.m_friction * normal;
+      solve(row);
+    }
+    return residual;
+  }
+
+  bool planar_ = false;
+  btVector3 plane_normal_{0, 1, 0};
+};
+
 // One internal step without stepSimulation's bookkeeping for rigid bodies, motion states and
 // interpolation (this world has none): gravity, the step, cleared forces.
 class MultiBodyWorld final : public btMultiBodyDynamicsWorld {
@@ -143,7 +261,7 @@ struct World::Bullet {
   btDefaultCollisionConfiguration config;
   btCollisionDispatcher dispatcher{&config};
   btSimpleBroadphase broadphase;
-  btMultiBodyConstraintSolver solver;
+  FloorContactSolver solver;
   MultiBodyWorld world{&dispatcher, &broadphase, &solver, &config};
 
   btStaticPlaneShape floor_shape{btVector3(0, 0, 1), 0};
@@ -177,7 +295,8 @@ struct World::Bullet {
   }
 };
 
-World::World(const Model& model) : model_(model), bt_(std::make_unique<Bullet>()) {
+World::World(const Model& model, WorldOptions options)
+    : model_(model), bt_(std::make_unique<Bullet>()) {
   Bullet& b = *bt_;
   const Model& m = model_;
   const int nb = m.nbody;
@@ -200,6 +319,13 @@ World::World(const Model& model) : model_(model), bt_(std::make_unique<Bullet>()
     wq[i] = p < 0 ? m.body_quat[i] : wq[p] * m.body_quat[i];
     wp[i] = p < 0 ? m.body_pos[i] : wp[p] + wq[p] * m.body_pos[i];
   }
+
+  // Every hinge about world y (the root's always is): contacts need one friction row.
+  bool planar = options.planar_friction;
+  for (int i = 0; i < nb; ++i)
+    planar = planar && std::abs(std::abs((wq[i] * m.joint_axis[i]).y()) - 1) < 1e-12;
+  b.solver.set_planar(planar, btVector3(0, 1, 0));
+  if (planar) b.world.getSolverInfo().m_solverMode &= ~SOLVER_USE_2_FRICTION_DIRECTIONS;
 
   // Link 0: the planar root about the torso COM; the base is fixed at that COM's model pose.
   b.body = std::make_unique<btMultiBody>(nb, 0.0, btVector3(0, 0, 0), true, false);
@@ -440,6 +566,10 @@ void World::kinematics(std::vector<BodyKinematics>& out) {
     k.angvel = eig(quatRotate(link_q, w));
     k.quat = eig(link_q * b.link_to_body[i]).normalized();
   }
+}
+
+bool World::planar_friction() const {
+  return bt_->solver.planar();
 }
 
 int World::num_contacts() const {

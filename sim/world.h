@@ -20,10 +20,17 @@ struct BodyKinematics {
   Eigen::Quaterniond quat;  // frame orientation, world
 };
 
+struct WorldOptions {
+  // Floor friction as one row along the floor in the plane of motion when every hinge turns
+  // about world y: the step Bullet's pair of rows clamped to the friction cone gives, to
+  // rounding, with one row fewer per contact. false: Bullet's own pair (the tests compare them).
+  bool planar_friction = true;
+};
+
 class World {
  public:
   // `model` must outlive the world.
-  explicit World(const Model& model);
+  explicit World(const Model& model, WorldOptions options = {});
   ~World();
   World(const World&) = delete;
   World& operator=(const World&) = delete;
@@ -41,6 +48,8 @@ class World {
 
   // Contact points currently touching the floor (for tests and diagnostics).
   int num_contacts() const;
+  // Whether contacts use the one-row planar friction (WorldOptions::planar_friction).
+  bool planar_friction() const;
 
  private:
   struct Bullet;

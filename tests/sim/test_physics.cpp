@@ -1,5 +1,6 @@
 // Physics of the Bullet world: gravity, joint limits, motor direction, settling, stability of all
 // 32 benchmark morphologies, state round trips.
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 
@@ -174,4 +175,53 @@ TEST_CASE("1000 random-action steps on every benchmark morphology stay finite") 
     // unstable integration would run away by orders of magnitude.
     CHECK(worst < 200);
   }
+}
+
+TEST_CASE("one planar friction row steps as Bullet's pair of friction rows") {
+  // The same random-torque run with the one-row floor friction and with Bullet's two rows
+  // clamped to the cone: the steps agree to rounding while the feet touch, slide and stick.
+  for (const char* name : {"cheetah_7_full", "cheetah_3_balanced", "walker_7_main",
+                           "humanoid_2d_9_full", "hopper_5"}) {
+    const Model md = compile_model(morph::make_benchmark(name));
+    World one(md), pair(md, WorldOptions{.planar_friction = false});
+    REQUIRE(one.planar_friction());
+    REQUIRE_FALSE(pair.planar_friction());
+    std::vector<double> q = md.qpos0, qd(md.nq, 0.0), ctrl(md.nu);
+    q[1] += 0.05;  // dropped onto the floor
+    qd[0] = 0.5;   // sliding forward as it lands
+    one.set_state(q, qd);
+    pair.set_state(q, qd);
+    RandomPolicy policy(3);
+    std::vector<double> q1(md.nq), qd1(md.nq), q2(md.nq), qd2(md.nq);
+    int contact_steps = 0;
+    double worst = 0;
+    const int steps = 1000;
+    for (int s = 0; s < steps; ++s) {
+      policy(ctrl);
+      for (int u = 0; u < md.nu; ++u) ctrl[u] = std::clamp(ctrl[u], md.ctrl_lo[u], md.ctrl_hi[u]);
+      REQUIRE(one.step(ctrl));
+      REQUIRE(pair.step(ctrl));
+      one.get_state(q1, qd1);
+      pair.get_state(q2, qd2);
+      for (int i = 0; i < md.nq; ++i)
+        worst = std::max({worst, std::abs(q1[i] - q2[i]), std::abs(qd1[i] - qd2[i])});
+      contact_steps += one.num_contacts() > 0;
+    }
+    INFO(name << " steps with contact " << contact_steps << " largest difference " << worst);
+    CHECK(contact_steps > steps / 10);
+    CHECK(worst < 1e-12);
+  }
+}
+
+TEST_CASE("a hinge off the plane keeps Bullet's two friction rows") {
+  morph::Morphology m = morph::make_benchmark("cheetah_7_full");
+  m.bodies[1].joints[0].axis = {0.6, 0.8, 0};  // the back thigh swings out of the x-z plane
+  const Model md = compile_model(m);
+  World world(md);
+  CHECK_FALSE(world.planar_friction());
+  std::vector<double> q = md.qpos0, qd(md.nq, 0.0), ctrl(md.nu, 0.5);
+  world.set_state(q, qd);
+  for (int s = 0; s < 200; ++s) REQUIRE(world.step(ctrl));
+  world.get_state(q, qd);
+  for (double v : qd) CHECK(std::isfinite(v));
 }

@@ -11,6 +11,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "sim/floor_contact.h"
+
 namespace anymorph::sim {
 namespace {
 
@@ -248,8 +250,16 @@ class MultiBodyWorld final : public btMultiBodyDynamicsWorld {
     internalSingleStepSimulation(h);
     clearForces();
   }
+  // Set: the floor contacts found directly instead of by Bullet's broadphase and dispatch.
+  FloorContacts* floor_contacts = nullptr;
 
  protected:
+  void performDiscreteCollisionDetection() override {
+    if (floor_contacts)
+      floor_contacts->update();
+    else
+      btMultiBodyDynamicsWorld::performDiscreteCollisionDetection();
+  }
   // The predicted transforms serve continuous collision of rigid bodies; this world has none,
   // and discrete collision reads the current transforms.
   void predictUnconstraintMotion(btScalar) override {}
@@ -271,6 +281,7 @@ struct World::Bullet {
   std::unique_ptr<btMultiBody> body;
   std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
   std::vector<std::unique_ptr<HingeLimit>> limits;
+  std::unique_ptr<FloorContacts> contacts;  // when found directly; released before the dispatcher
 
   // Root mapping between MuJoCo's (x, z, angle) and Bullet's planar (angle, t1, t2).
   Eigen::Vector3d r0;      // root anchor -> root COM, world, model pose
@@ -432,6 +443,12 @@ World::World(const Model& model, WorldOptions options)
     b.colliders.push_back(std::move(col));
   }
 
+  if (options.direct_floor_contacts) {
+    b.contacts = std::make_unique<FloorContacts>(b.dispatcher, b.floor, b.floor_shape);
+    for (const auto& c : b.colliders) b.contacts->add(*c);
+    b.world.floor_contacts = b.contacts.get();
+  }
+
   for (int i = 1; i < nb; ++i) {
     const int d = i + 2;
     if (!m.limited[d]) continue;
@@ -488,7 +505,11 @@ void World::set_state(std::span<const double> q, std::span<const double> qdot) {
   mb.clearConstraintForces();
   mb.forwardKinematics(b.world_to_local, b.local_origin);
   mb.updateCollisionObjectWorldTransforms(b.world_to_local, b.local_origin);
-  // Contact manifolds from the previous episode would warm-start the solver with stale points.
+  // Contact points from the previous state would persist into the new one.
+  if (b.contacts) {
+    b.contacts->clear();
+    return;
+  }
   btOverlappingPairCache* pairs = b.world.getBroadphase()->getOverlappingPairCache();
   for (auto& c : b.colliders) {
     if (c->getBroadphaseHandle())

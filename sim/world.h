@@ -25,6 +25,9 @@ struct WorldOptions {
   // about world y: the step Bullet's pair of rows clamped to the friction cone gives, to
   // rounding, with one row fewer per contact. false: Bullet's own pair (the tests compare them).
   bool planar_friction = true;
+  // Floor contacts found directly (sim/floor_contact.h: the points and manifolds Bullet's
+  // convex-plane pass makes, bit for bit) instead of by Bullet's broadphase and dispatch.
+  bool direct_floor_contacts = true;
 };
 
 class World {

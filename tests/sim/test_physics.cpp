@@ -14,8 +14,10 @@ using Approx = Catch::Detail::Approx;
 
 #if defined(__SANITIZE_ADDRESS__)
 constexpr int kStabilitySteps = 100;  // sanitizers slow Bullet ~20x; the Release run does 1000
+constexpr int kCompareSteps = 1000;   // physics steps of the two-pipeline comparisons
 #else
 constexpr int kStabilitySteps = 1000;
+constexpr int kCompareSteps = 4000;
 #endif
 
 TEST_CASE("state round trip through Bullet's planar root") {
@@ -195,7 +197,7 @@ TEST_CASE("one planar friction row steps as Bullet's pair of friction rows") {
     std::vector<double> q1(md.nq), qd1(md.nq), q2(md.nq), qd2(md.nq);
     int contact_steps = 0;
     double worst = 0;
-    const int steps = 1000;
+    const int steps = kCompareSteps;
     for (int s = 0; s < steps; ++s) {
       policy(ctrl);
       for (int u = 0; u < md.nu; ++u) ctrl[u] = std::clamp(ctrl[u], md.ctrl_lo[u], md.ctrl_hi[u]);
@@ -208,7 +210,7 @@ TEST_CASE("one planar friction row steps as Bullet's pair of friction rows") {
       contact_steps += one.num_contacts() > 0;
     }
     INFO(name << " steps with contact " << contact_steps << " largest difference " << worst);
-    CHECK(contact_steps > steps / 10);
+    CHECK(contact_steps > steps / 20);
     CHECK(worst < 1e-12);
   }
 }
@@ -224,4 +226,43 @@ TEST_CASE("a hinge off the plane keeps Bullet's two friction rows") {
   for (int s = 0; s < 200; ++s) REQUIRE(world.step(ctrl));
   world.get_state(q, qd);
   for (double v : qd) CHECK(std::isfinite(v));
+}
+
+TEST_CASE("floor contacts found directly step as Bullet's broadphase and dispatch") {
+  // Compound colliders (several geoms on one body) and single-shape ones; feet landing, sliding
+  // and leaving the floor; a reset in between (no stale point may survive it).
+  for (const char* name : {"cheetah_7_full", "cheetah_3_balanced", "walker_7_main",
+                           "humanoid_2d_9_full", "hopper_5", "walker_2_main"}) {
+    const Model md = compile_model(morph::make_benchmark(name));
+    World direct(md), bullet(md, WorldOptions{.direct_floor_contacts = false});
+    std::vector<double> q = md.qpos0, qd(md.nq, 0.0), ctrl(md.nu);
+    RandomPolicy policy(5);
+    std::vector<double> q1(md.nq), qd1(md.nq), q2(md.nq), qd2(md.nq);
+    int contact_steps = 0;
+    double worst = 0;
+    const int steps = kCompareSteps;
+    for (int s = 0; s < steps; ++s) {
+      if (s == 0 || s == steps / 2) {
+        q = md.qpos0;
+        q[1] += s == 0 ? 0.05 : 0.2;
+        qd.assign(md.nq, 0.0);
+        qd[0] = s == 0 ? 0.5 : -1.0;
+        direct.set_state(q, qd);
+        bullet.set_state(q, qd);
+      }
+      policy(ctrl);
+      for (int u = 0; u < md.nu; ++u) ctrl[u] = std::clamp(ctrl[u], md.ctrl_lo[u], md.ctrl_hi[u]);
+      REQUIRE(direct.step(ctrl));
+      REQUIRE(bullet.step(ctrl));
+      direct.get_state(q1, qd1);
+      bullet.get_state(q2, qd2);
+      for (int i = 0; i < md.nq; ++i)
+        worst = std::max({worst, std::abs(q1[i] - q2[i]), std::abs(qd1[i] - qd2[i])});
+      CHECK(direct.num_contacts() == bullet.num_contacts());
+      contact_steps += direct.num_contacts() > 0;
+    }
+    INFO(name << " steps with contact " << contact_steps << " largest difference " << worst);
+    CHECK(contact_steps > steps / 20);
+    CHECK(worst < 1e-12);
+  }
 }

@@ -58,9 +58,12 @@ class HingeLimit final : public btMultiBodyConstraint {
   // same step (which the velocity test below cannot foresee) meets the limit too.
   static constexpr double kMargin = 0.1;
 
-  HingeLimit(btMultiBody* body, int link, double lo, double hi)
+  // any_collider: one of the robot's colliders, or null when it has none.
+  HingeLimit(btMultiBody* body, int link, double lo, double hi,
+             const btCollisionObject* any_collider)
       : btMultiBodyConstraint(body, body, link, body->getLink(link).m_parent, 2, true,
                               MULTIBODY_CONSTRAINT_LIMIT),
+        collider_(any_collider),
         lo_(lo),
         hi_(hi) {}
 
@@ -110,15 +113,9 @@ class HingeLimit final : public btMultiBodyConstraint {
   }
 
  private:
-  int island() const {
-    // The whole robot is one island: any of its colliders names it.
-    if (const btMultiBodyLinkCollider* c = m_bodyA->getLink(m_linkA).m_collider)
-      return c->getIslandTag();
-    for (int i = 0; i < m_bodyA->getNumLinks(); ++i)
-      if (const btMultiBodyLinkCollider* c = m_bodyA->getLink(i).m_collider)
-        return c->getIslandTag();
-    return -1;
-  }
+  // The whole robot is one island: any of its colliders names it.
+  int island() const { return collider_ ? collider_->getIslandTag() : -1; }
+  const btCollisionObject* collider_;
   double lo_, hi_;
 };
 
@@ -452,8 +449,9 @@ World::World(const Model& model, WorldOptions options)
   for (int i = 1; i < nb; ++i) {
     const int d = i + 2;
     if (!m.limited[d]) continue;
-    auto c = std::make_unique<HingeLimit>(&mb, i, m.range_lo[d] - m.qpos0[d],
-                                          m.range_hi[d] - m.qpos0[d]);
+    auto c =
+        std::make_unique<HingeLimit>(&mb, i, m.range_lo[d] - m.qpos0[d], m.range_hi[d] - m.qpos0[d],
+                                     b.colliders.empty() ? nullptr : b.colliders[0].get());
     c->setMaxAppliedImpulse(1e6);
     b.world.addMultiBodyConstraint(c.get());
     b.limits.push_back(std::move(c));

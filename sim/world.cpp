@@ -4,6 +4,7 @@
 #include <BulletDynamics/Featherstone/btMultiBodyConstraint.h>
 #include <BulletDynamics/Featherstone/btMultiBodyConstraintSolver.h>
 #include <BulletDynamics/Featherstone/btMultiBodyDynamicsWorld.h>
+#include <BulletDynamics/Featherstone/btMultiBodyInplaceSolverIslandCallback.h>
 #include <BulletDynamics/Featherstone/btMultiBodyLinkCollider.h>
 #include <btBulletDynamicsCommon.h>
 
@@ -249,6 +250,11 @@ class MultiBodyWorld final : public btMultiBodyDynamicsWorld {
   }
   // Set: the floor contacts found directly instead of by Bullet's broadphase and dispatch.
   FloorContacts* floor_contacts = nullptr;
+  // The robot's colliders as its one simulation island, tagged once (see solveConstraints).
+  void set_one_island(std::vector<btCollisionObject*> colliders) {
+    island_ = std::move(colliders);
+    for (btCollisionObject* c : island_) c->setIslandTag(kIsland);
+  }
 
  protected:
   void performDiscreteCollisionDetection() override {
@@ -260,6 +266,45 @@ class MultiBodyWorld final : public btMultiBodyDynamicsWorld {
   // The predicted transforms serve continuous collision of rigid bodies; this world has none,
   // and discrete collision reads the current transforms.
   void predictUnconstraintMotion(btScalar) override {}
+
+  // One robot on a static floor is one island, its colliders and joint limits, every step: the
+  // union-find and the island sort that Bullet runs per step to find that are skipped, and the
+  // island goes to Bullet's island callback as its island pass would hand it over. The contact
+  // manifolds are put in the order Bullet's quicksort by island leaves them (all keys equal, so
+  // a fixed permutation), which the solver's row order, and with it every bit, depends on.
+  void calculateSimulationIslands() override {
+    if (island_.empty()) btMultiBodyDynamicsWorld::calculateSimulationIslands();
+  }
+  void solveConstraints(btContactSolverInfo& info) override {
+    if (island_.empty()) {
+      btMultiBodyDynamicsWorld::solveConstraints(info);
+      return;
+    }
+    solveExternalForces(info);
+    btDispatcher& dispatcher = *getDispatcher();
+    manifolds_.resize(0);
+    for (int i = 0; i < dispatcher.getNumManifolds(); ++i)
+      manifolds_.push_back(dispatcher.getManifoldByIndexInternal(i));
+    manifolds_.quickSort(ByIsland());
+    m_solverMultiBodyIslandCallback->processIsland(island_.data(), static_cast<int>(island_.size()),
+                                                   manifolds_.size() ? &manifolds_[0] : nullptr,
+                                                   manifolds_.size(), kIsland);
+    solveInternalConstraints(info);
+  }
+
+ private:
+  static constexpr int kIsland = 0;
+  struct ByIsland {  // Bullet's manifold order: by the island of the first non-static body
+    static int island(const btPersistentManifold* m) {
+      const int tag = m->getBody0()->getIslandTag();
+      return tag >= 0 ? tag : m->getBody1()->getIslandTag();
+    }
+    bool operator()(const btPersistentManifold* a, const btPersistentManifold* b) const {
+      return island(a) < island(b);
+    }
+  };
+  std::vector<btCollisionObject*> island_;
+  btAlignedObjectArray<btPersistentManifold*> manifolds_;
 };
 
 }  // namespace
@@ -329,7 +374,7 @@ World::World(const Model& model, WorldOptions options)
   }
 
   // Every hinge about world y (the root's always is): contacts need one friction row.
-  bool planar = options.planar_friction;
+  bool planar = !options.bullet_pipeline;
   for (int i = 0; i < nb; ++i)
     planar = planar && std::abs(std::abs((wq[i] * m.joint_axis[i]).y()) - 1) < 1e-12;
   b.solver.set_planar(planar, btVector3(0, 1, 0));
@@ -440,10 +485,14 @@ World::World(const Model& model, WorldOptions options)
     b.colliders.push_back(std::move(col));
   }
 
-  if (options.direct_floor_contacts) {
+  if (!options.bullet_pipeline) {
     b.contacts = std::make_unique<FloorContacts>(b.dispatcher, b.floor, b.floor_shape);
     for (const auto& c : b.colliders) b.contacts->add(*c);
     b.world.floor_contacts = b.contacts.get();
+    // Without a collider there is no island for Bullet to solve the limits in; keep its way.
+    std::vector<btCollisionObject*> island;
+    for (const auto& c : b.colliders) island.push_back(c.get());
+    b.world.set_one_island(std::move(island));
   }
 
   for (int i = 1; i < nb; ++i) {

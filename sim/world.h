@@ -21,13 +21,13 @@ struct BodyKinematics {
 };
 
 struct WorldOptions {
-  // Floor friction as one row along the floor in the plane of motion when every hinge turns
-  // about world y: the step Bullet's pair of rows clamped to the friction cone gives, to
-  // rounding, with one row fewer per contact. false: Bullet's own pair (the tests compare them).
-  bool planar_friction = true;
-  // Floor contacts found directly (sim/floor_contact.h: the points and manifolds Bullet's
-  // convex-plane pass makes, bit for bit) instead of by Bullet's broadphase and dispatch.
-  bool direct_floor_contacts = true;
+  // false: three shortcuts through Bullet's per-step pipeline, each giving the very steps
+  // Bullet's own gives, bit for bit (tests compare the two): floor contacts found directly
+  // (sim/floor_contact.h) instead of by the broadphase and per-pair dispatch; one floor-friction
+  // row per contact in the plane of motion when every hinge turns about world y, instead of a
+  // pair clamped to the cone of which one row is idle; the robot as its one simulation island,
+  // instead of a union-find and island sort per step. true: Bullet's own pipeline.
+  bool bullet_pipeline = false;
 };
 
 class World {
@@ -51,7 +51,7 @@ class World {
 
   // Contact points currently touching the floor (for tests and diagnostics).
   int num_contacts() const;
-  // Whether contacts use the one-row planar friction (WorldOptions::planar_friction).
+  // Whether contacts use the one-row planar friction (see WorldOptions).
   bool planar_friction() const;
 
  private:

@@ -179,39 +179,47 @@ TEST_CASE("1000 random-action steps on every benchmark morphology stay finite") 
   }
 }
 
-TEST_CASE("one planar friction row steps as Bullet's pair of friction rows") {
-  // The same random-torque run with the one-row floor friction and with Bullet's two rows
-  // clamped to the cone: the steps agree to rounding while the feet touch, slide and stick.
+TEST_CASE("our shortcuts through Bullet's pipeline step as Bullet's own, bit for bit") {
+  // Planar friction rows, floor contacts found directly and the one-island solve against
+  // Bullet's two friction rows, broadphase and dispatch, and per-step islands: compound
+  // colliders (several geoms on one body) and single shapes, feet landing, sliding, sticking and
+  // leaving the floor, joints at their limits, and a reset in between (no stale point may
+  // survive it).
   for (const char* name : {"cheetah_7_full", "cheetah_3_balanced", "walker_7_main",
-                           "humanoid_2d_9_full", "hopper_5"}) {
+                           "humanoid_2d_9_full", "hopper_5", "walker_2_main"}) {
     const Model md = compile_model(morph::make_benchmark(name));
-    World one(md), pair(md, WorldOptions{.planar_friction = false});
-    REQUIRE(one.planar_friction());
-    REQUIRE_FALSE(pair.planar_friction());
-    std::vector<double> q = md.qpos0, qd(md.nq, 0.0), ctrl(md.nu);
-    q[1] += 0.05;  // dropped onto the floor
-    qd[0] = 0.5;   // sliding forward as it lands
-    one.set_state(q, qd);
-    pair.set_state(q, qd);
-    RandomPolicy policy(3);
+    World ours(md), bullet(md, WorldOptions{.bullet_pipeline = true});
+    REQUIRE(ours.planar_friction());
+    REQUIRE_FALSE(bullet.planar_friction());
+    std::vector<double> q, qd, ctrl(md.nu);
+    RandomPolicy policy(5);
     std::vector<double> q1(md.nq), qd1(md.nq), q2(md.nq), qd2(md.nq);
     int contact_steps = 0;
     double worst = 0;
     const int steps = kCompareSteps;
     for (int s = 0; s < steps; ++s) {
+      if (s == 0 || s == steps / 2) {
+        q = md.qpos0;
+        q[1] += s == 0 ? 0.05 : 0.2;  // dropped onto the floor, sliding as it lands
+        qd.assign(md.nq, 0.0);
+        qd[0] = s == 0 ? 0.5 : -1.0;
+        ours.set_state(q, qd);
+        bullet.set_state(q, qd);
+      }
       policy(ctrl);
       for (int u = 0; u < md.nu; ++u) ctrl[u] = std::clamp(ctrl[u], md.ctrl_lo[u], md.ctrl_hi[u]);
-      REQUIRE(one.step(ctrl));
-      REQUIRE(pair.step(ctrl));
-      one.get_state(q1, qd1);
-      pair.get_state(q2, qd2);
+      REQUIRE(ours.step(ctrl));
+      REQUIRE(bullet.step(ctrl));
+      ours.get_state(q1, qd1);
+      bullet.get_state(q2, qd2);
       for (int i = 0; i < md.nq; ++i)
         worst = std::max({worst, std::abs(q1[i] - q2[i]), std::abs(qd1[i] - qd2[i])});
-      contact_steps += one.num_contacts() > 0;
+      CHECK(ours.num_contacts() == bullet.num_contacts());
+      contact_steps += ours.num_contacts() > 0;
     }
     INFO(name << " steps with contact " << contact_steps << " largest difference " << worst);
     CHECK(contact_steps > steps / 20);
-    CHECK(worst < 1e-12);
+    CHECK(worst == 0);
   }
 }
 
@@ -226,43 +234,4 @@ TEST_CASE("a hinge off the plane keeps Bullet's two friction rows") {
   for (int s = 0; s < 200; ++s) REQUIRE(world.step(ctrl));
   world.get_state(q, qd);
   for (double v : qd) CHECK(std::isfinite(v));
-}
-
-TEST_CASE("floor contacts found directly step as Bullet's broadphase and dispatch") {
-  // Compound colliders (several geoms on one body) and single-shape ones; feet landing, sliding
-  // and leaving the floor; a reset in between (no stale point may survive it).
-  for (const char* name : {"cheetah_7_full", "cheetah_3_balanced", "walker_7_main",
-                           "humanoid_2d_9_full", "hopper_5", "walker_2_main"}) {
-    const Model md = compile_model(morph::make_benchmark(name));
-    World direct(md), bullet(md, WorldOptions{.direct_floor_contacts = false});
-    std::vector<double> q = md.qpos0, qd(md.nq, 0.0), ctrl(md.nu);
-    RandomPolicy policy(5);
-    std::vector<double> q1(md.nq), qd1(md.nq), q2(md.nq), qd2(md.nq);
-    int contact_steps = 0;
-    double worst = 0;
-    const int steps = kCompareSteps;
-    for (int s = 0; s < steps; ++s) {
-      if (s == 0 || s == steps / 2) {
-        q = md.qpos0;
-        q[1] += s == 0 ? 0.05 : 0.2;
-        qd.assign(md.nq, 0.0);
-        qd[0] = s == 0 ? 0.5 : -1.0;
-        direct.set_state(q, qd);
-        bullet.set_state(q, qd);
-      }
-      policy(ctrl);
-      for (int u = 0; u < md.nu; ++u) ctrl[u] = std::clamp(ctrl[u], md.ctrl_lo[u], md.ctrl_hi[u]);
-      REQUIRE(direct.step(ctrl));
-      REQUIRE(bullet.step(ctrl));
-      direct.get_state(q1, qd1);
-      bullet.get_state(q2, qd2);
-      for (int i = 0; i < md.nq; ++i)
-        worst = std::max({worst, std::abs(q1[i] - q2[i]), std::abs(qd1[i] - qd2[i])});
-      CHECK(direct.num_contacts() == bullet.num_contacts());
-      contact_steps += direct.num_contacts() > 0;
-    }
-    INFO(name << " steps with contact " << contact_steps << " largest difference " << worst);
-    CHECK(contact_steps > steps / 20);
-    CHECK(worst < 1e-12);
-  }
 }

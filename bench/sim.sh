@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Physics steps per second, one thread, per family template: anymorph (Bullet) against MuJoCo
 # 2.2.2 (shared/tools/mjbench.c), measured alternately in the same run; medians over ROUNDS.
-# usage: bench/sim.sh            (env: ANYMORPH_BIN, ANYMORPH_SHARED_DIR, ROUNDS, STEPS, MJBENCH)
+# usage: bench/sim.sh   (env: ANYMORPH_BIN, ANYMORPH_SHARED_DIR, ROUNDS, STEPS, MJ_SECONDS, MJBENCH)
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 BIN=${ANYMORPH_BIN:-$ROOT/build/tools/anymorph}
 SHARED=${ANYMORPH_SHARED_DIR:-$ROOT/../shared}
 MJBENCH=${MJBENCH:-/tmp/mjbench}
 ROUNDS=${ROUNDS:-5}
-STEPS=${STEPS:-5000}  # env steps per anymorph round (mjbench: 20 s of simulated time)
+STEPS=${STEPS:-5000}  # env steps per anymorph round
+MJ_SECONDS=${MJ_SECONDS:-20}  # simulated seconds per mjbench round (PERF.md: 20; the cheetah's 20 s are 2,000 steps)
 
 [ -x "$BIN" ] || { echo "no anymorph binary at $BIN (set ANYMORPH_BIN)" >&2; exit 1; }
 if [ ! -x "$MJBENCH" ]; then
@@ -22,7 +23,7 @@ echo "|---|---|---|---|---|---|---|"
 for t in cheetah_7_full walker_7_main humanoid_2d_9_full hopper_5; do
   ours="" mj="" envs="" ts=""
   for _ in $(seq "$ROUNDS"); do
-    mj+=" $("$MJBENCH" "$SHARED/reference/templates/$t.xml" 20 | sed -n 's/.*physics_steps_per_s=\([0-9.]*\).*/\1/p')"
+    mj+=" $("$MJBENCH" "$SHARED/reference/templates/$t.xml" "$MJ_SECONDS" | sed -n 's/.*physics_steps_per_s=\([0-9.]*\).*/\1/p')"
     line=$("$BIN" bench sim --morph "$t" --steps "$STEPS" --json)
     ours+=" $(sed -n 's/.*"physics_steps_per_s":\([0-9.]*\).*/\1/p' <<<"$line")"
     envs+=" $(sed -n 's/.*"env_steps_per_s":\([0-9.]*\).*/\1/p' <<<"$line")"

@@ -224,14 +224,30 @@ TEST_CASE("our shortcuts through Bullet's pipeline step as Bullet's own, bit for
 }
 
 TEST_CASE("a hinge off the plane keeps Bullet's two friction rows") {
+  // The other two shortcuts still apply and still step as Bullet's own pipeline does.
   morph::Morphology m = morph::make_benchmark("cheetah_7_full");
   m.bodies[1].joints[0].axis = {0.6, 0.8, 0};  // the back thigh swings out of the x-z plane
   const Model md = compile_model(m);
-  World world(md);
-  CHECK_FALSE(world.planar_friction());
-  std::vector<double> q = md.qpos0, qd(md.nq, 0.0), ctrl(md.nu, 0.5);
-  world.set_state(q, qd);
-  for (int s = 0; s < 200; ++s) REQUIRE(world.step(ctrl));
-  world.get_state(q, qd);
-  for (double v : qd) CHECK(std::isfinite(v));
+  World ours(md), bullet(md, WorldOptions{.bullet_pipeline = true});
+  CHECK_FALSE(ours.planar_friction());
+  std::vector<double> q = md.qpos0, qd(md.nq, 0.0), ctrl(md.nu), q1(md.nq), qd1(md.nq), q2(md.nq),
+                      qd2(md.nq);
+  ours.set_state(q, qd);
+  bullet.set_state(q, qd);
+  RandomPolicy policy(9);
+  int contact_steps = 0;
+  double worst = 0;
+  for (int s = 0; s < kCompareSteps / 4; ++s) {
+    policy(ctrl);
+    REQUIRE(ours.step(ctrl));
+    REQUIRE(bullet.step(ctrl));
+    ours.get_state(q1, qd1);
+    bullet.get_state(q2, qd2);
+    for (int i = 0; i < md.nq; ++i)
+      worst = std::max({worst, std::abs(q1[i] - q2[i]), std::abs(qd1[i] - qd2[i])});
+    contact_steps += ours.num_contacts() > 0;
+  }
+  INFO("steps with contact " << contact_steps << " largest difference " << worst);
+  CHECK(contact_steps > 20);
+  CHECK(worst == 0);
 }

@@ -128,7 +128,7 @@ class HingeLimit final : public btMultiBodyConstraint {
 // disables it), yet it costs a Jacobian and an articulated-body response per contact and step.
 // One row clamped to [-mu N, mu N] in every sweep is the cone of that pair with the idle row
 // left out: the solve below is Bullet's sweep (limits, normals, friction, in its order) with
-// that one change, so a step gives what Bullet's two rows give, to rounding (the colliders have
+// that one change, so a step gives what Bullet's two rows give, bit for bit (the colliders have
 // no rolling or spinning friction, and no contact row is warm-started in either). A robot with a
 // hinge about another axis keeps Bullet's two rows (planar off).
 class FloorContactSolver final : public btMultiBodyConstraintSolver {

@@ -155,30 +155,21 @@ void Amorpheus<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) co
     throw std::invalid_argument("amorpheus forward: the critic needs the action");
   const int Ns = 19 * Nb;
   check_limbs(in.limbs, Ns, Na, "amorpheus");
-  ws.slices.plan(B);
-  ws.parts.resize(ws.slices.count());
   const T* P = params_.data();
-  ws.slices.run([&](int c, int b0, int n) {
-    forward_pass(ws.parts[c], L, P, slice_limb_inputs(in, b0, n),
-                 out + static_cast<std::size_t>(b0) * Na);
+  run_limb_slices(ws, in, out, [&](auto& part, const NetInputs<T>& slice, T* slice_out) {
+    forward_pass(part, L, P, slice, slice_out);
   });
-  ws.B = B;
 }
 
 template <class T>
 void Amorpheus<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>& req) {
   AmorpheusWorkspace<T>& ws = workspace_as<AmorpheusWorkspace<T>>(wsb, "amorpheus");
-  if (ws.B == 0 || ws.parts.empty())
-    throw std::logic_error("amorpheus backward: no forward pass on this workspace");
-  if (req.d_action && this->kind() != Kind::Critic)
-    throw std::invalid_argument("amorpheus backward: only the critic has d_action");
-  T* dP = req.param_grads ? grads_.data() : nullptr;
   const T* P = params_.data();
-  const std::size_t Ns = ws.parts[0].Ns, Na = ws.parts[0].Na;
-  ws.slices.run_backward(dP, grads_.size(), [&](int c, int b0, T* dPc) {
-    backward_pass(ws.parts[c], layout_, P, dPc, dout + static_cast<std::size_t>(b0) * Na,
-                  slice_request(req, b0, Ns, Na));
-  });
+  run_limb_slices_backward(
+      ws, "amorpheus", this->kind(), std::span<T>(grads_.data(), grads_.size()), dout, req,
+      [&](auto& part, T* dP, const T* slice_dout, const BackwardRequest<T>& slice_req) {
+        backward_pass(part, layout_, P, dP, slice_dout, slice_req);
+      });
 }
 
 namespace {

@@ -49,6 +49,37 @@ NetInputs<T> slice_limb_inputs(NetInputs<T> in, int b0, int n) {
   return in;
 }
 
+// A baseline's forward over per-thread batch slices (policy/slices.h): `pass(part, inputs, out)`
+// runs the whole network on one slice into that slice's part of the workspace.
+template <class T, class Workspace, class SlicePass>
+void run_limb_slices(Workspace& ws, const NetInputs<T>& in, T* out, SlicePass pass) {
+  const std::size_t Na = in.limbs.motor_body.size();
+  ws.slices.plan(in.batch);
+  ws.parts.resize(ws.slices.count());
+  ws.slices.run([&](int c, int b0, int n) {
+    pass(ws.parts[c], slice_limb_inputs(in, b0, n), out + static_cast<std::size_t>(b0) * Na);
+  });
+  ws.B = in.batch;
+}
+
+// Its backward: `pass(part, d_param or null, dout, request)` per slice, the slices' parameter
+// gradients summed in slice order into grads (when the request asks for them).
+template <class T, class Workspace, class SlicePass>
+void run_limb_slices_backward(Workspace& ws, const std::string& family, Kind kind,
+                              std::span<T> grads, const T* dout, const BackwardRequest<T>& req,
+                              SlicePass pass) {
+  if (ws.B == 0 || ws.parts.empty())
+    throw std::logic_error(family + " backward: no forward pass on this workspace");
+  if (req.d_action && kind != Kind::Critic)
+    throw std::invalid_argument(family + " backward: only the critic has d_action");
+  const std::size_t Ns = ws.parts[0].Ns, Na = ws.parts[0].Na;
+  ws.slices.run_backward(req.param_grads ? grads.data() : nullptr, grads.size(),
+                         [&](int c, int b0, T* dPc) {
+                           pass(ws.parts[c], dPc, dout + static_cast<std::size_t>(b0) * Na,
+                                slice_request(req, b0, Ns, Na));
+                         });
+}
+
 // What a forward keeps for its backward; each family derives its own.
 struct NetWorkspace {
   virtual ~NetWorkspace() = default;

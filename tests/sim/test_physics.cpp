@@ -179,6 +179,32 @@ TEST_CASE("1000 random-action steps on every benchmark morphology stay finite") 
   }
 }
 
+// One robot in our pipeline and in Bullet's own side by side, given the same states and
+// controls: how far apart their states ever get, and on how many steps the robot touches.
+struct SideBySide {
+  explicit SideBySide(const Model& model)
+      : md(model), ours(md), bullet(md, WorldOptions{.bullet_pipeline = true}) {}
+  void set_state(const std::vector<double>& q, const std::vector<double>& qd) {
+    ours.set_state(q, qd);
+    bullet.set_state(q, qd);
+  }
+  void step(const std::vector<double>& ctrl) {
+    REQUIRE(ours.step(ctrl));
+    REQUIRE(bullet.step(ctrl));
+    ours.get_state(q1, qd1);
+    bullet.get_state(q2, qd2);
+    for (int i = 0; i < md.nq; ++i)
+      worst = std::max({worst, std::abs(q1[i] - q2[i]), std::abs(qd1[i] - qd2[i])});
+    CHECK(ours.num_contacts() == bullet.num_contacts());
+    contact_steps += ours.num_contacts() > 0;
+  }
+  const Model& md;
+  World ours, bullet;
+  std::vector<double> q1 = md.qpos0, qd1 = md.qpos0, q2 = md.qpos0, qd2 = md.qpos0;
+  int contact_steps = 0;
+  double worst = 0;
+};
+
 TEST_CASE("our shortcuts through Bullet's pipeline step as Bullet's own, bit for bit") {
   // Planar friction rows, floor contacts found directly and the one-island solve against
   // Bullet's two friction rows, broadphase and dispatch, and per-step islands: compound
@@ -188,14 +214,11 @@ TEST_CASE("our shortcuts through Bullet's pipeline step as Bullet's own, bit for
   for (const char* name : {"cheetah_7_full", "cheetah_3_balanced", "walker_7_main",
                            "humanoid_2d_9_full", "hopper_5", "walker_2_main"}) {
     const Model md = compile_model(morph::make_benchmark(name));
-    World ours(md), bullet(md, WorldOptions{.bullet_pipeline = true});
-    REQUIRE(ours.planar_friction());
-    REQUIRE_FALSE(bullet.planar_friction());
+    SideBySide run(md);
+    REQUIRE(run.ours.planar_friction());
+    REQUIRE_FALSE(run.bullet.planar_friction());
     std::vector<double> q, qd, ctrl(md.nu);
     RandomPolicy policy(5);
-    std::vector<double> q1(md.nq), qd1(md.nq), q2(md.nq), qd2(md.nq);
-    int contact_steps = 0;
-    double worst = 0;
     const int steps = kCompareSteps;
     for (int s = 0; s < steps; ++s) {
       if (s == 0 || s == steps / 2) {
@@ -203,23 +226,16 @@ TEST_CASE("our shortcuts through Bullet's pipeline step as Bullet's own, bit for
         q[1] += s == 0 ? 0.05 : 0.2;  // dropped onto the floor, sliding as it lands
         qd.assign(md.nq, 0.0);
         qd[0] = s == 0 ? 0.5 : -1.0;
-        ours.set_state(q, qd);
-        bullet.set_state(q, qd);
+        run.set_state(q, qd);
       }
       policy(ctrl);
       for (int u = 0; u < md.nu; ++u) ctrl[u] = std::clamp(ctrl[u], md.ctrl_lo[u], md.ctrl_hi[u]);
-      REQUIRE(ours.step(ctrl));
-      REQUIRE(bullet.step(ctrl));
-      ours.get_state(q1, qd1);
-      bullet.get_state(q2, qd2);
-      for (int i = 0; i < md.nq; ++i)
-        worst = std::max({worst, std::abs(q1[i] - q2[i]), std::abs(qd1[i] - qd2[i])});
-      CHECK(ours.num_contacts() == bullet.num_contacts());
-      contact_steps += ours.num_contacts() > 0;
+      run.step(ctrl);
     }
-    INFO(name << " steps with contact " << contact_steps << " largest difference " << worst);
-    CHECK(contact_steps > steps / 20);
-    CHECK(worst == 0);
+    INFO(name << " steps with contact " << run.contact_steps << " largest difference "
+              << run.worst);
+    CHECK(run.contact_steps > steps / 20);
+    CHECK(run.worst == 0);
   }
 }
 
@@ -228,26 +244,16 @@ TEST_CASE("a hinge off the plane keeps Bullet's two friction rows") {
   morph::Morphology m = morph::make_benchmark("cheetah_7_full");
   m.bodies[1].joints[0].axis = {0.6, 0.8, 0};  // the back thigh swings out of the x-z plane
   const Model md = compile_model(m);
-  World ours(md), bullet(md, WorldOptions{.bullet_pipeline = true});
-  CHECK_FALSE(ours.planar_friction());
-  std::vector<double> q = md.qpos0, qd(md.nq, 0.0), ctrl(md.nu), q1(md.nq), qd1(md.nq), q2(md.nq),
-                      qd2(md.nq);
-  ours.set_state(q, qd);
-  bullet.set_state(q, qd);
+  SideBySide run(md);
+  CHECK_FALSE(run.ours.planar_friction());
+  run.set_state(md.qpos0, std::vector<double>(md.nq, 0.0));
   RandomPolicy policy(9);
-  int contact_steps = 0;
-  double worst = 0;
+  std::vector<double> ctrl(md.nu);
   for (int s = 0; s < kCompareSteps / 4; ++s) {
     policy(ctrl);
-    REQUIRE(ours.step(ctrl));
-    REQUIRE(bullet.step(ctrl));
-    ours.get_state(q1, qd1);
-    bullet.get_state(q2, qd2);
-    for (int i = 0; i < md.nq; ++i)
-      worst = std::max({worst, std::abs(q1[i] - q2[i]), std::abs(qd1[i] - qd2[i])});
-    contact_steps += ours.num_contacts() > 0;
+    run.step(ctrl);
   }
-  INFO("steps with contact " << contact_steps << " largest difference " << worst);
-  CHECK(contact_steps > 20);
-  CHECK(worst == 0);
+  INFO("steps with contact " << run.contact_steps << " largest difference " << run.worst);
+  CHECK(run.contact_steps > 20);
+  CHECK(run.worst == 0);
 }

@@ -133,11 +133,7 @@ class HingeLimit final : public btMultiBodyConstraint {
 // hinge about another axis keeps Bullet's two rows (planar off).
 class FloorContactSolver final : public btMultiBodyConstraintSolver {
  public:
-  // plane_normal: world, the joints' common axis.
-  void set_planar(bool planar, const btVector3& plane_normal) {
-    planar_ = planar;
-    plane_normal_ = plane_normal;
-  }
+  void set_planar(bool planar) { planar_ = planar; }
   bool planar() const { return planar_; }
 
  protected:
@@ -192,8 +188,8 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
       setupMultiBodyContactConstraint(row, cp.m_normalWorldOnB, cp.m_appliedImpulse, cp, info,
                                       relaxation, false);
       row.m_frictionIndex = m_multiBodyFrictionContactConstraints.size();
-      cp.m_lateralFrictionDir1 = cp.m_normalWorldOnB.cross(plane_normal_).normalized();
-      cp.m_lateralFrictionDir2 = plane_normal_;
+      cp.m_lateralFrictionDir1 = cp.m_normalWorldOnB.cross(kJointAxis).normalized();
+      cp.m_lateralFrictionDir2 = kJointAxis;
       addMultiBodyFrictionConstraint(cp.m_lateralFrictionDir1, cp.m_appliedImpulseLateral1,
                                      &manifold, normal_index, cp, objA, objB, relaxation, info);
     }
@@ -235,7 +231,7 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
   }
 
   bool planar_ = false;
-  btVector3 plane_normal_{0, 1, 0};
+  inline static const btVector3 kJointAxis{0, 1, 0};  // world: every hinge's, when planar
 };
 
 // One internal step without stepSimulation's bookkeeping for rigid bodies, motion states and
@@ -377,7 +373,7 @@ World::World(const Model& model, WorldOptions options)
   bool planar = !options.bullet_pipeline;
   for (int i = 0; i < nb; ++i)
     planar = planar && std::abs(std::abs((wq[i] * m.joint_axis[i]).y()) - 1) < 1e-12;
-  b.solver.set_planar(planar, btVector3(0, 1, 0));
+  b.solver.set_planar(planar);
   if (planar) b.world.getSolverInfo().m_solverMode &= ~SOLVER_USE_2_FRICTION_DIRECTIONS;
 
   // Link 0: the planar root about the torso COM; the base is fixed at that COM's model pose.

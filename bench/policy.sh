@@ -4,12 +4,15 @@
 # back on this machine, and prints the ratio table. Needs: apt-get install python3-torch
 # libopenblas0-pthread.
 # Usage: bench/policy.sh [ROUNDS=1]   (env: BIN=path/to/anymorph, SHARED=path/to/shared,
-#                                      THREADS="2 1" anymorph thread counts to run)
+#                                      THREADS="2 1" anymorph thread counts to run,
+#                                      MATMUL="highest medium" anymorph matmul precisions: float
+#                                      products, and bfloat16 operands with float accumulation)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/tools/anymorph}
 SHARED=${SHARED:-../shared}
 THREADS=${THREADS:-"2 1"}
+MATMUL=${MATMUL:-"highest medium"}
 ROUNDS=${1:-1}
 [ -x "$BIN" ] || { echo "policy.sh: $BIN not found (build first or set BIN)" >&2; exit 1; }
 TORCH=(env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 "$SHARED/tools/torch_ref.py")
@@ -18,7 +21,9 @@ trap 'rm -f "$log"' EXIT
 for r in $(seq "$ROUNDS"); do
   "${TORCH[@]}" time >>"$log"
   "${TORCH[@]}" td3 >>"$log"
-  for t in $THREADS; do "$BIN" bench policy --json --threads "$t" >>"$log"; done
+  for m in $MATMUL; do
+    for t in $THREADS; do "$BIN" bench policy --json --threads "$t" --matmul-precision "$m" >>"$log"; done
+  done
 done
 python3 - "$log" <<'PY'
 import json, re, statistics, sys
@@ -27,7 +32,8 @@ ours = {}
 for line in open(sys.argv[1]):
     if line.startswith("{"):
         j = json.loads(line)
-        o = ours.setdefault(j["threads"], {"fwd": [], "fwdbwd": [], "fwd1": [], "td3": []})
+        key = (j["threads"], j.get("matmul_precision", "highest"))
+        o = ours.setdefault(key, {"fwd": [], "fwdbwd": [], "fwd1": [], "td3": []})
         for k, key in (("fwd", "actor_fwd_b100_ms"), ("fwdbwd", "actor_fwdbwd_b100_ms"),
                        ("fwd1", "actor_fwd_b1_ms"), ("td3", "td3_unit_ms")):
             o[k].append(j[key])
@@ -42,9 +48,10 @@ for line in open(sys.argv[1]):
 names = {"fwd": "actor forward, batch 100", "fwdbwd": "actor forward+backward, batch 100",
          "fwd1": "actor forward, batch 1", "td3": "TD3 unit: 2 critic + 1 actor update, batch 100"}
 med = lambda v: statistics.median(v) if v else float("nan")
-threads = sorted(ours, reverse=True)
+threads = sorted(ours, key=lambda k: (k[1] != "highest", -k[0]))
+label = lambda k: f"anymorph {k[0]} thr" + (" bf16" if k[1] == "medium" else "")
 head = "| what | PyTorch 1.13 (1 thread) ms | " + " | ".join(
-    f"anymorph {t} thr ms | speed-up" for t in threads) + " |"
+    f"{label(t)} ms | speed-up" for t in threads) + " |"
 print(head)
 print("|" + "---|" * (2 + 2 * len(threads)))
 for k in ("fwd", "fwdbwd", "fwd1", "td3"):

@@ -60,11 +60,11 @@ struct AmorpheusWorkspace final : NetWorkspace {
 };
 
 template <class T>
-void forward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
+void forward_pass(MatmulPrecision mm, AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
                   const NetInputs<T>& in, T* out);
 template <class T>
-void backward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P, T* dP, const T* dout,
-                   const BackwardRequest<T>& req);
+void backward_pass(MatmulPrecision mm, AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
+                   T* dP, const T* dout, const BackwardRequest<T>& req);
 
 }  // namespace
 
@@ -156,8 +156,9 @@ void Amorpheus<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) co
   const int Ns = 19 * Nb;
   check_limbs(in.limbs, Ns, Na, "amorpheus");
   const T* P = params_.data();
+  const MatmulPrecision mm = this->matmul_precision();
   run_limb_slices(ws, in, out, [&](auto& part, const NetInputs<T>& slice, T* slice_out) {
-    forward_pass(part, L, P, slice, slice_out);
+    forward_pass(mm, part, L, P, slice, slice_out);
   });
 }
 
@@ -165,17 +166,18 @@ template <class T>
 void Amorpheus<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>& req) {
   AmorpheusWorkspace<T>& ws = workspace_as<AmorpheusWorkspace<T>>(wsb, "amorpheus");
   const T* P = params_.data();
+  const MatmulPrecision mm = this->matmul_precision();
   run_limb_slices_backward(
       ws, "amorpheus", this->kind(), std::span<T>(grads_.data(), grads_.size()), dout, req,
       [&](auto& part, T* dP, const T* slice_dout, const BackwardRequest<T>& slice_req) {
-        backward_pass(part, layout_, P, dP, slice_dout, slice_req);
+        backward_pass(mm, part, layout_, P, dP, slice_dout, slice_req);
       });
 }
 
 namespace {
 
 template <class T>
-void forward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
+void forward_pass(MatmulPrecision mm, AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
                   const NetInputs<T>& in, T* out) {
   const bool critic = L.kind == Kind::Critic;
   const int B = in.batch, Nb = static_cast<int>(in.limbs.parent.size()),
@@ -199,10 +201,10 @@ void forward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
 
   // e [R, d] = sqrt(d) * encoder(x);  enc.out [R, d] = transformer_encoder(e)
   ws.e.resize(static_cast<std::size_t>(R) * d);
-  linear_forward(ws.e.data(), ws.x.data(), P, L.encoder, R);
+  linear_forward(mm, ws.e.data(), ws.x.data(), P, L.encoder, R);
   const T scale = std::sqrt(static_cast<T>(d));
   for (T& v : ws.e) v *= scale;
-  encoder_forward(ws.enc, ws.e.data(), P, L.layers, L.norm, B, Nb);
+  encoder_forward(mm, ws.enc, ws.e.data(), P, L.layers, L.norm, B, Nb);
 
   // y [R] = decoder([h ; x]) (actor: tanh); out [B, N_A] gathers the motor bodies
   const int wh = d + w;
@@ -214,7 +216,7 @@ void forward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
                 ws.x.data() + static_cast<std::size_t>(r) * w, sizeof(T) * w);
   }
   ws.y.resize(R);
-  linear_forward(ws.y.data(), ws.hin.data(), P, L.decoder, R);
+  linear_forward(mm, ws.y.data(), ws.hin.data(), P, L.decoder, R);
   if (!critic) tanh_forward(ws.y.data(), ws.y.data(), R);
   for (int i = 0; i < B; ++i)
     for (int j = 0; j < Na; ++j)
@@ -224,8 +226,8 @@ void forward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
 }
 
 template <class T>
-void backward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P, T* dP, const T* dout,
-                   const BackwardRequest<T>& req) {
+void backward_pass(MatmulPrecision mm, AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P,
+                   T* dP, const T* dout, const BackwardRequest<T>& req) {
   const bool critic = L.kind == Kind::Critic;
   const int B = ws.B, Nb = ws.Nb, Na = ws.Na, Ns = ws.Ns, d = L.cfg.d_model, w = L.in;
   const int R = B * Nb, wh = d + w;
@@ -245,7 +247,7 @@ void backward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P, T
   }
   // dhin [R, d + in]; split into dh [R, d] and dx [R, in]
   detail::zero_resize(ws.dhin, static_cast<std::size_t>(R) * wh);
-  linear_backward(ws.dhin.data(), dP, ws.dz.data(), ws.hin.data(), P, L.decoder, R);
+  linear_backward(mm, ws.dhin.data(), dP, ws.dz.data(), ws.hin.data(), P, L.decoder, R);
   ws.dh.resize(static_cast<std::size_t>(R) * d);
   ws.dx.resize(static_cast<std::size_t>(R) * w);
   for (int r = 0; r < R; ++r) {
@@ -256,11 +258,11 @@ void backward_pass(AmorpheusPass<T>& ws, const AmorpheusLayout& L, const T* P, T
   }
   // de [R, d] through the stack, then the sqrt(d) scale and the input projection into dx
   detail::zero_resize(ws.de, static_cast<std::size_t>(R) * d);
-  encoder_backward(ws.de.data(), dP, ws.dh.data(), ws.enc, ws.e.data(), P, L.layers, L.norm,
+  encoder_backward(mm, ws.de.data(), dP, ws.dh.data(), ws.enc, ws.e.data(), P, L.layers, L.norm,
                    ws.scratch);
   const T scale = std::sqrt(static_cast<T>(d));
   for (T& v : ws.de) v *= scale;
-  linear_backward(ws.dx.data(), dP, ws.de.data(), ws.x.data(), P, L.encoder, R);
+  linear_backward(mm, ws.dx.data(), dP, ws.de.data(), ws.x.data(), P, L.encoder, R);
   // scatter dx back onto the state and action layouts
   if (req.d_state)
     for (int i = 0; i < B; ++i)

@@ -44,21 +44,21 @@ void zero_resize(V& v, std::size_t n) {
 // ctx [B*Nq, d] = concat_h softmax(Q_h K_h^T * scale) V_h; p [B, H, Nq, Nk] keeps the weights.
 // Q rows have stride ldq, K stride ldk, V stride ldv; head h reads columns [h*dh, (h+1)*dh).
 template <class T>
-void attention_core_forward(T* ctx, T* p, const T* Q, int ldq, const T* K, int ldk, const T* V,
-                            int ldv, int B, int Nq, int Nk, int H, int dh) {
+void attention_core_forward(MatmulPrecision mm, T* ctx, T* p, const T* Q, int ldq, const T* K,
+                            int ldk, const T* V, int ldv, int B, int Nq, int Nk, int H, int dh) {
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
   const int d = H * dh;
 #pragma omp parallel for schedule(static) \
     collapse(2) if (static_cast <long>(B) * H * Nq * Nk * dh > 32768)
   for (int b = 0; b < B; ++b)
     for (int h = 0; h < H; ++h) {
-      const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;         // [Nq, dh]
-      const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;         // [Nk, dh]
-      const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;         // [Nk, dh]
-      T* s = p + (static_cast<std::size_t>(b) * H + h) * Nq * Nk;               // [Nq, Nk]
-      gemm<T>(Nq, Nk, dh, scale, q, ldq, 1, k, 1, ldk, false, nullptr, s, Nk);  // q k^T
+      const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;             // [Nq, dh]
+      const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;             // [Nk, dh]
+      const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;             // [Nk, dh]
+      T* s = p + (static_cast<std::size_t>(b) * H + h) * Nq * Nk;                   // [Nq, Nk]
+      gemm<T>(mm, Nq, Nk, dh, scale, q, ldq, 1, k, 1, ldk, false, nullptr, s, Nk);  // q k^T
       softmax_rows(s, Nq, Nk);
-      gemm<T>(Nq, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr,
+      gemm<T>(mm, Nq, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr,
               ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, d);  // p v
     }
 }
@@ -67,9 +67,9 @@ void attention_core_forward(T* ctx, T* p, const T* Q, int ldq, const T* K, int l
 // lddk, lddv); with accumulate false they are overwritten instead (every element is written once).
 // ds [B, H, Nq, Nk] is scratch.
 template <class T>
-void attention_core_backward(T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv, T* ds,
-                             const T* dctx, const T* p, const T* Q, int ldq, const T* K, int ldk,
-                             const T* V, int ldv, int B, int Nq, int Nk, int H, int dh,
+void attention_core_backward(MatmulPrecision mm, T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv,
+                             T* ds, const T* dctx, const T* p, const T* Q, int ldq, const T* K,
+                             int ldk, const T* V, int ldv, int B, int Nq, int Nk, int H, int dh,
                              bool accumulate = true) {
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
   const int d = H * dh;
@@ -83,10 +83,10 @@ void attention_core_backward(T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv, 
       const std::size_t po = (static_cast<std::size_t>(b) * H + h) * Nq * Nk;
       const T* pm = p + po;  // [Nq, Nk]
       T* g = ds + po;        // [Nq, Nk]: d p, then d scores
-      const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;     // [Nq, dh]
-      gemm<T>(Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g, Nk);  // dc v^T
-      if (dV)                                                                 // dV += p^T dc
-        gemm<T>(Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, accumulate, nullptr,
+      const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;         // [Nq, dh]
+      gemm<T>(mm, Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g, Nk);  // dc v^T
+      if (dV)                                                                     // dV += p^T dc
+        gemm<T>(mm, Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, accumulate, nullptr,
                 dV + static_cast<std::size_t>(b) * Nk * lddv + h * dh, lddv);
       // softmax backward, with the 1/sqrt(dh) of the scores folded in
       for (int i = 0; i < Nq; ++i) {
@@ -96,18 +96,18 @@ void attention_core_backward(T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv, 
         const T dot = (gi * pi).sum();
         gi = pi * (gi - dot) * scale;
       }
-      gemm<T>(Nq, dh, Nk, T(1), g, Nk, 1, k, ldk, 1, accumulate, nullptr,
+      gemm<T>(mm, Nq, dh, Nk, T(1), g, Nk, 1, k, ldk, 1, accumulate, nullptr,
               dQ + static_cast<std::size_t>(b) * Nq * lddq + h * dh, lddq);  // dQ += g k
       if (dK)                                                                // dK += g^T q
-        gemm<T>(Nk, dh, Nq, T(1), g, 1, Nk, q, ldq, 1, accumulate, nullptr,
+        gemm<T>(mm, Nk, dh, Nq, T(1), g, 1, Nk, q, ldq, 1, accumulate, nullptr,
                 dK + static_cast<std::size_t>(b) * Nk * lddk + h * dh, lddk);
     }
 }
 
 // out [B*Nq, d] = MHA(xq [B*Nq, d], xkv [B*Nk, d]); xkv == nullptr means self-attention (Nk = Nq).
 template <class T>
-void mha_forward(T* out, AttentionCache<T>& c, const T* xq, const T* xkv, const T* P,
-                 const AttentionLayout& L, int B, int Nq, int Nk) {
+void mha_forward(MatmulPrecision mm, T* out, AttentionCache<T>& c, const T* xq, const T* xkv,
+                 const T* P, const AttentionLayout& L, int B, int Nq, int Nk) {
   const int d = L.d, H = L.heads, dh = d / H;
   c.B = B;
   c.Nq = Nq;
@@ -119,52 +119,54 @@ void mha_forward(T* out, AttentionCache<T>& c, const T* xq, const T* xkv, const 
   c.ctx.resize(Rq * d);
   if (c.self) {
     c.q.resize(Rq * 3 * d);
-    linear_forward(c.q.data(), xq, P, L.qkv(), static_cast<int>(Rq));
+    linear_forward(mm, c.q.data(), xq, P, L.qkv(), static_cast<int>(Rq));
     const T* qkv = c.q.data();
-    attention_core_forward(c.ctx.data(), c.p.data(), qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d, 3 * d,
-                           B, Nq, Nk, H, dh);
+    attention_core_forward(mm, c.ctx.data(), c.p.data(), qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d,
+                           3 * d, B, Nq, Nk, H, dh);
   } else {
     c.q.resize(Rq * d);
     c.kv.resize(Rk * 2 * d);
-    linear_forward(c.q.data(), xq, P, L.q(), static_cast<int>(Rq));
-    linear_forward(c.kv.data(), xkv, P, L.kv(), static_cast<int>(Rk));
+    linear_forward(mm, c.q.data(), xq, P, L.q(), static_cast<int>(Rq));
+    linear_forward(mm, c.kv.data(), xkv, P, L.kv(), static_cast<int>(Rk));
     const T* kv = c.kv.data();
-    attention_core_forward(c.ctx.data(), c.p.data(), c.q.data(), d, kv, 2 * d, kv + d, 2 * d, B, Nq,
-                           Nk, H, dh);
+    attention_core_forward(mm, c.ctx.data(), c.p.data(), c.q.data(), d, kv, 2 * d, kv + d, 2 * d, B,
+                           Nq, Nk, H, dh);
   }
-  linear_forward(out, c.ctx.data(), P, L.out(), static_cast<int>(Rq));
+  linear_forward(mm, out, c.ctx.data(), P, L.out(), static_cast<int>(Rq));
 }
 
 // dxq [B*Nq, d] += d/dxq. Cross-attention: dxkv [B*Nk, d] += d/dxkv unless dxkv is null (the
 // memory's gradient is not wanted). dP (nullable) accumulates the parameter gradients.
 template <class T>
-void mha_backward(T* dxq, T* dxkv, T* dP, const T* dout, const AttentionCache<T>& c, const T* xq,
-                  const T* xkv, const T* P, const AttentionLayout& L, AttentionScratch<T>& s) {
+void mha_backward(MatmulPrecision mm, T* dxq, T* dxkv, T* dP, const T* dout,
+                  const AttentionCache<T>& c, const T* xq, const T* xkv, const T* P,
+                  const AttentionLayout& L, AttentionScratch<T>& s) {
   const int d = L.d, H = L.heads, dh = d / H, B = c.B, Nq = c.Nq, Nk = c.Nk;
   const std::size_t Rq = static_cast<std::size_t>(B) * Nq, Rk = static_cast<std::size_t>(B) * Nk;
   // Fresh scratch is overwritten, not zeroed and accumulated into.
   s.dctx.resize(Rq * d);
-  linear_backward(s.dctx.data(), dP, dout, c.ctx.data(), P, L.out(), static_cast<int>(Rq), false);
+  linear_backward(mm, s.dctx.data(), dP, dout, c.ctx.data(), P, L.out(), static_cast<int>(Rq),
+                  false);
   s.ds.resize(c.p.size());
   if (c.self) {
     s.dq.resize(Rq * 3 * d);
     T* dqkv = s.dq.data();
     const T* qkv = c.q.data();
-    attention_core_backward(dqkv, 3 * d, dqkv + d, 3 * d, dqkv + 2 * d, 3 * d, s.ds.data(),
+    attention_core_backward(mm, dqkv, 3 * d, dqkv + d, 3 * d, dqkv + 2 * d, 3 * d, s.ds.data(),
                             s.dctx.data(), c.p.data(), qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d,
                             3 * d, B, Nq, Nk, H, dh, false);
-    linear_backward(dxq, dP, dqkv, xq, P, L.qkv(), static_cast<int>(Rq));
+    linear_backward(mm, dxq, dP, dqkv, xq, P, L.qkv(), static_cast<int>(Rq));
   } else {
     const bool need_kv = dxkv != nullptr || dP != nullptr;
     s.dq.resize(Rq * d);
     if (need_kv) s.dkv.resize(Rk * 2 * d);
     T* dkv = need_kv ? s.dkv.data() : nullptr;
     const T* kv = c.kv.data();
-    attention_core_backward(s.dq.data(), d, dkv, 2 * d, dkv ? dkv + d : nullptr, 2 * d, s.ds.data(),
-                            s.dctx.data(), c.p.data(), c.q.data(), d, kv, 2 * d, kv + d, 2 * d, B,
-                            Nq, Nk, H, dh, false);
-    linear_backward(dxq, dP, s.dq.data(), xq, P, L.q(), static_cast<int>(Rq));
-    if (need_kv) linear_backward(dxkv, dP, dkv, xkv, P, L.kv(), static_cast<int>(Rk));
+    attention_core_backward(mm, s.dq.data(), d, dkv, 2 * d, dkv ? dkv + d : nullptr, 2 * d,
+                            s.ds.data(), s.dctx.data(), c.p.data(), c.q.data(), d, kv, 2 * d,
+                            kv + d, 2 * d, B, Nq, Nk, H, dh, false);
+    linear_backward(mm, dxq, dP, s.dq.data(), xq, P, L.q(), static_cast<int>(Rq));
+    if (need_kv) linear_backward(mm, dxkv, dP, dkv, xkv, P, L.kv(), static_cast<int>(Rk));
   }
 }
 

@@ -85,7 +85,7 @@ double median_ms(int reps, const std::function<void()>& f) {
 // q1+q2 together; clip 0.1; tau 0.046; discount 0.99; policy noise 0.2 clipped to 0.5.
 struct Td3Unit {
   Td3Unit(const NetworkSpec& spec, int B, int Ns, int Na, const std::vector<int>& parent,
-          const std::vector<int>& motor_body)
+          const std::vector<int>& motor_body, MatmulPrecision mm)
       : actor_p(make_network<float>(spec, Kind::Actor)),
         actor_tp(make_network<float>(spec, Kind::Actor)),
         q1p(make_network<float>(spec, Kind::Critic)),
@@ -113,7 +113,10 @@ struct Td3Unit {
         motor_body(motor_body),
         rng(7) {
     uint64_t seed = 1;
-    for (Network<float>* m : {&actor, &actor_t, &q1, &q2, &q1t, &q2t}) m->init(seed++);
+    for (Network<float>* m : {&actor, &actor_t, &q1, &q2, &q1t, &q2t}) {
+      m->init(seed++);
+      m->set_matmul_precision(mm);
+    }
     obs.resize(Ns);
     act.resize(Na);
     std::iota(obs.begin(), obs.end(), 0);
@@ -207,6 +210,8 @@ PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
   const std::unique_ptr<Network<float>> actor_p = make_network<float>(spec, Kind::Actor);
   Network<float>& actor = *actor_p;
   actor.init(0);
+  actor.set_matmul_precision(o.matmul);
+  res.bf16 = o.matmul == MatmulPrecision::medium && bf16_matmul_available();
   std::vector<int64_t> obs(Ns), act(Na);
   std::iota(obs.begin(), obs.end(), 0);
   std::iota(act.begin(), act.end(), 0);
@@ -255,7 +260,7 @@ PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
       actor.forward(ws1, {obs, act, limbs, state.data(), nullptr, 1}, out.data());
     });
   if (o.td3) {
-    Td3Unit td3(spec, B, Ns, Na, parent, motor_body);
+    Td3Unit td3(spec, B, Ns, Na, parent, motor_body, o.matmul);
     res.td3_unit_ms = median_ms(std::max(3, o.reps / 2), [&] {
       td3.critic_step();
       td3.critic_step();

@@ -21,6 +21,7 @@ struct PolicyBenchOptions {
   int batch = 100;
   int reps = 5;     // timed repetitions per measurement (median reported); batch 1 uses 20x
   int threads = 0;  // 0: all cores (omp_get_num_procs)
+  MatmulPrecision matmul = MatmulPrecision::highest;  // gemm.h: highest float, medium bf16
   // which measurements to run (profiling one of them: `--only`)
   bool fwd = true, fwdbwd = true, fwd_b1 = true;
   bool td3 = true;  // the TD3 unit (the slowest measurement)
@@ -28,6 +29,7 @@ struct PolicyBenchOptions {
 
 struct PolicyBenchResult {
   int threads = 0;
+  bool bf16 = false;  // the products really ran on bfloat16 operands (medium, and available)
   double actor_fwd_b100_ms = 0, actor_fwdbwd_b100_ms = 0, actor_fwd_b1_ms = 0, td3_unit_ms = 0;
   // model FLOPs (2 m n k per GEMM, attention included) of each measurement
   double actor_fwd_flops = 0, actor_fwdbwd_flops = 0, actor_fwd_b1_flops = 0, td3_unit_flops = 0;

@@ -38,11 +38,12 @@ const StTensor& need(const SafeTensors& st, const std::string& path, const std::
 template <class T>
 ParityReport run_parity(const SafeTensors& weights, const std::string& weights_path,
                         const SafeTensors& io, const std::string& io_path, const SafeTensors* grads,
-                        const std::string& grads_path) {
+                        const std::string& grads_path, MatmulPrecision mm) {
   auto [cfg, kind] = checkpoint_config(weights, weights_path);
   if (!weights.metadata.count("kind")) kind = io.find("action") ? Kind::Critic : Kind::Actor;
   Model<T> model(cfg, kind);
   load_model(weights, weights_path, model);
+  model.set_matmul_precision(mm);
 
   const StTensor& ot = io.at("obs_ids", io_path);
   const StTensor& at = io.at("act_ids", io_path);
@@ -108,9 +109,10 @@ ParityReport run_parity(const SafeTensors& weights, const std::string& weights_p
 }
 
 template ParityReport run_parity<float>(const SafeTensors&, const std::string&, const SafeTensors&,
-                                        const std::string&, const SafeTensors*, const std::string&);
+                                        const std::string&, const SafeTensors*, const std::string&,
+                                        MatmulPrecision);
 template ParityReport run_parity<double>(const SafeTensors&, const std::string&, const SafeTensors&,
-                                         const std::string&, const SafeTensors*,
-                                         const std::string&);
+                                         const std::string&, const SafeTensors*, const std::string&,
+                                         MatmulPrecision);
 
 }  // namespace anymorph::policy

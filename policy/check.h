@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "policy/gemm.h"
 #include "policy/safetensors.h"
 
 namespace anymorph::policy {
@@ -29,10 +30,12 @@ struct ParityReport {
 // Loads the weights into a Model<T>, runs it on io's inputs (obs_ids, act_ids, state, [action]),
 // and compares output and cross_attention_last; with io's cotangent, also grad_state and
 // grad_action; with `grads` (nullable), every parameter gradient d(sum(output*cotangent))/dtheta.
-// The kind is the weights' metadata `kind`, else critic exactly when io holds `action`.
+// The kind is the weights' metadata `kind`, else critic exactly when io holds `action`. The model
+// multiplies at `mm` (float only; see gemm.h).
 template <class T>
 ParityReport run_parity(const SafeTensors& weights, const std::string& weights_path,
                         const SafeTensors& io, const std::string& io_path, const SafeTensors* grads,
-                        const std::string& grads_path);
+                        const std::string& grads_path,
+                        MatmulPrecision mm = MatmulPrecision::highest);
 
 }  // namespace anymorph::policy

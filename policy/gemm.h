@@ -13,6 +13,7 @@
 // double-precision tests check the same call sites.
 #pragma once
 #include <Eigen/Core>
+#include <string_view>
 #include <type_traits>
 
 namespace anymorph::policy {
@@ -39,18 +40,37 @@ void gemm_eigen(int M, int N, int K, T alpha, const T* A, long a_rs, long a_cs, 
   }
 }
 
+// How a float product may round its operands, with PyTorch's names
+// (torch.set_float32_matmul_precision): `highest` multiplies in float; `medium` rounds both
+// operands to bfloat16 (nearest even) and accumulates in float (AVX512-BF16 vdpbf16ps, twice the
+// float kernel's rate), where this build and CPU have it, else computes as `highest`, as PyTorch
+// does. Everything outside the products (softmax, norms, sums, the optimiser) stays float. Double
+// products ignore it.
+enum class MatmulPrecision { highest, medium };
+const char* matmul_precision_name(MatmulPrecision p);  // "highest" / "medium"
+// Parses "highest" / "medium"; throws std::invalid_argument naming the accepted values.
+MatmulPrecision parse_matmul_precision(std::string_view name);
+// Whether `medium` really uses bfloat16 here (compiled for AVX512-BF16).
+constexpr bool bf16_matmul_available() {
+#ifdef __AVX512BF16__
+  return true;
+#else
+  return false;
+#endif
+}
+
 // float: the AVX-512 kernel when compiled for it, else gemm_eigen. Deterministic: the summation
 // order depends only on the shapes.
-void gemm_f32(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
-              const float* B, long b_rs, long b_cs, bool accumulate, const float* bias, float* C,
-              long ldc);
+void gemm_f32(MatmulPrecision mm, int M, int N, int K, float alpha, const float* A, long a_rs,
+              long a_cs, const float* B, long b_rs, long b_cs, bool accumulate, const float* bias,
+              float* C, long ldc);
 
 // C [M, N] (row stride ldc) = alpha A B + (accumulate ? C : 0) + (bias ? bias[j] : 0).
 template <class T>
-void gemm(int M, int N, int K, T alpha, const T* A, long a_rs, long a_cs, const T* B, long b_rs,
-          long b_cs, bool accumulate, const T* bias, T* C, long ldc) {
+void gemm(MatmulPrecision mm, int M, int N, int K, T alpha, const T* A, long a_rs, long a_cs,
+          const T* B, long b_rs, long b_cs, bool accumulate, const T* bias, T* C, long ldc) {
   if constexpr (std::is_same_v<T, float>)
-    gemm_f32(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc);
+    gemm_f32(mm, M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc);
   else
     gemm_eigen(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc);
 }

@@ -8,34 +8,37 @@ namespace anymorph::policy {
 
 // out [R, L.out] = in [R, L.in] (row stride ldin) W^T + b.   P: parameter buffer.
 template <class T>
-void linear_forward(T* out, const T* in, int ldin, const T* P, const LinearLayout& L, int R) {
+void linear_forward(MatmulPrecision mm, T* out, const T* in, int ldin, const T* P,
+                    const LinearLayout& L, int R) {
   // B = W^T: element (k, n) is W[n, k]
-  gemm<T>(R, L.out, L.in, T(1), in, ldin, 1, P + L.w, 1, L.in, false, P + L.b, out, L.out);
+  gemm<T>(mm, R, L.out, L.in, T(1), in, ldin, 1, P + L.w, 1, L.in, false, P + L.b, out, L.out);
 }
 template <class T>
-void linear_forward(T* out, const T* in, const T* P, const LinearLayout& L, int R) {
-  linear_forward(out, in, L.in, P, L, R);
+void linear_forward(MatmulPrecision mm, T* out, const T* in, const T* P, const LinearLayout& L,
+                    int R) {
+  linear_forward(mm, out, in, L.in, P, L, R);
 }
 
 // Accumulates din [R, L.in] (row stride lddin) += dout W (or overwrites it: din_accumulate false,
 // which spares the caller zeroing a fresh buffer), and, when dP is not null,
 // dW [out, in] += dout^T x, db [out] += column sums of dout. din may be null (not needed).
 template <class T>
-void linear_backward(T* din, int lddin, T* dP, const T* dout, const T* in, int ldin, const T* P,
-                     const LinearLayout& L, int R, bool din_accumulate = true) {
+void linear_backward(MatmulPrecision mm, T* din, int lddin, T* dP, const T* dout, const T* in,
+                     int ldin, const T* P, const LinearLayout& L, int R,
+                     bool din_accumulate = true) {
   if (din)  // din [R, in] (+)= dout [R, out] W [out, in]
-    gemm<T>(R, L.in, L.out, T(1), dout, L.out, 1, P + L.w, L.in, 1, din_accumulate, nullptr, din,
-            lddin);
+    gemm<T>(mm, R, L.in, L.out, T(1), dout, L.out, 1, P + L.w, L.in, 1, din_accumulate, nullptr,
+            din, lddin);
   if (dP) {
     // dW [out, in] += dout^T [out, R] x [R, in]
-    gemm<T>(L.out, L.in, R, T(1), dout, 1, L.out, in, ldin, 1, true, nullptr, dP + L.w, L.in);
+    gemm<T>(mm, L.out, L.in, R, T(1), dout, 1, L.out, in, ldin, 1, true, nullptr, dP + L.w, L.in);
     colsum_accumulate(dP + L.b, dout, R, L.out, L.out);
   }
 }
 template <class T>
-void linear_backward(T* din, T* dP, const T* dout, const T* in, const T* P, const LinearLayout& L,
-                     int R, bool din_accumulate = true) {
-  linear_backward(din, L.in, dP, dout, in, L.in, P, L, R, din_accumulate);
+void linear_backward(MatmulPrecision mm, T* din, T* dP, const T* dout, const T* in, const T* P,
+                     const LinearLayout& L, int R, bool din_accumulate = true) {
+  linear_backward(mm, din, L.in, dP, dout, in, L.in, P, L, R, din_accumulate);
 }
 
 }  // namespace anymorph::policy

@@ -198,6 +198,7 @@ void Model<T>::backward(Workspace<T>& ws, const T* dout, const BackwardRequest<T
 
 template <class T>
 void Model<T>::forward_pass(Pass<T>& ws, const Inputs<T>& in, T* out) const {
+  const MatmulPrecision mm = matmul_;
   const ModelLayout& L = layout_;
   const ModelConfig& c = L.cfg;
   const bool critic = L.kind == Kind::Critic;
@@ -225,9 +226,9 @@ void Model<T>::forward_pass(Pass<T>& ws, const Inputs<T>& in, T* out) const {
   embedding_forward(ws.xo.data(), wo, in.obs_ids.data(), Ns, B, P, L.obs_embedding);
   phi_forward(ws.xo.data() + D, wo, in.state, Rs, M);
   ws.src0.resize(static_cast<std::size_t>(Rs) * d);
-  linear_forward(ws.src0.data(), ws.xo.data(), P, L.obs_proj, Rs);
+  linear_forward(mm, ws.src0.data(), ws.xo.data(), P, L.obs_proj, Rs);
   detail::norm_forward(ws.src, ws.src_m, ws.src_s, ws.src0.data(), P, L.obs_norm, Rs);
-  encoder_forward(ws.enc, ws.src.data(), P, L.encoder, L.encoder_norm, B, Ns);
+  encoder_forward(mm, ws.enc, ws.src.data(), P, L.encoder, L.encoder_norm, B, Ns);
 
   // decoder input: E_act(id) (critic: [E_act ; phi(a)]) -> act_proj -> act_norm
   const int wa = L.act_proj.in;
@@ -235,9 +236,9 @@ void Model<T>::forward_pass(Pass<T>& ws, const Inputs<T>& in, T* out) const {
   embedding_forward(ws.xa.data(), wa, in.act_ids.data(), Na, B, P, L.act_embedding);
   if (critic) phi_forward(ws.xa.data() + D, wa, in.action, Ra, M);
   ws.tgt0.resize(static_cast<std::size_t>(Ra) * d);
-  linear_forward(ws.tgt0.data(), ws.xa.data(), P, L.act_proj, Ra);
+  linear_forward(mm, ws.tgt0.data(), ws.xa.data(), P, L.act_proj, Ra);
   detail::norm_forward(ws.tgt, ws.tgt_m, ws.tgt_s, ws.tgt0.data(), P, L.act_norm, Ra);
-  decoder_forward(ws.dec, ws.tgt.data(), ws.enc.out.data(), P, L.decoder, L.decoder_norm, B, Na,
+  decoder_forward(mm, ws.dec, ws.tgt.data(), ws.enc.out.data(), P, L.decoder, L.decoder_norm, B, Na,
                   Ns);
 
   // head: Linear([E_act(id) ; dec_out]) -> 1 (actor: tanh)
@@ -248,7 +249,7 @@ void Model<T>::forward_pass(Pass<T>& ws, const Inputs<T>& in, T* out) const {
     std::memcpy(ws.hin.data() + static_cast<std::size_t>(r) * wh + D,
                 ws.dec.out.data() + static_cast<std::size_t>(r) * d, sizeof(T) * d);
   ws.z.resize(Ra);
-  linear_forward(ws.z.data(), ws.hin.data(), P, L.head, Ra);
+  linear_forward(mm, ws.z.data(), ws.hin.data(), P, L.head, Ra);
   ws.out.resize(Ra);
   if (critic)
     ws.out = ws.z;
@@ -260,6 +261,7 @@ void Model<T>::forward_pass(Pass<T>& ws, const Inputs<T>& in, T* out) const {
 template <class T>
 void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T>& req,
                              T* dP) const {
+  const MatmulPrecision mm = matmul_;
   const ModelLayout& L = layout_;
   const ModelConfig& c = L.cfg;
   const bool critic = L.kind == Kind::Critic;
@@ -279,7 +281,7 @@ void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T
   }
   const int wh = D + d;
   detail::zero_resize(ws.dhin, static_cast<std::size_t>(Ra) * wh);
-  linear_backward(ws.dhin.data(), dP, ws.dz.data(), ws.hin.data(), P, L.head, Ra);
+  linear_backward(mm, ws.dhin.data(), dP, ws.dz.data(), ws.hin.data(), P, L.head, Ra);
   if (dP) embedding_backward(dP, ws.dhin.data(), wh, ws.act_ids.data(), Na, B, L.act_embedding);
   // d(dec_out) is the head input's gradient past the embedding columns.
   ws.dtgt.resize(static_cast<std::size_t>(Ra) * d);
@@ -293,7 +295,7 @@ void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T
     detail::zero_resize(ws.dmem, static_cast<std::size_t>(Rs) * d);
     dmem = ws.dmem.data();
   }
-  decoder_backward(ws.dtgt0.data(), dmem, dP, ws.dtgt.data(), ws.dec, ws.tgt.data(),
+  decoder_backward(mm, ws.dtgt0.data(), dmem, dP, ws.dtgt.data(), ws.dec, ws.tgt.data(),
                    ws.enc.out.data(), P, L.decoder, L.decoder_norm, ws.scratch);
   // act_norm, act_proj
   detail::zero_resize(ws.dtgt, static_cast<std::size_t>(Ra) * d);
@@ -303,7 +305,7 @@ void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T
   const bool need_dxa = dP != nullptr || req.d_action != nullptr;
   if (need_dxa) {
     detail::zero_resize(ws.dxa, static_cast<std::size_t>(Ra) * wa);
-    linear_backward(ws.dxa.data(), dP, ws.dtgt.data(), ws.xa.data(), P, L.act_proj, Ra);
+    linear_backward(mm, ws.dxa.data(), dP, ws.dtgt.data(), ws.xa.data(), P, L.act_proj, Ra);
     if (dP) embedding_backward(dP, ws.dxa.data(), wa, ws.act_ids.data(), Na, B, L.act_embedding);
     if (req.d_action)
       phi_backward(req.d_action, ws.dxa.data() + D, wa, ws.xa.data() + D, wa, Ra, M);
@@ -312,7 +314,7 @@ void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T
 
   // Fresh buffers below are overwritten by their first writer, not zeroed.
   ws.dsrc.resize(static_cast<std::size_t>(Rs) * d);
-  encoder_backward(ws.dsrc.data(), dP, ws.dmem.data(), ws.enc, ws.src.data(), P, L.encoder,
+  encoder_backward(mm, ws.dsrc.data(), dP, ws.dmem.data(), ws.enc, ws.src.data(), P, L.encoder,
                    L.encoder_norm, ws.scratch, false);
   ws.dsrc0.resize(static_cast<std::size_t>(Rs) * d);
   layernorm_backward(ws.dsrc0.data(), dP, ws.dsrc.data(), ws.src0.data(), ws.src_m.data(),
@@ -320,12 +322,13 @@ void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T
   const int wo = D + M;
   ws.dxo.resize(static_cast<std::size_t>(Rs) * wo);
   if (req.d_state) {
-    linear_backward(ws.dxo.data(), dP, ws.dsrc0.data(), ws.xo.data(), P, L.obs_proj, Rs, false);
+    linear_backward(mm, ws.dxo.data(), dP, ws.dsrc0.data(), ws.xo.data(), P, L.obs_proj, Rs, false);
   } else {
     // Only the embedding columns of the input gradient are used (the phi columns would be
     // d(state)): dxo[:, :D] = dsrc0 W[:, :D].
-    linear_backward(static_cast<T*>(nullptr), dP, ws.dsrc0.data(), ws.xo.data(), P, L.obs_proj, Rs);
-    gemm<T>(Rs, D, L.obs_proj.out, T(1), ws.dsrc0.data(), L.obs_proj.out, 1, P + L.obs_proj.w,
+    linear_backward(mm, static_cast<T*>(nullptr), dP, ws.dsrc0.data(), ws.xo.data(), P, L.obs_proj,
+                    Rs);
+    gemm<T>(mm, Rs, D, L.obs_proj.out, T(1), ws.dsrc0.data(), L.obs_proj.out, 1, P + L.obs_proj.w,
             L.obs_proj.in, 1, false, nullptr, ws.dxo.data(), wo);
   }
   if (dP) embedding_backward(dP, ws.dxo.data(), wo, ws.obs_ids.data(), Ns, B, L.obs_embedding);

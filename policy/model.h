@@ -151,6 +151,10 @@ class Model {
   // U(+-3e-3), 0).
   void init(uint64_t seed);
   void copy_params_from(const Model& other);  // same config and kind required
+  // How float products round (gemm.h: `highest` float, `medium` bfloat16 operands with float
+  // accumulation); a run-time choice, not part of the weights. Double ignores it.
+  MatmulPrecision matmul_precision() const { return matmul_; }
+  void set_matmul_precision(MatmulPrecision p) { matmul_ = p; }
 
   // out [B, N_A]: tanh actions (actor) or per-motor Q values (critic). Throws on bad ids/sizes.
   void forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const;
@@ -165,6 +169,7 @@ class Model {
 
   ModelLayout layout_;
   Buffer<T> params_, grads_;
+  MatmulPrecision matmul_ = MatmulPrecision::highest;
 };
 
 extern template class Model<float>;

@@ -117,6 +117,10 @@ class Network {
   // have none (false).
   virtual bool has_cross_attention() const { return false; }
   virtual void cross_attention_last(const NetWorkspace&, T*) const {}
+
+  // How float products round (gemm.h); `highest` unless set. Not saved with the weights.
+  virtual MatmulPrecision matmul_precision() const = 0;
+  virtual void set_matmul_precision(MatmulPrecision p) = 0;
 };
 
 // The plumbing the limb-based baselines share: a layout (config, kind, tensors) built from the
@@ -147,10 +151,13 @@ class LayoutNetwork : public Network<T> {
       throw std::invalid_argument("copy_params_from: networks differ in family, sizes or kind");
     params_ = o->params_;
   }
+  MatmulPrecision matmul_precision() const override { return matmul_; }
+  void set_matmul_precision(MatmulPrecision p) override { matmul_ = p; }
 
  protected:
   Layout layout_;
   Buffer<T> params_, grads_;
+  MatmulPrecision matmul_ = MatmulPrecision::highest;
 };
 
 // ws as the workspace type W of the family `who`; throws when it is another family's.

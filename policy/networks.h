@@ -56,6 +56,8 @@ class AnyMorphNetwork final : public Network<T> {
   void backward(NetWorkspace& ws, const T* dout, const BackwardRequest<T>& req) override;
   bool has_cross_attention() const override { return true; }
   void cross_attention_last(const NetWorkspace& ws, T* out) const override;
+  MatmulPrecision matmul_precision() const override { return m_.matmul_precision(); }
+  void set_matmul_precision(MatmulPrecision p) override { m_.set_matmul_precision(p); }
 
  private:
   Model<T> m_;

@@ -102,33 +102,34 @@ struct SmpWorkspace final : NetWorkspace {
 };
 
 template <class T>
-void forward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, const NetInputs<T>& in, T* out);
+void forward_pass(MatmulPrecision mm, SmpPass<T>& ws, const SmpLayout& L, const T* P,
+                  const NetInputs<T>& in, T* out);
 template <class T>
-void backward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, T* dP, const T* dout,
-                   const BackwardRequest<T>& req);
+void backward_pass(MatmulPrecision mm, SmpPass<T>& ws, const SmpLayout& L, const T* P, T* dP,
+                   const T* dout, const BackwardRequest<T>& req);
 
 // out [R, L3.out] = L3(relu(L2(relu(L1(x))))); h1 [R, L1.out], h2 [R, L2.out] keep the hiddens.
 template <class T>
-void mlp_forward(T* out, T* h1, T* h2, const T* x, const T* P, const LinearLayout& L1,
-                 const LinearLayout& L2, const LinearLayout& L3, int R) {
-  linear_forward(h1, x, P, L1, R);
+void mlp_forward(MatmulPrecision mm, T* out, T* h1, T* h2, const T* x, const T* P,
+                 const LinearLayout& L1, const LinearLayout& L2, const LinearLayout& L3, int R) {
+  linear_forward(mm, h1, x, P, L1, R);
   relu_forward(h1, static_cast<std::size_t>(R) * L1.out);
-  linear_forward(h2, h1, P, L2, R);
+  linear_forward(mm, h2, h1, P, L2, R);
   relu_forward(h2, static_cast<std::size_t>(R) * L2.out);
-  linear_forward(out, h2, P, L3, R);
+  linear_forward(mm, out, h2, P, L3, R);
 }
 // dx [R, L1.in] += d/dx given dout [R, L3.out]; dh1, dh2 are scratch of the hiddens' sizes.
 template <class T>
-void mlp_backward(T* dx, T* dP, const T* dout, const T* h1, const T* h2, const T* x, const T* P,
-                  const LinearLayout& L1, const LinearLayout& L2, const LinearLayout& L3, int R,
-                  Buffer<T>& dh1, Buffer<T>& dh2) {
+void mlp_backward(MatmulPrecision mm, T* dx, T* dP, const T* dout, const T* h1, const T* h2,
+                  const T* x, const T* P, const LinearLayout& L1, const LinearLayout& L2,
+                  const LinearLayout& L3, int R, Buffer<T>& dh1, Buffer<T>& dh2) {
   detail::zero_resize(dh2, static_cast<std::size_t>(R) * L2.out);
-  linear_backward(dh2.data(), dP, dout, h2, P, L3, R);
+  linear_backward(mm, dh2.data(), dP, dout, h2, P, L3, R);
   relu_backward(dh2.data(), h2, dh2.size());
   detail::zero_resize(dh1, static_cast<std::size_t>(R) * L1.out);
-  linear_backward(dh1.data(), dP, dh2.data(), h1, P, L2, R);
+  linear_backward(mm, dh1.data(), dP, dh2.data(), h1, P, L2, R);
   relu_backward(dh1.data(), h1, dh1.size());
-  linear_backward(dx, dP, dh1.data(), x, P, L1, R);
+  linear_backward(mm, dx, dP, dh1.data(), x, P, L1, R);
 }
 
 }  // namespace
@@ -206,8 +207,9 @@ void Smp<T>::forward(NetWorkspace& wsb, const NetInputs<T>& in, T* out) const {
                                     " children, the max_children this model was built with");
   }
   const T* P = params_.data();
+  const MatmulPrecision mm = this->matmul_precision();
   run_limb_slices(ws, in, out, [&](auto& part, const NetInputs<T>& slice, T* slice_out) {
-    forward_pass(part, L, P, slice, slice_out);
+    forward_pass(mm, part, L, P, slice, slice_out);
   });
 }
 
@@ -215,17 +217,19 @@ template <class T>
 void Smp<T>::backward(NetWorkspace& wsb, const T* dout, const BackwardRequest<T>& req) {
   SmpWorkspace<T>& ws = workspace_as<SmpWorkspace<T>>(wsb, "smp");
   const T* P = params_.data();
+  const MatmulPrecision mm = this->matmul_precision();
   run_limb_slices_backward(
       ws, "smp", this->kind(), std::span<T>(grads_.data(), grads_.size()), dout, req,
       [&](auto& part, T* dP, const T* slice_dout, const BackwardRequest<T>& slice_req) {
-        backward_pass(part, layout_, P, dP, slice_dout, slice_req);
+        backward_pass(mm, part, layout_, P, dP, slice_dout, slice_req);
       });
 }
 
 namespace {
 
 template <class T>
-void forward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, const NetInputs<T>& in, T* out) {
+void forward_pass(MatmulPrecision mm, SmpPass<T>& ws, const SmpLayout& L, const T* P,
+                  const NetInputs<T>& in, T* out) {
   const bool critic = L.kind == Kind::Critic;
   const int B = in.batch, Nb = static_cast<int>(in.limbs.parent.size()),
             Na = static_cast<int>(in.limbs.motor_body.size());
@@ -268,7 +272,7 @@ void forward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, const NetInput
   // n1 [R, up] = normalize(fc1(x)): independent of the tree, all bodies in one GEMM
   ws.n1.resize(static_cast<std::size_t>(R) * up);
   ws.nrm1.resize(R);
-  linear_forward(ws.n1.data(), ws.x.data(), P, L.fc1, R);
+  linear_forward(mm, ws.n1.data(), ws.x.data(), P, L.fc1, R);
   l2norm_forward(ws.n1.data(), ws.nrm1.data(), ws.n1.data(), R, up);
   ws.t1.assign(static_cast<std::size_t>(R) * wc, T(0));
   ws.h2.resize(static_cast<std::size_t>(R) * up);
@@ -288,10 +292,10 @@ void forward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, const NetInput
     }
     tanh_forward(t1, t1, static_cast<std::size_t>(B) * wc);
     T* hb = rows(ws.h2, b, up);
-    linear_forward(hb, t1, P, L.fc2, B);
+    linear_forward(mm, hb, t1, P, L.fc2, B);
     tanh_forward(hb, hb, static_cast<std::size_t>(B) * up);
     T* ub = rows(ws.upm, b, msg);
-    linear_forward(ub, hb, P, L.fc3, B);
+    linear_forward(mm, ub, hb, P, L.fc3, B);
     l2norm_forward(ub, ws.nrm3.data() + static_cast<std::size_t>(b) * B, ub, B, msg);
   }
 
@@ -316,14 +320,14 @@ void forward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, const NetInput
     tanh_forward(t2, t2, static_cast<std::size_t>(B) * 2 * msg);
     if (!ws.has_child[b]) continue;  // a leaf's down-messages would reach nobody
     T* db = rows(ws.down, b, msg * C);
-    mlp_forward(db, rows(ws.mm1, b, h1), rows(ws.mm2, b, h2), t2, P, L.m1, L.m2, L.m3, B);
+    mlp_forward(mm, db, rows(ws.mm1, b, h1), rows(ws.mm2, b, h2), t2, P, L.m1, L.m2, L.m3, B);
     l2norm_forward(db, ws.nrmd.data() + static_cast<std::size_t>(b) * B, db, B, msg * C);
   }
   // action head on every body at once: y [R] (actor: tanh); out [B, N_A] gathers motor bodies
   ws.a1.resize(static_cast<std::size_t>(R) * h1);
   ws.a2.resize(static_cast<std::size_t>(R) * h2);
   ws.y.resize(R);
-  mlp_forward(ws.y.data(), ws.a1.data(), ws.a2.data(), ws.t2.data(), P, L.a1, L.a2, L.a3, R);
+  mlp_forward(mm, ws.y.data(), ws.a1.data(), ws.a2.data(), ws.t2.data(), P, L.a1, L.a2, L.a3, R);
   if (!critic) tanh_forward(ws.y.data(), ws.y.data(), R);
   for (int j = 0; j < Na; ++j)
     for (int i = 0; i < B; ++i)
@@ -333,8 +337,8 @@ void forward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, const NetInput
 }
 
 template <class T>
-void backward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, T* dP, const T* dout,
-                   const BackwardRequest<T>& req) {
+void backward_pass(MatmulPrecision mm, SmpPass<T>& ws, const SmpLayout& L, const T* P, T* dP,
+                   const T* dout, const BackwardRequest<T>& req) {
   const bool critic = L.kind == Kind::Critic;
   const int B = ws.B, Nb = ws.Nb, Na = ws.Na, Ns = ws.Ns;
   const int C = L.cfg.max_children, msg = L.cfg.msg, up = L.cfg.up_hidden, w = L.in, R = Nb * B;
@@ -356,8 +360,8 @@ void backward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, T* dP, const 
     tanh_backward(ws.dz.data(), ws.dy.data(), ws.y.data(), R);
   }
   detail::zero_resize(ws.dt2, static_cast<std::size_t>(R) * 2 * msg);
-  mlp_backward(ws.dt2.data(), dP, ws.dz.data(), ws.a1.data(), ws.a2.data(), ws.t2.data(), P, L.a1,
-               L.a2, L.a3, R, ws.da1, ws.da2);
+  mlp_backward(mm, ws.dt2.data(), dP, ws.dz.data(), ws.a1.data(), ws.a2.data(), ws.t2.data(), P,
+               L.a1, L.a2, L.a3, R, ws.da1, ws.da2);
 
   // --- top-down, in reverse (leaves first): each body's dt2 is complete once its children
   // have added their slots' gradients to its down-messages ---
@@ -369,7 +373,7 @@ void backward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, T* dP, const 
       detail::zero_resize(ws.dm3, static_cast<std::size_t>(B) * msg * C);
       l2norm_backward(ws.dm3.data(), rows(ws.ddown, b, msg * C), rows(ws.down, b, msg * C),
                       ws.nrmd.data() + static_cast<std::size_t>(b) * B, B, msg * C);
-      mlp_backward(dt2, dP, ws.dm3.data(), rows(ws.mm1, b, L.cfg.hidden1),
+      mlp_backward(mm, dt2, dP, ws.dm3.data(), rows(ws.mm1, b, L.cfg.hidden1),
                    rows(ws.mm2, b, L.cfg.hidden2), rows(ws.t2, b, 2 * msg), P, L.m1, L.m2, L.m3, B,
                    ws.dmm1, ws.dmm2);
     }
@@ -399,11 +403,11 @@ void backward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, T* dP, const 
                     ws.nrm3.data() + static_cast<std::size_t>(b) * B, B, msg);
     T* hb = rows(ws.h2, b, up);
     detail::zero_resize(ws.dh2, static_cast<std::size_t>(B) * up);
-    linear_backward(ws.dh2.data(), dP, ws.dh3.data(), hb, P, L.fc3, B);
+    linear_backward(mm, ws.dh2.data(), dP, ws.dh3.data(), hb, P, L.fc3, B);
     for (std::size_t k = 0; k < ws.dh2.size(); ++k) ws.dh2[k] *= T(1) - hb[k] * hb[k];
     detail::zero_resize(ws.dc, static_cast<std::size_t>(B) * wc);
     const T* t1 = rows(ws.t1, b, wc);
-    linear_backward(ws.dc.data(), dP, ws.dh2.data(), t1, P, L.fc2, B);
+    linear_backward(mm, ws.dc.data(), dP, ws.dh2.data(), t1, P, L.fc2, B);
     for (std::size_t k = 0; k < ws.dc.size(); ++k) ws.dc[k] *= T(1) - t1[k] * t1[k];
     for (int i = 0; i < B; ++i) {
       const T* g = ws.dc.data() + static_cast<std::size_t>(i) * wc;
@@ -422,7 +426,8 @@ void backward_pass(SmpPass<T>& ws, const SmpLayout& L, const T* P, T* dP, const 
   l2norm_backward(ws.dh1.data(), ws.dn1.data(), ws.n1.data(), ws.nrm1.data(), R, up);
   const bool need_dx = req.d_state || req.d_action;
   if (need_dx) detail::zero_resize(ws.dx, static_cast<std::size_t>(R) * w);
-  linear_backward(need_dx ? ws.dx.data() : nullptr, dP, ws.dh1.data(), ws.x.data(), P, L.fc1, R);
+  linear_backward(mm, need_dx ? ws.dx.data() : nullptr, dP, ws.dh1.data(), ws.x.data(), P, L.fc1,
+                  R);
   if (req.d_state)
     for (int b = 0; b < Nb; ++b)
       for (int i = 0; i < B; ++i) {

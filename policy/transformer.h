@@ -50,21 +50,22 @@ void add_into(T* y, const T* x, std::size_t n) {
   for (std::size_t i = 0; i < n; ++i) y[i] += x[i];
 }
 template <class T>
-void feed_forward(T* out, Buffer<T>& h, const T* x, const T* P, const LinearLayout& l1,
-                  const LinearLayout& l2, int R) {
+void feed_forward(MatmulPrecision mm, T* out, Buffer<T>& h, const T* x, const T* P,
+                  const LinearLayout& l1, const LinearLayout& l2, int R) {
   h.resize(static_cast<std::size_t>(R) * l1.out);
-  linear_forward(h.data(), x, P, l1, R);
+  linear_forward(mm, h.data(), x, P, l1, R);
   relu_forward(h.data(), h.size());
-  linear_forward(out, h.data(), P, l2, R);
+  linear_forward(mm, out, h.data(), P, l2, R);
 }
 // dx += d/dx of FF at x given dout; dh is scratch.
 template <class T>
-void feed_forward_backward(T* dx, T* dP, const T* dout, const Buffer<T>& h, const T* x, const T* P,
-                           const LinearLayout& l1, const LinearLayout& l2, int R, Buffer<T>& dh) {
+void feed_forward_backward(MatmulPrecision mm, T* dx, T* dP, const T* dout, const Buffer<T>& h,
+                           const T* x, const T* P, const LinearLayout& l1, const LinearLayout& l2,
+                           int R, Buffer<T>& dh) {
   dh.resize(h.size());
-  linear_backward(dh.data(), dP, dout, h.data(), P, l2, R, false);
+  linear_backward(mm, dh.data(), dP, dout, h.data(), P, l2, R, false);
   relu_backward(dh.data(), h.data(), h.size());
-  linear_backward(dx, dP, dh.data(), x, P, l1, R);
+  linear_backward(mm, dx, dP, dh.data(), x, P, l1, R);
 }
 template <class T>
 void norm_forward(Buffer<T>& out, Buffer<T>& m, Buffer<T>& s, const T* x, const T* P,
@@ -78,24 +79,25 @@ void norm_forward(Buffer<T>& out, Buffer<T>& m, Buffer<T>& s, const T* x, const 
 
 // c.out [B*N, d] = layer(x [B*N, d]).
 template <class T>
-void encoder_layer_forward(EncoderLayerCache<T>& c, const T* x, const T* P,
+void encoder_layer_forward(MatmulPrecision mm, EncoderLayerCache<T>& c, const T* x, const T* P,
                            const EncoderLayerLayout& L, int B, int N) {
   const int R = B * N, d = L.norm1.dim;
   const std::size_t n = static_cast<std::size_t>(R) * d;
   c.r1.resize(n);
-  mha_forward(c.r1.data(), c.sa, x, static_cast<const T*>(nullptr), P, L.self_attn, B, N, N);
+  mha_forward(mm, c.r1.data(), c.sa, x, static_cast<const T*>(nullptr), P, L.self_attn, B, N, N);
   detail::add_into(c.r1.data(), x, n);
   detail::norm_forward(c.x1, c.m1, c.s1, c.r1.data(), P, L.norm1, R);
   c.r2.resize(n);
-  detail::feed_forward(c.r2.data(), c.h, c.x1.data(), P, L.linear1, L.linear2, R);
+  detail::feed_forward(mm, c.r2.data(), c.h, c.x1.data(), P, L.linear1, L.linear2, R);
   detail::add_into(c.r2.data(), c.x1.data(), n);
   detail::norm_forward(c.out, c.m2, c.s2, c.r2.data(), P, L.norm2, R);
 }
 
 // dx [B*N, d] += d/dx given dout [B*N, d]; dP (nullable) accumulates parameter gradients.
 template <class T>
-void encoder_layer_backward(T* dx, T* dP, const T* dout, const EncoderLayerCache<T>& c, const T* x,
-                            const T* P, const EncoderLayerLayout& L, LayerScratch<T>& s,
+void encoder_layer_backward(MatmulPrecision mm, T* dx, T* dP, const T* dout,
+                            const EncoderLayerCache<T>& c, const T* x, const T* P,
+                            const EncoderLayerLayout& L, LayerScratch<T>& s,
                             bool dx_accumulate = true) {
   const int R = c.sa.B * c.sa.Nq;
   const std::size_t n = c.r1.size();
@@ -103,7 +105,7 @@ void encoder_layer_backward(T* dx, T* dP, const T* dout, const EncoderLayerCache
   layernorm_backward(s.dr.data(), dP, dout, c.r2.data(), c.m2.data(), c.s2.data(), P, L.norm2, R,
                      false);
   s.dx.assign(s.dr.begin(), s.dr.end());
-  detail::feed_forward_backward(s.dx.data(), dP, s.dr.data(), c.h, c.x1.data(), P, L.linear1,
+  detail::feed_forward_backward(mm, s.dx.data(), dP, s.dr.data(), c.h, c.x1.data(), P, L.linear1,
                                 L.linear2, R, s.dh);
   s.dr.resize(n);
   layernorm_backward(s.dr.data(), dP, s.dx.data(), c.r1.data(), c.m1.data(), c.s1.data(), P,
@@ -112,48 +114,50 @@ void encoder_layer_backward(T* dx, T* dP, const T* dout, const EncoderLayerCache
     detail::add_into(dx, s.dr.data(), n);
   else
     std::copy(s.dr.begin(), s.dr.end(), dx);
-  mha_backward(dx, static_cast<T*>(nullptr), dP, s.dr.data(), c.sa, x,
+  mha_backward(mm, dx, static_cast<T*>(nullptr), dP, s.dr.data(), c.sa, x,
                static_cast<const T*>(nullptr), P, L.self_attn, s.attn);
 }
 
 // c.out [B*Na, d] = layer(y [B*Na, d], mem [B*Ns, d]).
 template <class T>
-void decoder_layer_forward(DecoderLayerCache<T>& c, const T* y, const T* mem, const T* P,
-                           const DecoderLayerLayout& L, int B, int Na, int Ns) {
+void decoder_layer_forward(MatmulPrecision mm, DecoderLayerCache<T>& c, const T* y, const T* mem,
+                           const T* P, const DecoderLayerLayout& L, int B, int Na, int Ns) {
   const int R = B * Na, d = L.norm1.dim;
   const std::size_t n = static_cast<std::size_t>(R) * d;
   c.r1.resize(n);
-  mha_forward(c.r1.data(), c.sa, y, static_cast<const T*>(nullptr), P, L.self_attn, B, Na, Na);
+  mha_forward(mm, c.r1.data(), c.sa, y, static_cast<const T*>(nullptr), P, L.self_attn, B, Na, Na);
   detail::add_into(c.r1.data(), y, n);
   detail::norm_forward(c.x1, c.m1, c.s1, c.r1.data(), P, L.norm1, R);
   c.r2.resize(n);
-  mha_forward(c.r2.data(), c.ca, c.x1.data(), mem, P, L.cross_attn, B, Na, Ns);
+  mha_forward(mm, c.r2.data(), c.ca, c.x1.data(), mem, P, L.cross_attn, B, Na, Ns);
   detail::add_into(c.r2.data(), c.x1.data(), n);
   detail::norm_forward(c.x2, c.m2, c.s2, c.r2.data(), P, L.norm2, R);
   c.r3.resize(n);
-  detail::feed_forward(c.r3.data(), c.h, c.x2.data(), P, L.linear1, L.linear2, R);
+  detail::feed_forward(mm, c.r3.data(), c.h, c.x2.data(), P, L.linear1, L.linear2, R);
   detail::add_into(c.r3.data(), c.x2.data(), n);
   detail::norm_forward(c.out, c.m3, c.s3, c.r3.data(), P, L.norm3, R);
 }
 
 // dy += d/dy; dmem [B*Ns, d] += d/dmem unless null; dP (nullable) accumulates.
 template <class T>
-void decoder_layer_backward(T* dy, T* dmem, T* dP, const T* dout, const DecoderLayerCache<T>& c,
-                            const T* y, const T* mem, const T* P, const DecoderLayerLayout& L,
-                            LayerScratch<T>& s, bool dy_accumulate = true) {
+void decoder_layer_backward(MatmulPrecision mm, T* dy, T* dmem, T* dP, const T* dout,
+                            const DecoderLayerCache<T>& c, const T* y, const T* mem, const T* P,
+                            const DecoderLayerLayout& L, LayerScratch<T>& s,
+                            bool dy_accumulate = true) {
   const int R = c.sa.B * c.sa.Nq;
   const std::size_t n = c.r1.size();
   s.dr.resize(n);
   layernorm_backward(s.dr.data(), dP, dout, c.r3.data(), c.m3.data(), c.s3.data(), P, L.norm3, R,
                      false);
   s.dx.assign(s.dr.begin(), s.dr.end());
-  detail::feed_forward_backward(s.dx.data(), dP, s.dr.data(), c.h, c.x2.data(), P, L.linear1,
+  detail::feed_forward_backward(mm, s.dx.data(), dP, s.dr.data(), c.h, c.x2.data(), P, L.linear1,
                                 L.linear2, R, s.dh);
   s.dr.resize(n);
   layernorm_backward(s.dr.data(), dP, s.dx.data(), c.r2.data(), c.m2.data(), c.s2.data(), P,
                      L.norm2, R, false);
   s.dx.assign(s.dr.begin(), s.dr.end());
-  mha_backward(s.dx.data(), dmem, dP, s.dr.data(), c.ca, c.x1.data(), mem, P, L.cross_attn, s.attn);
+  mha_backward(mm, s.dx.data(), dmem, dP, s.dr.data(), c.ca, c.x1.data(), mem, P, L.cross_attn,
+               s.attn);
   s.dr.resize(n);
   layernorm_backward(s.dr.data(), dP, s.dx.data(), c.r1.data(), c.m1.data(), c.s1.data(), P,
                      L.norm1, R, false);
@@ -161,7 +165,7 @@ void decoder_layer_backward(T* dy, T* dmem, T* dP, const T* dout, const DecoderL
     detail::add_into(dy, s.dr.data(), n);
   else
     std::copy(s.dr.begin(), s.dr.end(), dy);
-  mha_backward(dy, static_cast<T*>(nullptr), dP, s.dr.data(), c.sa, y,
+  mha_backward(mm, dy, static_cast<T*>(nullptr), dP, s.dr.data(), c.sa, y,
                static_cast<const T*>(nullptr), P, L.self_attn, s.attn);
 }
 
@@ -179,13 +183,13 @@ struct DecoderCache {
 
 // c.out [B*N, d] = norm(layers(x [B*N, d])).
 template <class T>
-void encoder_forward(EncoderCache<T>& c, const T* x, const T* P,
+void encoder_forward(MatmulPrecision mm, EncoderCache<T>& c, const T* x, const T* P,
                      const std::vector<EncoderLayerLayout>& L, const LayerNormLayout& norm, int B,
                      int N) {
   c.layers.resize(L.size());
   const T* in = x;
   for (std::size_t l = 0; l < L.size(); ++l) {
-    encoder_layer_forward(c.layers[l], in, P, L[l], B, N);
+    encoder_layer_forward(mm, c.layers[l], in, P, L[l], B, N);
     in = c.layers[l].out.data();
   }
   detail::norm_forward(c.out, c.mean, c.rstd, in, P, norm, B * N);
@@ -193,9 +197,9 @@ void encoder_forward(EncoderCache<T>& c, const T* x, const T* P,
 
 // dx [B*N, d] += d/dx given dout [B*N, d] (the gradient of c.out); = with dx_accumulate false.
 template <class T>
-void encoder_backward(T* dx, T* dP, const T* dout, const EncoderCache<T>& c, const T* x, const T* P,
-                      const std::vector<EncoderLayerLayout>& L, const LayerNormLayout& norm,
-                      LayerScratch<T>& s, bool dx_accumulate = true) {
+void encoder_backward(MatmulPrecision mm, T* dx, T* dP, const T* dout, const EncoderCache<T>& c,
+                      const T* x, const T* P, const std::vector<EncoderLayerLayout>& L,
+                      const LayerNormLayout& norm, LayerScratch<T>& s, bool dx_accumulate = true) {
   const std::size_t n = c.out.size();
   const int R = static_cast<int>(c.mean.size());
   s.g0.resize(n);
@@ -208,20 +212,20 @@ void encoder_backward(T* dx, T* dP, const T* dout, const EncoderCache<T>& c, con
       target = s.g1.data();
     }
     const T* in = l > 0 ? c.layers[l - 1].out.data() : x;
-    encoder_layer_backward(target, dP, s.g0.data(), c.layers[l], in, P, L[l], s,
+    encoder_layer_backward(mm, target, dP, s.g0.data(), c.layers[l], in, P, L[l], s,
                            l == 0 && dx_accumulate);
     if (l > 0) std::swap(s.g0, s.g1);
   }
 }
 
 template <class T>
-void decoder_forward(DecoderCache<T>& c, const T* y, const T* mem, const T* P,
+void decoder_forward(MatmulPrecision mm, DecoderCache<T>& c, const T* y, const T* mem, const T* P,
                      const std::vector<DecoderLayerLayout>& L, const LayerNormLayout& norm, int B,
                      int Na, int Ns) {
   c.layers.resize(L.size());
   const T* in = y;
   for (std::size_t l = 0; l < L.size(); ++l) {
-    decoder_layer_forward(c.layers[l], in, mem, P, L[l], B, Na, Ns);
+    decoder_layer_forward(mm, c.layers[l], in, mem, P, L[l], B, Na, Ns);
     in = c.layers[l].out.data();
   }
   detail::norm_forward(c.out, c.mean, c.rstd, in, P, norm, B * Na);
@@ -229,9 +233,10 @@ void decoder_forward(DecoderCache<T>& c, const T* y, const T* mem, const T* P,
 
 // dy [B*Na, d] += d/dy; dmem [B*Ns, d] += d/dmem unless null.
 template <class T>
-void decoder_backward(T* dy, T* dmem, T* dP, const T* dout, const DecoderCache<T>& c, const T* y,
-                      const T* mem, const T* P, const std::vector<DecoderLayerLayout>& L,
-                      const LayerNormLayout& norm, LayerScratch<T>& s) {
+void decoder_backward(MatmulPrecision mm, T* dy, T* dmem, T* dP, const T* dout,
+                      const DecoderCache<T>& c, const T* y, const T* mem, const T* P,
+                      const std::vector<DecoderLayerLayout>& L, const LayerNormLayout& norm,
+                      LayerScratch<T>& s) {
   const std::size_t n = c.out.size();
   const int R = static_cast<int>(c.mean.size());
   s.g0.resize(n);
@@ -244,7 +249,8 @@ void decoder_backward(T* dy, T* dmem, T* dP, const T* dout, const DecoderCache<T
       target = s.g1.data();
     }
     const T* in = l > 0 ? c.layers[l - 1].out.data() : y;
-    decoder_layer_backward(target, dmem, dP, s.g0.data(), c.layers[l], in, mem, P, L[l], s, l == 0);
+    decoder_layer_backward(mm, target, dmem, dP, s.g0.data(), c.layers[l], in, mem, P, L[l], s,
+                           l == 0);
     if (l > 0) std::swap(s.g0, s.g1);
   }
 }

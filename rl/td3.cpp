@@ -88,6 +88,10 @@ Td3Learner::Td3Learner(const Td3Config& cfg, const policy::NetworkSpec& spec)
   if (spec.family != cfg.model)
     throw std::invalid_argument("Td3Learner: the config names model " + cfg.model +
                                 ", the network spec " + spec.family);
+  const policy::MatmulPrecision mm = policy::parse_matmul_precision(cfg.matmul_precision);
+  for (policy::Network<float>* n : {actor_.get(), actor_target_.get(), critic1_.get(),
+                                    critic2_.get(), critic1_target_.get(), critic2_target_.get()})
+    n->set_matmul_precision(mm);
   actor_->init(cfg.seed * 4 + 1);
   critic1_->init(cfg.seed * 4 + 2);
   critic2_->init(cfg.seed * 4 + 3);

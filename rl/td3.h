@@ -52,6 +52,9 @@ struct Td3Config {
   // clip 0.1; SMP lr 1e-4, no clipping. An explicit value applies to any model.
   double lr = -1;         // Adam, actor and critics
   double grad_clip = -1;  // gradient-norm clip (actor and critics separately); 0 disables it
+  // Float products of every network (policy/gemm.h): "highest" (float) or "medium" (bfloat16
+  // operands, float accumulation: ~1.4x faster updates at the paper's size, ~1e-2 relative error).
+  std::string matmul_precision = "highest";
 };
 
 // The learning rate and gradient clip a run uses (see Td3Config::lr).
@@ -87,6 +90,8 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("lr", c.lr, "Adam learning rate (< 0: the model's, anymorph 5e-5, amorpheus and smp 1e-4)");
   v("grad_clip", c.grad_clip,
     "gradient-norm clip (0: none; < 0: the model's, 0.1 for anymorph and amorpheus, none for smp)");
+  v("matmul_precision", c.matmul_precision,
+    "float products: highest (float) or medium (bfloat16 operands, float accumulation)");
 }
 
 // Applies the preset to a copy of the config's sizes: the AnyMorph model config the run uses.

@@ -16,7 +16,7 @@ namespace anymorph::tools {
 namespace {
 
 struct CheckArgs {
-  std::string weights, io, grads, precision = "double";
+  std::string weights, io, grads, precision = "double", matmul = "highest";
   double tol = 1e-9;
 };
 
@@ -25,13 +25,21 @@ void run_check(const CheckArgs& a) {
   const SafeTensors w = read_safetensors(a.weights), io = read_safetensors(a.io);
   std::unique_ptr<SafeTensors> g;
   if (!a.grads.empty()) g = std::make_unique<SafeTensors>(read_safetensors(a.grads));
+  const MatmulPrecision mm = parse_matmul_precision(a.matmul);
+  if (mm != MatmulPrecision::highest && a.precision != "float")
+    throw std::invalid_argument("--matmul-precision " + a.matmul +
+                                " applies to --precision float only");
   const ParityReport r = a.precision == "float"
-                             ? run_parity<float>(w, a.weights, io, a.io, g.get(), a.grads)
+                             ? run_parity<float>(w, a.weights, io, a.io, g.get(), a.grads, mm)
                              : run_parity<double>(w, a.weights, io, a.io, g.get(), a.grads);
   const ModelConfig& c = r.config;
   std::printf("%s: %s V_obs=%d V_act=%d D=%d M=%d d=%d heads=%d ff=%d layers=%d, %s\n",
               a.weights.c_str(), kind_name(r.kind), c.V_obs, c.V_act, c.D, c.M, c.d_model, c.heads,
-              c.ff, c.layers, a.precision.c_str());
+              c.ff, c.layers,
+              a.precision == "float" && mm == MatmulPrecision::medium
+                  ? (bf16_matmul_available() ? "float, bfloat16 products"
+                                             : "float (no AVX512-BF16 here: float products)")
+                  : a.precision.c_str());
   int bad = 0;
   for (const auto& e : r.entries) {
     const bool ok = e.rel_error < a.tol;
@@ -49,7 +57,7 @@ void run_check(const CheckArgs& a) {
 struct BenchArgs {
   int threads = 0, reps = 5;
   bool json = false, no_td3 = false;
-  std::string size = "paper", model = "anymorph";
+  std::string size = "paper", model = "anymorph", matmul = "highest";
   std::vector<std::string> only;  // empty: all measurements
 };
 
@@ -63,6 +71,7 @@ void run_bench(const BenchArgs& a) {
   o.smp = small ? SmpConfig::small() : SmpConfig::paper();
   o.threads = a.threads;
   o.reps = a.reps;
+  o.matmul = parse_matmul_precision(a.matmul);
   auto wanted = [&](const char* m) {
     return a.only.empty() || std::find(a.only.begin(), a.only.end(), m) != a.only.end();
   };
@@ -76,22 +85,25 @@ void run_bench(const BenchArgs& a) {
     // a measurement that was not run is null
     auto num = [](bool ran, double v) { return ran ? std::to_string(v) : std::string("null"); };
     std::printf(
-        "{\"bench\": \"policy\", \"model\": \"%s\", \"size\": \"%s\", \"threads\": %d, \"n_obs\": "
+        "{\"bench\": \"policy\", \"model\": \"%s\", \"size\": \"%s\", \"threads\": %d, "
+        "\"matmul_precision\": \"%s\", \"bf16\": %s, \"n_obs\": "
         "%d, \"n_act\": %d, \"batch\": %d, \"actor_fwd_b100_ms\": %s, \"actor_fwdbwd_b100_ms\": "
         "%s, "
         "\"actor_fwd_b1_ms\": %s, \"td3_unit_ms\": %s, \"actor_fwd_b100_gflops\": %s, "
         "\"actor_fwdbwd_b100_gflops\": %s, \"actor_fwd_b1_gflops\": %s, \"td3_unit_gflops\": %s}\n",
-        a.model.c_str(), a.size.c_str(), r.threads, o.n_obs, o.n_act, o.batch,
-        num(o.fwd, r.actor_fwd_b100_ms).c_str(), num(o.fwdbwd, r.actor_fwdbwd_b100_ms).c_str(),
-        num(o.fwd_b1, r.actor_fwd_b1_ms).c_str(), num(o.td3, r.td3_unit_ms).c_str(),
+        a.model.c_str(), a.size.c_str(), r.threads, a.matmul.c_str(), r.bf16 ? "true" : "false",
+        o.n_obs, o.n_act, o.batch, num(o.fwd, r.actor_fwd_b100_ms).c_str(),
+        num(o.fwdbwd, r.actor_fwdbwd_b100_ms).c_str(), num(o.fwd_b1, r.actor_fwd_b1_ms).c_str(),
+        num(o.td3, r.td3_unit_ms).c_str(),
         num(o.fwd, gflops(r.actor_fwd_flops, r.actor_fwd_b100_ms)).c_str(),
         num(o.fwdbwd, gflops(r.actor_fwdbwd_flops, r.actor_fwdbwd_b100_ms)).c_str(),
         num(o.fwd_b1, gflops(r.actor_fwd_b1_flops, r.actor_fwd_b1_ms)).c_str(),
         num(o.td3, gflops(r.td3_unit_flops, r.td3_unit_ms)).c_str());
     return;
   }
-  std::printf("policy bench: %s, %s size, float, N_S=%d N_A=%d, threads=%d (medians)\n",
-              a.model.c_str(), a.size.c_str(), o.n_obs, o.n_act, r.threads);
+  std::printf("policy bench: %s, %s size, float%s, N_S=%d N_A=%d, threads=%d (medians)\n",
+              a.model.c_str(), a.size.c_str(), r.bf16 ? " with bfloat16 products" : "", o.n_obs,
+              o.n_act, r.threads);
   auto row = [&](const char* what, double ms, double flops) {
     std::printf("  %-48s %10.3f ms  %7.1f GFLOP/s\n", what, ms, gflops(flops, ms));
   };
@@ -122,6 +134,11 @@ void add_policy_commands(CLI::App& app, CLI::App& bench) {
   check->add_option("--tol", check_args->tol, "largest accepted relative error (default 1e-9)");
   check->add_option("--precision", check_args->precision, "double (default) or float")
       ->check(CLI::IsMember({"double", "float"}));
+  check
+      ->add_option("--matmul-precision", check_args->matmul,
+                   "float products: highest (default) or medium (bfloat16 operands, float "
+                   "accumulation; expect ~1e-2 errors)")
+      ->check(CLI::IsMember({"highest", "medium"}));
   check->callback([check_args] { run_check(*check_args); });
 
   auto bench_args = std::make_shared<BenchArgs>();
@@ -142,6 +159,10 @@ void add_policy_commands(CLI::App& app, CLI::App& bench) {
       ->check(CLI::IsMember({"anymorph", "amorpheus", "smp"}));
   b->add_option("--size", bench_args->size, "paper (default) or small")
       ->check(CLI::IsMember({"paper", "small"}));
+  b->add_option("--matmul-precision", bench_args->matmul,
+                "highest (default: float products) or medium (bfloat16 operands, float "
+                "accumulation, as torch.set_float32_matmul_precision)")
+      ->check(CLI::IsMember({"highest", "medium"}));
   b->callback([bench_args] { run_bench(*bench_args); });
 }
 

@@ -37,12 +37,13 @@ TEST_CASE("linear backward matches finite differences", "[layers]") {
   s.init(R * 5, R * 7);
   std::vector<double> out(R * 7);
   auto loss = [&] {
-    linear_forward(out.data(), s.x.data(), s.P.data(), L, R);
+    linear_forward(MatmulPrecision::highest, out.data(), s.x.data(), s.P.data(), L, R);
     return dot(out, s.cot);
   };
   std::vector<double> dx(s.x.size(), 0.0), dP(s.P.size(), 0.0);
   loss();
-  linear_backward(dx.data(), dP.data(), s.cot.data(), s.x.data(), s.P.data(), L, R);
+  linear_backward(MatmulPrecision::highest, dx.data(), dP.data(), s.cot.data(), s.x.data(),
+                  s.P.data(), L, R);
   check_gradient("linear dx", s.x, dx, loss);
   check_gradient("linear dP", s.P, dP, loss);
 }
@@ -153,8 +154,8 @@ TEST_CASE("multi-head attention backward matches finite differences", "[layers]"
     AttentionScratch<double> sc;
     std::vector<double> out(B * Nq * d);
     auto loss = [&] {
-      mha_forward(out.data(), c, s.x.data(), static_cast<const double*>(nullptr), s.P.data(), L, B,
-                  Nq, Nq);
+      mha_forward(MatmulPrecision::highest, out.data(), c, s.x.data(),
+                  static_cast<const double*>(nullptr), s.P.data(), L, B, Nq, Nq);
       return dot(out, s.cot);
     };
     loss();
@@ -166,8 +167,9 @@ TEST_CASE("multi-head attention backward matches finite differences", "[layers]"
       CHECK(sum == Approx(1.0).epsilon(1e-12));
     }
     std::vector<double> dx(s.x.size(), 0.0), dP(s.P.size(), 0.0);
-    mha_backward(dx.data(), static_cast<double*>(nullptr), dP.data(), s.cot.data(), c, s.x.data(),
-                 static_cast<const double*>(nullptr), s.P.data(), L, sc);
+    mha_backward(MatmulPrecision::highest, dx.data(), static_cast<double*>(nullptr), dP.data(),
+                 s.cot.data(), c, s.x.data(), static_cast<const double*>(nullptr), s.P.data(), L,
+                 sc);
     check_gradient("self-attention dx", s.x, dx, loss);
     check_gradient("self-attention dP", s.P, dP, loss);
   }
@@ -180,20 +182,22 @@ TEST_CASE("multi-head attention backward matches finite differences", "[layers]"
     AttentionScratch<double> sc;
     std::vector<double> out(B * Nq * d);
     auto loss = [&] {
-      mha_forward(out.data(), c, s.x.data(), mem.data(), s.P.data(), L, B, Nq, Nk);
+      mha_forward(MatmulPrecision::highest, out.data(), c, s.x.data(), mem.data(), s.P.data(), L, B,
+                  Nq, Nk);
       return dot(out, s.cot);
     };
     loss();
     std::vector<double> dx(s.x.size(), 0.0), dm(mem.size(), 0.0), dP(s.P.size(), 0.0);
-    mha_backward(dx.data(), dm.data(), dP.data(), s.cot.data(), c, s.x.data(), mem.data(),
-                 s.P.data(), L, sc);
+    mha_backward(MatmulPrecision::highest, dx.data(), dm.data(), dP.data(), s.cot.data(), c,
+                 s.x.data(), mem.data(), s.P.data(), L, sc);
     check_gradient("cross-attention dq", s.x, dx, loss);
     check_gradient("cross-attention dmem", mem, dm, loss);
     check_gradient("cross-attention dP", s.P, dP, loss);
     // the query-only path (memory gradient not wanted) gives the same dq
     std::vector<double> dx2(s.x.size(), 0.0);
-    mha_backward(dx2.data(), static_cast<double*>(nullptr), static_cast<double*>(nullptr),
-                 s.cot.data(), c, s.x.data(), mem.data(), s.P.data(), L, sc);
+    mha_backward(MatmulPrecision::highest, dx2.data(), static_cast<double*>(nullptr),
+                 static_cast<double*>(nullptr), s.cot.data(), c, s.x.data(), mem.data(), s.P.data(),
+                 L, sc);
     for (std::size_t i = 0; i < dx.size(); ++i) CHECK(dx2[i] == Approx(dx[i]).epsilon(1e-12));
   }
 }
@@ -215,16 +219,18 @@ TEST_CASE("encoder and decoder stacks backward match finite differences", "[laye
   DecoderCache<double> dc;
   LayerScratch<double> sc;
   auto loss = [&] {
-    encoder_forward(ec, s.x.data(), s.P.data(), enc, en, B, Ns);
-    decoder_forward(dc, y.data(), ec.out.data(), s.P.data(), dec, dn, B, Na, Ns);
+    encoder_forward(MatmulPrecision::highest, ec, s.x.data(), s.P.data(), enc, en, B, Ns);
+    decoder_forward(MatmulPrecision::highest, dc, y.data(), ec.out.data(), s.P.data(), dec, dn, B,
+                    Na, Ns);
     return dot(dc.out, s.cot);
   };
   loss();
   std::vector<double> dx(s.x.size(), 0.0), dy(y.size(), 0.0), dmem(B * Ns * d, 0.0),
       dP(s.P.size(), 0.0);
-  decoder_backward(dy.data(), dmem.data(), dP.data(), s.cot.data(), dc, y.data(), ec.out.data(),
-                   s.P.data(), dec, dn, sc);
-  encoder_backward(dx.data(), dP.data(), dmem.data(), ec, s.x.data(), s.P.data(), enc, en, sc);
+  decoder_backward(MatmulPrecision::highest, dy.data(), dmem.data(), dP.data(), s.cot.data(), dc,
+                   y.data(), ec.out.data(), s.P.data(), dec, dn, sc);
+  encoder_backward(MatmulPrecision::highest, dx.data(), dP.data(), dmem.data(), ec, s.x.data(),
+                   s.P.data(), enc, en, sc);
   check_gradient("stack d(src)", s.x, dx, loss);
   check_gradient("stack d(tgt)", y, dy, loss);
   check_gradient("stack dP", s.P, dP, loss, 1e-6, 600);

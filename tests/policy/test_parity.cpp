@@ -9,23 +9,29 @@
 using namespace anymorph::policy;
 
 namespace {
+// Every entry below tol; at `medium`, the input and parameter gradients (grad_*) below grad_tol.
 template <class T>
-void parity(const std::string& kind, double tol) {
+void parity(const std::string& kind, double tol, MatmulPrecision mm = MatmulPrecision::highest,
+            double grad_tol = 0) {
   const std::string dir = std::string(ANYMORPH_SHARED_DIR) + "/fixtures/torch_parity/";
   const std::string w = dir + kind + "_weights.safetensors", io = dir + kind + "_io.safetensors",
                     g = dir + kind + "_grads.safetensors";
   const SafeTensors gs = read_safetensors(g);
-  const ParityReport r = run_parity<T>(read_safetensors(w), w, read_safetensors(io), io, &gs, g);
+  const ParityReport r =
+      run_parity<T>(read_safetensors(w), w, read_safetensors(io), io, &gs, g, mm);
   CHECK(kind_name(r.kind) == kind);
   // every output, input gradient, attention map and all parameter gradients were compared
   const std::size_t expected =
       2 + 1 + (kind == "critic" ? 1 : 0) + Model<T>(r.config, r.kind).tensors().specs().size();
   CHECK(r.entries.size() == expected);
   for (const auto& e : r.entries) {
-    std::printf("parity %-6s %-6s %-62s max rel err %.3e\n", kind.c_str(),
-                sizeof(T) == 8 ? "double" : "float", e.name.c_str(), e.rel_error);
-    INFO(kind << " " << e.name << ": max relative error " << e.rel_error << " (tol " << tol << ")");
-    CHECK(e.rel_error < tol);
+    const char* type = sizeof(T) == 8 ? "double" : mm == MatmulPrecision::medium ? "bf16" : "float";
+    const double bound = grad_tol > 0 && e.name.rfind("grad", 0) == 0 ? grad_tol : tol;
+    std::printf("parity %-6s %-6s %-62s max rel err %.3e\n", kind.c_str(), type, e.name.c_str(),
+                e.rel_error);
+    INFO(kind << " " << e.name << ": max relative error " << e.rel_error << " (tol " << bound
+              << ")");
+    CHECK(e.rel_error < bound);
   }
 }
 }  // namespace
@@ -41,6 +47,18 @@ TEST_CASE("actor matches PyTorch in float", "[parity]") {
 }
 TEST_CASE("critic matches PyTorch in float", "[parity]") {
   parity<float>("critic", 1e-3);
+}
+
+// Mixed precision (bfloat16 operands, float accumulation and everything else float) is not the
+// computation PyTorch ran, so it gets its own bounds: bf16 keeps 8 significant bits (relative
+// rounding 2^-9 = 2e-3 per operand), which the outputs show about as is (3.4e-3 measured) and the
+// gradients, through up to 12 products in a row, about ten times (up to 4.3e-2 measured). A
+// wrongly packed operand or a lost k-pair gives errors of order one.
+TEST_CASE("actor matches PyTorch at medium matmul precision within bfloat16's error", "[parity]") {
+  parity<float>("actor", 1e-2, MatmulPrecision::medium, 1e-1);
+}
+TEST_CASE("critic matches PyTorch at medium matmul precision within bfloat16's error", "[parity]") {
+  parity<float>("critic", 1e-2, MatmulPrecision::medium, 1e-1);
 }
 
 TEST_CASE("parity detects a wrong weight", "[parity]") {

@@ -270,4 +270,61 @@ PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
   return res;
 }
 
+std::vector<GemmBenchRow> run_gemm_bench(int reps) {
+  // Operand layouts as the layers call gemm (linear.h, attention.h): strides (rows, columns).
+  struct Shape {
+    const char* name;
+    int M, N, K, calls;
+    long a_rs, a_cs, b_rs, b_cs;  // negative: derived from the shape (see below)
+  };
+  const int R = 50 * 133, d = 128, ff = 256, Ns = 133, dh = 64;
+  const Shape shapes[] = {
+      {"q|k|v projection x W^T", R, 3 * d, d, 1, d, 1, 1, d},
+      {"feed-forward in x W^T", R, ff, d, 1, d, 1, 1, d},
+      {"feed-forward out x W^T", R, d, ff, 1, ff, 1, 1, ff},
+      {"input gradient dy W (q|k|v)", R, d, 3 * d, 1, 3 * d, 1, d, 1},
+      {"weight gradient dy^T x (q|k|v)", 3 * d, d, R, 1, 1, 3 * d, d, 1},
+      {"scores q k^T, per sample and head", Ns, Ns, dh, 100, 3 * d, 1, 1, 3 * d},
+      {"context p v, per sample and head", Ns, dh, Ns, 100, Ns, 1, 3 * d, 1},
+      {"batch 1: q|k|v projection", Ns, 3 * d, d, 1, d, 1, 1, d},
+  };
+  Rng rng(3);
+  std::vector<GemmBenchRow> rows;
+  for (const Shape& s : shapes) {
+    // Operands sized for their strides; the per-head products walk through `calls` different
+    // operand blocks, as the attention does over a slice's samples.
+    const std::size_t a_n = static_cast<std::size_t>(std::max<long>(
+                                (s.M - 1) * s.a_rs + (s.K - 1) * s.a_cs + 1, 1)) *
+                            s.calls,
+                      b_n = static_cast<std::size_t>((s.K - 1) * s.b_rs + (s.N - 1) * s.b_cs + 1) *
+                            s.calls;
+    std::vector<float> A(a_n), B(b_n), C(static_cast<std::size_t>(s.M) * s.N * s.calls);
+    for (float& x : A) x = static_cast<float>(rng.normal());
+    for (float& x : B) x = static_cast<float>(rng.normal());
+    const std::size_t a_step = a_n / s.calls, b_step = b_n / s.calls,
+                      c_step = static_cast<std::size_t>(s.M) * s.N;
+    auto run = [&](MatmulPrecision mm) {
+      return [&, mm] {
+        for (int c = 0; c < s.calls; ++c)
+          gemm<float>(mm, s.M, s.N, s.K, 1.f, A.data() + c * a_step, s.a_rs, s.a_cs,
+                      B.data() + c * b_step, s.b_rs, s.b_cs, false, nullptr,
+                      C.data() + c * c_step, s.N);
+      };
+    };
+    GemmBenchRow row{s.name, s.M, s.N, s.K, s.calls, 0, 0, 2.0 * s.M * s.N * s.K * s.calls};
+    // alternate the two precisions so that both see the same machine state
+    std::vector<double> hi, med;
+    for (int r = 0; r < 3; ++r) {
+      hi.push_back(median_ms(reps, run(MatmulPrecision::highest)));
+      med.push_back(median_ms(reps, run(MatmulPrecision::medium)));
+    }
+    std::sort(hi.begin(), hi.end());
+    std::sort(med.begin(), med.end());
+    row.highest_ms = hi[1];
+    row.medium_ms = med[1];
+    rows.push_back(row);
+  }
+  return rows;
+}
+
 }  // namespace anymorph::policy

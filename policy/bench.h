@@ -49,4 +49,17 @@ double baseline_flops(const PolicyBenchOptions& o, Kind kind, int B,
 double encoder_flops(const ModelConfig& c, int B, int Ns);
 double decoder_flops(const ModelConfig& c, Kind kind, int B, int Ns, int Na);
 
+// `anymorph bench gemm`: one thread, the product shapes of the paper-size model on cheetah_7_full
+// (one thread's slice of a batch-100 update: 50 samples x 133 tokens), each timed at both matmul
+// precisions in alternation. Where the policy's time goes, product by product.
+struct GemmBenchRow {
+  std::string name;   // e.g. "q|k|v projection x W^T"
+  int M, N, K;        // per call
+  int calls;          // per timed repetition (the attention products run per sample and head)
+  double highest_ms;  // median per repetition
+  double medium_ms;
+  double flops;  // per repetition
+};
+std::vector<GemmBenchRow> run_gemm_bench(int reps);
+
 }  // namespace anymorph::policy

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include <omp.h>
+
 #include "commands.h"
 #include "policy/bench.h"
 #include "policy/check.h"
@@ -115,6 +117,19 @@ void run_bench(const BenchArgs& a) {
     row("TD3 unit (2 critic + 1 actor update), batch 100", r.td3_unit_ms, r.td3_unit_flops);
 }
 
+void run_gemm_bench_cmd(int reps, int threads) {
+  using namespace anymorph::policy;
+  omp_set_num_threads(threads);
+  std::printf("gemm bench: %d thread(s), medians; medium = bfloat16 operands%s\n", threads,
+              bf16_matmul_available() ? "" : " (not available here: computed as highest)");
+  std::printf("  %-36s %5s %5s %5s %5s %10s %8s %10s %8s\n", "product", "M", "N", "K", "calls",
+              "highest ms", "GFLOP/s", "medium ms", "GFLOP/s");
+  for (const GemmBenchRow& r : run_gemm_bench(reps))
+    std::printf("  %-36s %5d %5d %5d %5d %10.3f %8.1f %10.3f %8.1f\n", r.name.c_str(), r.M, r.N,
+                r.K, r.calls, r.highest_ms, r.flops / (r.highest_ms * 1e6), r.medium_ms,
+                r.flops / (r.medium_ms * 1e6));
+}
+
 }  // namespace
 
 void add_policy_commands(CLI::App& app, CLI::App& bench) {
@@ -164,6 +179,17 @@ void add_policy_commands(CLI::App& app, CLI::App& bench) {
                 "accumulation, as torch.set_float32_matmul_precision)")
       ->check(CLI::IsMember({"highest", "medium"}));
   b->callback([bench_args] { run_bench(*bench_args); });
+
+  auto gemm_reps = std::make_shared<int>(9);
+  auto gemm_threads = std::make_shared<int>(1);
+  CLI::App* gb = bench.add_subcommand(
+      "gemm", "Time the policy's product shapes at both matmul precisions (highest, medium)");
+  gb->add_option("--reps", *gemm_reps, "timed repetitions per round (median of 3 rounds' medians)")
+      ->check(CLI::PositiveNumber);
+  gb->add_option("--threads", *gemm_threads,
+                 "OpenMP threads (default 1: a batch slice's products run on one thread)")
+      ->check(CLI::PositiveNumber);
+  gb->callback([gemm_reps, gemm_threads] { run_gemm_bench_cmd(*gemm_reps, *gemm_threads); });
 }
 
 }  // namespace anymorph::tools

@@ -293,8 +293,8 @@ std::vector<GemmBenchRow> run_gemm_bench(int reps) {
   for (const Shape& s : shapes) {
     // Operands sized for their strides; the per-head products walk through `calls` different
     // operand blocks, as the attention does over a slice's samples.
-    const std::size_t a_n = static_cast<std::size_t>(std::max<long>(
-                                (s.M - 1) * s.a_rs + (s.K - 1) * s.a_cs + 1, 1)) *
+    const std::size_t a_n = static_cast<std::size_t>(
+                                std::max<long>((s.M - 1) * s.a_rs + (s.K - 1) * s.a_cs + 1, 1)) *
                             s.calls,
                       b_n = static_cast<std::size_t>((s.K - 1) * s.b_rs + (s.N - 1) * s.b_cs + 1) *
                             s.calls;
@@ -307,8 +307,8 @@ std::vector<GemmBenchRow> run_gemm_bench(int reps) {
       return [&, mm] {
         for (int c = 0; c < s.calls; ++c)
           gemm<float>(mm, s.M, s.N, s.K, 1.f, A.data() + c * a_step, s.a_rs, s.a_cs,
-                      B.data() + c * b_step, s.b_rs, s.b_cs, false, nullptr,
-                      C.data() + c * c_step, s.N);
+                      B.data() + c * b_step, s.b_rs, s.b_cs, false, nullptr, C.data() + c * c_step,
+                      s.N);
       };
     };
     GemmBenchRow row{s.name, s.M, s.N, s.K, s.calls, 0, 0, 2.0 * s.M * s.N * s.K * s.calls};

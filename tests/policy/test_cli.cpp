@@ -1,4 +1,5 @@
-// `anymorph policy check` and `anymorph bench policy` through the real binary.
+// `anymorph policy check`, `anymorph bench policy` and `anymorph bench gemm` through the real
+// binary.
 #include <sys/wait.h>
 
 #include <catch2/catch.hpp>
@@ -8,7 +9,10 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <string>
+#include <vector>
 
+#include "policy/gemm.h"
 #include "policy/safetensors.h"
 
 #include "cli_run.h"
@@ -96,4 +100,52 @@ TEST_CASE("bench policy --only runs the named measurements and reports the other
   const Run bad = run("bench policy --only b2");
   CHECK(bad.code != 0);
   CHECK_THAT(bad.out, Catch::Contains("b2"));
+}
+
+TEST_CASE("policy check at medium matmul precision: bf16 errors pass a bf16 tolerance only",
+          "[cli]") {
+  const Run ok = run("policy check --precision float --matmul-precision medium --tol 0.1 " +
+                     fixture_args("actor"));
+  INFO(ok.out);
+  CHECK(ok.code == 0);
+  if (bf16_matmul_available()) {
+    CHECK_THAT(ok.out, Catch::Contains("float, bfloat16 products"));
+    // the float tolerance is too tight for bfloat16 operands (gradients are off by ~1e-2)
+    const Run tight = run("policy check --precision float --matmul-precision medium --tol 1e-3 " +
+                          fixture_args("actor"));
+    CHECK(tight.code == 1);
+  }
+  const Run dbl = run("policy check --matmul-precision medium " + fixture_args("actor"));
+  CHECK(dbl.code != 0);
+  CHECK_THAT(dbl.out, Catch::Contains("--precision float only"));
+}
+
+TEST_CASE("bench policy and bench gemm report the matmul precision they ran", "[cli]") {
+  const Run r = run(
+      "bench policy --size small --reps 1 --threads 1 --json --only b1 --matmul-precision medium");
+  INFO(r.out);
+  CHECK(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("\"matmul_precision\": \"medium\""));
+  CHECK_THAT(r.out,
+             Catch::Contains(bf16_matmul_available() ? "\"bf16\": true" : "\"bf16\": false"));
+  const Run bad = run("bench policy --matmul-precision fast");
+  CHECK(bad.code != 0);
+  CHECK_THAT(bad.out, Catch::Contains("fast"));
+
+  const Run g = run("bench gemm --reps 1");
+  INFO(g.out);
+  CHECK(g.code == 0);
+  // one row per product shape, each with four positive timings and rates
+  int rows = 0;
+  std::istringstream lines(g.out);
+  for (std::string line; std::getline(lines, line);) {
+    std::istringstream ws(line);
+    std::vector<std::string> f;
+    for (std::string w; ws >> w;) f.push_back(w);
+    if (f.size() < 8 || f[0] == "product" || f[0] == "gemm") continue;
+    const std::size_t n = f.size();
+    for (std::size_t i = n - 4; i < n; ++i) CHECK(std::atof(f[i].c_str()) > 0);
+    ++rows;
+  }
+  CHECK(rows == 8);
 }

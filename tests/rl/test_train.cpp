@@ -206,3 +206,35 @@ TEST_CASE("an interleaved run of two bodies trains with finite losses") {
   CHECK(rl::read_run_config(dir.string()).update_order == "interleaved");
   fs::remove_all(dir);
 }
+
+TEST_CASE("training at medium matmul precision: bf16 products everywhere, deterministic") {
+  rl::Td3Config cfg = tiny_config();
+  cfg.matmul_precision = "medium";
+  const rl::Td3Learner learner(cfg, rl::model_config_for(cfg));
+  CHECK(learner.actor().matmul_precision() == policy::MatmulPrecision::medium);
+  CHECK(learner.critic().matmul_precision() == policy::MatmulPrecision::medium);
+
+  // the same seed gives the same weights; the float run gives other ones (bf16 rounding)
+  auto train_to = [](const rl::Td3Config& c, const std::string& name) {
+    const auto dir = fresh_dir(name);
+    rl::train(c, quiet_options(dir));
+    policy::Model<float> actor = rl::load_actor(dir.string());
+    CHECK(rl::read_run_config(dir.string()).matmul_precision == c.matmul_precision);
+    fs::remove_all(dir);
+    return std::vector<float>(actor.params().begin(), actor.params().end());
+  };
+  const std::vector<float> a = train_to(cfg, "medium_a"), b = train_to(cfg, "medium_b");
+  CHECK(a == b);
+  rl::Td3Config hi = cfg;
+  hi.matmul_precision = "highest";
+  const std::vector<float> h = train_to(hi, "highest");
+  double diff = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) diff = std::max(diff, double(std::abs(a[i] - h[i])));
+  for (float x : a) REQUIRE(std::isfinite(x));
+  if (policy::bf16_matmul_available()) CHECK(diff > 0);
+
+  rl::Td3Config bad = cfg;
+  bad.matmul_precision = "fast";
+  CHECK_THROWS_WITH(rl::Td3Learner(bad, rl::model_config_for(bad)),
+                    Catch::Contains("fast") && Catch::Contains("highest"));
+}

@@ -18,12 +18,18 @@ ROUNDS=${1:-1}
 TORCH=(env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 "$SHARED/tools/torch_ref.py")
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
+# Each anchor measurement is followed at once by ours (the machine's speed drifts by tens of
+# percent within minutes): PyTorch's actor timings, then ours; PyTorch's TD3 unit, then ours.
+ours() {  # bench policy flags...
+  for m in $MATMUL; do
+    for t in $THREADS; do "$BIN" bench policy --json --threads "$t" --matmul-precision "$m" "$@" >>"$log"; done
+  done
+}
 for r in $(seq "$ROUNDS"); do
   "${TORCH[@]}" time >>"$log"
+  ours --no-td3
   "${TORCH[@]}" td3 >>"$log"
-  for m in $MATMUL; do
-    for t in $THREADS; do "$BIN" bench policy --json --threads "$t" --matmul-precision "$m" >>"$log"; done
-  done
+  ours --only td3
 done
 python3 - "$log" <<'PY'
 import json, re, statistics, sys
@@ -36,7 +42,7 @@ for line in open(sys.argv[1]):
         o = ours.setdefault(key, {"fwd": [], "fwdbwd": [], "fwd1": [], "td3": []})
         for k, key in (("fwd", "actor_fwd_b100_ms"), ("fwdbwd", "actor_fwdbwd_b100_ms"),
                        ("fwd1", "actor_fwd_b1_ms"), ("td3", "td3_unit_ms")):
-            o[k].append(j[key])
+            if j[key] is not None: o[k].append(j[key])
         continue
     m = re.search(r"median_ms=([0-9.]+)", line)
     if not m: continue

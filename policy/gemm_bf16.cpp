@@ -13,8 +13,16 @@
 namespace anymorph::policy::gemm_detail {
 namespace {
 // Both operands are rounded to bf16 (nearest even) while packed; each vdpbf16ps lane adds the
-// products of one pair of k to its fp32 accumulator. Packed A: rows of kp pairs (uint32 =
-// (A(i, 2kk), A(i, 2kk+1))). Packed B: per pair kk, 64 columns of 2 bf16 (uint32 per column).
+// products of one pair of k to its fp32 accumulator. Packed A: pairs (uint32 = (A(i, 2kk),
+// A(i, 2kk+1))), pair (r, kk) of a block at r * rs + kk * ks (PackedA). Packed B: per pair kk, 64
+// columns of 2 bf16 (uint32 per column).
+
+// Where pair (r, kk) of a packed block of A lies: rows of pairs (rs = kp, ks = 1) when A is
+// row-major, pairs of rows (rs = 1, ks = the block's rows rounded up to 16) when A^T is: each
+// packing then reads its source in order.
+struct PackedA {
+  long rs, ks;
+};
 
 // One float as bf16 by the same instruction the vector paths use (so every path rounds alike).
 inline uint16_t bf16_of(float x) {
@@ -35,10 +43,10 @@ inline __m512 pairs_from(const float* src, int n) {
                   _mm512_maskz_loadu_ps(lanes(n - 16), src + 16));
 }
 
-// A [i0, i0 + mb) x [k0, k0 + kc) into dst: row r at dst + r * kp (kp = ceil(kc / 2) pairs; an
-// odd kc's last pair has a zero partner).
-void pack_a_bf16(uint32_t* dst, const float* A, long a_rs, long a_cs, int i0, int mb, int k0,
-                 int kc) {
+// A [i0, i0 + mb) x [k0, k0 + kc) into dst as kp = ceil(kc / 2) pairs per row (an odd kc's last
+// pair has a zero partner); returns the layout.
+PackedA pack_a_bf16(uint32_t* dst, const float* A, long a_rs, long a_cs, int i0, int mb, int k0,
+                    int kc) {
   const int kp = (kc + 1) / 2;
   if (a_cs == 1) {
     for (int r = 0; r < mb; ++r) {
@@ -48,29 +56,28 @@ void pack_a_bf16(uint32_t* dst, const float* A, long a_rs, long a_cs, int i0, in
         _mm512_mask_storeu_ps(d + k / 2, lanes((std::min(32, kc - k) + 1) / 2),
                               pairs_from(src + k, kc - k));
     }
-    return;
+    return {kp, 1};
   }
   if (a_rs == 1) {
-    // A^T stored row-major (dy^T x, p^T dc): 16 rows x 32 k through two register transposes.
-    for (int rb = 0; rb < mb; rb += 16) {
-      const __mmask16 rows = lanes(mb - rb);
-      for (int kb = 0; kb < kc; kb += 32) {
-        const int nk = std::min(32, kc - kb);
-        __m512 lo[16], hi[16];
-        for (int t = 0; t < 16; ++t) {
-          const float* a = A + (k0 + kb + t) * a_cs + i0 + rb;
-          lo[t] = t < nk ? _mm512_maskz_loadu_ps(rows, a) : _mm512_setzero_ps();
-          hi[t] = t + 16 < nk ? _mm512_maskz_loadu_ps(rows, a + 16 * a_cs) : _mm512_setzero_ps();
-        }
-        transpose16(lo);
-        transpose16(hi);
-        for (int j = 0; j < std::min(16, mb - rb); ++j)
-          _mm512_mask_storeu_ps(
-              reinterpret_cast<float*>(dst + static_cast<std::size_t>(rb + j) * kp + kb / 2),
-              lanes((nk + 1) / 2), pairs_of(lo[j], hi[j]));
+    // A^T stored row-major (dy^T x, p^T dc): rows k and k + 1 of A^T interleaved are pair kk of
+    // 16 consecutive rows of A.
+    const long ks = (mb + 15) / 16 * 16;
+    const __m512i inter =
+        _mm512_set_epi16(31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8, 23, 7, 22, 6,
+                         21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
+    for (int kk = 0; kk < kp; ++kk) {
+      const float* r0 = A + (k0 + 2 * kk) * a_cs + i0;
+      const bool r1 = 2 * kk + 1 < kc;
+      for (int rb = 0; rb < mb; rb += 16) {
+        const __mmask16 m = lanes(mb - rb);
+        const __m512 lo = _mm512_maskz_loadu_ps(m, r0 + rb);
+        const __m512 hi = r1 ? _mm512_maskz_loadu_ps(m, r0 + a_cs + rb) : _mm512_setzero_ps();
+        _mm512_storeu_si512(dst + kk * ks + rb,
+                            _mm512_permutexvar_epi16(
+                                inter, reinterpret_cast<__m512i>(_mm512_cvtne2ps_pbh(hi, lo))));
       }
     }
-    return;
+    return {1, ks};
   }
   for (int r = 0; r < mb; ++r)  // general strides: not used by the layers, kept correct
     for (int k = 0; k < kc; k += 2) {
@@ -78,6 +85,7 @@ void pack_a_bf16(uint32_t* dst, const float* A, long a_rs, long a_cs, int i0, in
       dst[static_cast<std::size_t>(r) * kp + k / 2] =
           bf16_pair(a[(k0 + k) * a_cs], k + 1 < kc ? a[(k0 + k + 1) * a_cs] : 0.f);
     }
+  return {kp, 1};
 }
 
 // B [k0, k0 + kc) x panels [p0, p1) into dst: panel p at dst + (p - p0) * kp * 64, pair kk of
@@ -133,7 +141,7 @@ void pack_b_bf16(uint32_t* dst, const float* B, long b_rs, long b_cs, int k0, in
 }
 
 template <int MR, int NV>
-void kernel_bf16(int kp, const uint32_t* Ap, int lda, const uint32_t* Bp, float* C, long ldc,
+void kernel_bf16(int kp, const uint32_t* Ap, PackedA la, const uint32_t* Bp, float* C, long ldc,
                  int ncols, float alpha, bool load_c, const float* bias) {
   __m512 acc[MR][NV];
   for (int r = 0; r < MR; ++r)
@@ -143,8 +151,8 @@ void kernel_bf16(int kp, const uint32_t* Ap, int lda, const uint32_t* Bp, float*
     for (int v = 0; v < NV; ++v)
       b[v] = reinterpret_cast<__m512bh>(_mm512_loadu_si512(Bp + kk * kNR + 16 * v));
     for (int r = 0; r < MR; ++r) {
-      const __m512bh a =
-          reinterpret_cast<__m512bh>(_mm512_set1_epi32(static_cast<int>(Ap[r * lda + kk])));
+      const __m512bh a = reinterpret_cast<__m512bh>(
+          _mm512_set1_epi32(static_cast<int>(Ap[r * la.rs + kk * la.ks])));
       for (int v = 0; v < NV; ++v) acc[r][v] = _mm512_dpbf16_ps(acc[r][v], a, b[v]);
     }
   }
@@ -152,28 +160,28 @@ void kernel_bf16(int kp, const uint32_t* Ap, int lda, const uint32_t* Bp, float*
 }
 
 template <int NV, int MR>
-void kernel_bf16_rows(int m, int kp, const uint32_t* Ap, int lda, const uint32_t* Bp, float* C,
+void kernel_bf16_rows(int m, int kp, const uint32_t* Ap, PackedA la, const uint32_t* Bp, float* C,
                       long ldc, int ncols, float alpha, bool load_c, const float* bias) {
   if constexpr (MR > 0) {
     if (m == MR)
-      kernel_bf16<MR, NV>(kp, Ap, lda, Bp, C, ldc, ncols, alpha, load_c, bias);
+      kernel_bf16<MR, NV>(kp, Ap, la, Bp, C, ldc, ncols, alpha, load_c, bias);
     else
-      kernel_bf16_rows<NV, MR - 1>(m, kp, Ap, lda, Bp, C, ldc, ncols, alpha, load_c, bias);
+      kernel_bf16_rows<NV, MR - 1>(m, kp, Ap, la, Bp, C, ldc, ncols, alpha, load_c, bias);
   }
 }
 
 template <int NV>
-void panel_rows_bf16(int mb, int kp, const uint32_t* Ap, const uint32_t* Bp, float* C, long ldc,
-                     int ncols, float alpha, bool load_c, const float* bias) {
+void panel_rows_bf16(int mb, int kp, const uint32_t* Ap, PackedA la, const uint32_t* Bp, float* C,
+                     long ldc, int ncols, float alpha, bool load_c, const float* bias) {
   constexpr int MR = rows_for(NV);
   for (int i = 0; i < mb; i += MR) {
     const int m = std::min(MR, mb - i);
-    const uint32_t* a = Ap + static_cast<std::size_t>(i) * kp;
+    const uint32_t* a = Ap + i * la.rs;
     float* c = C + i * ldc;
     if (m == MR)
-      kernel_bf16<MR, NV>(kp, a, kp, Bp, c, ldc, ncols, alpha, load_c, bias);
+      kernel_bf16<MR, NV>(kp, a, la, Bp, c, ldc, ncols, alpha, load_c, bias);
     else
-      kernel_bf16_rows<NV, MR - 1>(m, kp, a, kp, Bp, c, ldc, ncols, alpha, load_c, bias);
+      kernel_bf16_rows<NV, MR - 1>(m, kp, a, la, Bp, c, ldc, ncols, alpha, load_c, bias);
   }
 }
 
@@ -185,7 +193,7 @@ void gemm_panels_bf16(int M, int N, int K, float alpha, const float* A, long a_r
   thread_local std::vector<uint32_t, Eigen::aligned_allocator<uint32_t>> packed_a, packed_b;
   const int kpmax = (std::min(K, kKC) + 1) / 2;
   const std::size_t need_b = static_cast<std::size_t>(p1 - p0) * kpmax * kNR;
-  const std::size_t need_a = static_cast<std::size_t>(kMC) * kpmax;
+  const std::size_t need_a = static_cast<std::size_t>(kMC) * kpmax;  // kMC: a multiple of 16
   if (packed_b.size() < need_b) packed_b.resize(need_b);
   if (packed_a.size() < need_a) packed_a.resize(need_a);
   for (int k0 = 0; k0 < K; k0 += kKC) {
@@ -195,7 +203,7 @@ void gemm_panels_bf16(int M, int N, int K, float alpha, const float* A, long a_r
     const bool load_c = first ? accumulate : true;
     for (int i0 = 0; i0 < M; i0 += kMC) {
       const int mb = std::min(kMC, M - i0);
-      pack_a_bf16(packed_a.data(), A, a_rs, a_cs, i0, mb, k0, kc);
+      const PackedA la = pack_a_bf16(packed_a.data(), A, a_rs, a_cs, i0, mb, k0, kc);
       for (int p = p0; p < p1; ++p) {
         const int n0 = p * kNR, ncols = std::min(kNR, N - n0);
         const uint32_t* Bp = packed_b.data() + static_cast<std::size_t>(p - p0) * kp * kNR;
@@ -203,16 +211,16 @@ void gemm_panels_bf16(int M, int N, int K, float alpha, const float* A, long a_r
         float* c = C + i0 * ldc + n0;
         switch ((ncols + 15) / 16) {
           case 4:
-            panel_rows_bf16<4>(mb, kp, packed_a.data(), Bp, c, ldc, ncols, alpha, load_c, bp);
+            panel_rows_bf16<4>(mb, kp, packed_a.data(), la, Bp, c, ldc, ncols, alpha, load_c, bp);
             break;
           case 3:
-            panel_rows_bf16<3>(mb, kp, packed_a.data(), Bp, c, ldc, ncols, alpha, load_c, bp);
+            panel_rows_bf16<3>(mb, kp, packed_a.data(), la, Bp, c, ldc, ncols, alpha, load_c, bp);
             break;
           case 2:
-            panel_rows_bf16<2>(mb, kp, packed_a.data(), Bp, c, ldc, ncols, alpha, load_c, bp);
+            panel_rows_bf16<2>(mb, kp, packed_a.data(), la, Bp, c, ldc, ncols, alpha, load_c, bp);
             break;
           default:
-            panel_rows_bf16<1>(mb, kp, packed_a.data(), Bp, c, ldc, ncols, alpha, load_c, bp);
+            panel_rows_bf16<1>(mb, kp, packed_a.data(), la, Bp, c, ldc, ncols, alpha, load_c, bp);
         }
       }
     }

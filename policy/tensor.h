@@ -56,17 +56,20 @@ using Buffer = std::vector<T, BufferAllocator<T>>;
 // column is summed serially in row order: the result does not depend on the thread count.
 template <class T>
 void colsum_accumulate(T* acc, const T* X, int R, int C, int ld) {
-  constexpr int kBlock = 16;
+  // Row by row over a block of columns (X is read in order, once), each column's sum still taken
+  // over the rows in order: the result does not depend on the blocking or the thread count.
+  constexpr int kBlock = 256;
   const int nblocks = (C + kBlock - 1) / kBlock;
-#pragma omp parallel for schedule(static) if (static_cast <long>(R) * C > 32768)
+#pragma omp parallel for schedule(static) if (static_cast <long>(R) * C > 32768 && nblocks > 1)
   for (int blk = 0; blk < nblocks; ++blk) {
-    const int c0 = blk * kBlock, c1 = std::min(C, c0 + kBlock);
+    const int c0 = blk * kBlock, w = std::min(C, c0 + kBlock) - c0;
     T part[kBlock] = {};
     for (int r = 0; r < R; ++r) {
-      const T* row = X + static_cast<std::size_t>(r) * ld;
-      for (int c = c0; c < c1; ++c) part[c - c0] += row[c];
+      const T* row = X + static_cast<std::size_t>(r) * ld + c0;
+#pragma omp simd
+      for (int c = 0; c < w; ++c) part[c] += row[c];
     }
-    for (int c = c0; c < c1; ++c) acc[c] += part[c - c0];
+    for (int c = 0; c < w; ++c) acc[c0 + c] += part[c];
   }
 }
 

@@ -165,9 +165,9 @@ void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, lo
 
 }  // namespace
 
-void gemm_f32(MatmulPrecision mm, int M, int N, int K, float alpha, const float* A, long a_rs,
-              long a_cs, const float* B, long b_rs, long b_cs, bool accumulate, const float* bias,
-              float* C, long ldc) {
+void gemm_f32([[maybe_unused]] MatmulPrecision mm, int M, int N, int K, float alpha, const float* A,
+              long a_rs, long a_cs, const float* B, long b_rs, long b_cs, bool accumulate,
+              const float* bias, float* C, long ldc) {
   if (M <= 0 || N <= 0) return;
   if (K <= 0) {
     for (int i = 0; i < M; ++i)
@@ -178,13 +178,9 @@ void gemm_f32(MatmulPrecision mm, int M, int N, int K, float alpha, const float*
     return;
   }
   const int panels = (N + kNR - 1) / kNR;
-  // A product called outside any parallel region (batch 1: nothing else to split) shares its
-  // column panels among the threads; every element is computed by the same code either way,
-  // so the result does not depend on the thread count.
-  const bool bf16 = mm == MatmulPrecision::medium && bf16_matmul_available();
   auto run = [&](int p0, int p1) {
 #ifdef __AVX512BF16__
-    if (bf16) {
+    if (mm == MatmulPrecision::medium) {
       gemm_panels_bf16(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc, p0,
                        p1);
       return;
@@ -192,6 +188,9 @@ void gemm_f32(MatmulPrecision mm, int M, int N, int K, float alpha, const float*
 #endif
     gemm_panels(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc, p0, p1);
   };
+  // A product called outside any parallel region (batch 1: nothing else to split) shares its
+  // column panels among the threads; every element is computed by the same code either way,
+  // so the result does not depend on the thread count.
   const int threads = omp_in_parallel() ? 1 : std::min(omp_get_max_threads(), panels);
   if (threads > 1 && 2.0 * M * N * K >= 2e6) {
 #pragma omp parallel num_threads(threads)

@@ -37,6 +37,18 @@ inline __m512 pairs_of(__m512 lo, __m512 hi) {
   return reinterpret_cast<__m512>(_mm512_cvtne2ps_pbh(hi, lo));
 }
 
+// dst[j] = the pair (r0[j], r1[j]) for the lanes in m, zero elsewhere; r1 null: (r0[j], 0). Two
+// rows of a row-major operand, interleaved: pairs along its row index.
+inline void interleave_rows(uint32_t* dst, const float* r0, const float* r1, __mmask16 m) {
+  // 16-bit element 2j of the result is lo[j], 2j + 1 is hi[j]
+  const __m512i inter = _mm512_set_epi16(31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24,
+                                         8, 23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
+  const __m512 lo = _mm512_maskz_loadu_ps(m, r0);
+  const __m512 hi = r1 ? _mm512_maskz_loadu_ps(m, r1) : _mm512_setzero_ps();
+  _mm512_storeu_si512(
+      dst, _mm512_permutexvar_epi16(inter, reinterpret_cast<__m512i>(_mm512_cvtne2ps_pbh(hi, lo))));
+}
+
 // Up to 32 contiguous floats (n of them, the rest zero) as pairs.
 inline __m512 pairs_from(const float* src, int n) {
   return pairs_of(_mm512_maskz_loadu_ps(lanes(n), src),
@@ -62,20 +74,11 @@ PackedA pack_a_bf16(uint32_t* dst, const float* A, long a_rs, long a_cs, int i0,
     // A^T stored row-major (dy^T x, p^T dc): rows k and k + 1 of A^T interleaved are pair kk of
     // 16 consecutive rows of A.
     const long ks = (mb + 15) / 16 * 16;
-    const __m512i inter =
-        _mm512_set_epi16(31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8, 23, 7, 22, 6,
-                         21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
     for (int kk = 0; kk < kp; ++kk) {
       const float* r0 = A + (k0 + 2 * kk) * a_cs + i0;
-      const bool r1 = 2 * kk + 1 < kc;
-      for (int rb = 0; rb < mb; rb += 16) {
-        const __mmask16 m = lanes(mb - rb);
-        const __m512 lo = _mm512_maskz_loadu_ps(m, r0 + rb);
-        const __m512 hi = r1 ? _mm512_maskz_loadu_ps(m, r0 + a_cs + rb) : _mm512_setzero_ps();
-        _mm512_storeu_si512(dst + kk * ks + rb,
-                            _mm512_permutexvar_epi16(
-                                inter, reinterpret_cast<__m512i>(_mm512_cvtne2ps_pbh(hi, lo))));
-      }
+      const float* r1 = 2 * kk + 1 < kc ? r0 + a_cs : nullptr;
+      for (int rb = 0; rb < mb; rb += 16)
+        interleave_rows(dst + kk * ks + rb, r0 + rb, r1 ? r1 + rb : nullptr, lanes(mb - rb));
     }
     return {1, ks};
   }
@@ -93,24 +96,15 @@ PackedA pack_a_bf16(uint32_t* dst, const float* A, long a_rs, long a_cs, int i0,
 void pack_b_bf16(uint32_t* dst, const float* B, long b_rs, long b_cs, int k0, int kc, int N, int p0,
                  int p1) {
   const int kp = (kc + 1) / 2;
-  // (lo, hi) interleaved: 16-bit element 2j is lo[j], 2j + 1 is hi[j]
-  const __m512i inter = _mm512_set_epi16(31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24,
-                                         8, 23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
   for (int p = p0; p < p1; ++p) {
     uint32_t* d = dst + static_cast<std::size_t>(p - p0) * kp * kNR;
     const int n0 = p * kNR, nw = std::min(kNR, N - n0);
     if (b_cs == 1) {
       for (int kk = 0; kk < kp; ++kk) {
         const float* r0 = B + (k0 + 2 * kk) * b_rs + n0;
-        const bool r1 = 2 * kk + 1 < kc;
-        for (int c = 0; c < kNR; c += 16) {
-          const __mmask16 m = lanes(nw - c);
-          const __m512 lo = _mm512_maskz_loadu_ps(m, r0 + c);
-          const __m512 hi = r1 ? _mm512_maskz_loadu_ps(m, r0 + b_rs + c) : _mm512_setzero_ps();
-          _mm512_storeu_si512(d + kk * kNR + c,
-                              _mm512_permutexvar_epi16(
-                                  inter, reinterpret_cast<__m512i>(_mm512_cvtne2ps_pbh(hi, lo))));
-        }
+        const float* r1 = 2 * kk + 1 < kc ? r0 + b_rs : nullptr;
+        for (int c = 0; c < kNR; c += 16)
+          interleave_rows(d + kk * kNR + c, r0 + c, r1 ? r1 + c : nullptr, lanes(nw - c));
       }
       continue;
     }

@@ -34,11 +34,12 @@ done
 python3 - "$log" <<'PY'
 import json, re, statistics, sys
 torch = {"fwd": [], "fwdbwd": [], "fwd1": [], "td3": []}
-ours = {}
+ours, bf16 = {}, {}
 for line in open(sys.argv[1]):
     if line.startswith("{"):
         j = json.loads(line)
         key = (j["threads"], j.get("matmul_precision", "highest"))
+        bf16[key] = j.get("bf16", False)
         o = ours.setdefault(key, {"fwd": [], "fwdbwd": [], "fwd1": [], "td3": []})
         for k, key in (("fwd", "actor_fwd_b100_ms"), ("fwdbwd", "actor_fwdbwd_b100_ms"),
                        ("fwd1", "actor_fwd_b1_ms"), ("td3", "td3_unit_ms")):
@@ -55,7 +56,8 @@ names = {"fwd": "actor forward, batch 100", "fwdbwd": "actor forward+backward, b
          "fwd1": "actor forward, batch 1", "td3": "TD3 unit: 2 critic + 1 actor update, batch 100"}
 med = lambda v: statistics.median(v) if v else float("nan")
 threads = sorted(ours, key=lambda k: (k[1] != "highest", -k[0]))
-label = lambda k: f"anymorph {k[0]} thr" + (" bf16" if k[1] == "medium" else "")
+label = lambda k: f"anymorph {k[0]} thr" + (
+    "" if k[1] == "highest" else " bf16" if bf16[k] else " medium (no bf16 here)")
 head = "| what | PyTorch 1.13 (1 thread) ms | " + " | ".join(
     f"{label(t)} ms | speed-up" for t in threads) + " |"
 print(head)

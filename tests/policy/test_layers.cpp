@@ -333,30 +333,39 @@ TEST_CASE("batch slicing over threads is exact and deterministic", "[model]") {
   });
 }
 
-TEST_CASE("a float batch-1 forward is bit-identical on 1 and 2 threads", "[model]") {
-  // At batch 1 the threads share each product's column panels (gemm_f32) and the heads: every
-  // output element is still computed by the same instructions.
+TEST_CASE("a float forward is bit-identical on 1 and 2 threads, at both matmul precisions",
+          "[model]") {
+  // At batch 1 the threads share each product's column panels (gemm_f32) and the heads; at batch
+  // 4 they take two samples each. Either way every output element is computed by the same
+  // instructions (a row's products do not depend on the rows around it).
   Model<float> m(ModelConfig::paper(), Kind::Actor);
   m.init(4);
   std::vector<int64_t> obs(133), act = {0, 1, 2, 3, 4, 5};
   for (int i = 0; i < 133; ++i) obs[i] = i;
   std::mt19937_64 g(2);
   std::normal_distribution<float> nd;
-  std::vector<float> state(133);
+  std::vector<float> state(4 * 133);
   for (float& x : state) x = nd(g);
-  auto run = [&](int threads) {
+  auto run = [&](int threads, int B) {
     omp_set_num_threads(threads);
     Workspace<float> ws;
-    std::vector<float> out(6), attn(6 * 133);
-    m.forward(ws, {obs, act, state.data(), nullptr, 1}, out.data());
+    std::vector<float> out(B * 6), attn(B * 6 * 133);
+    m.forward(ws, {obs, act, state.data(), nullptr, B}, out.data());
     m.cross_attention_last(ws, attn.data());
     out.insert(out.end(), attn.begin(), attn.end());
     return out;
   };
   const int saved = omp_get_max_threads();
-  const std::vector<float> one = run(1), two = run(2);
+  for (MatmulPrecision mm : {MatmulPrecision::highest, MatmulPrecision::medium})
+    for (int B : {1, 4}) {
+      m.set_matmul_precision(mm);
+      INFO("matmul precision " << matmul_precision_name(mm) << ", batch " << B);
+      const std::vector<float> one = run(1, B), two = run(2, B);
+      CHECK(one == two);
+      // the first sample of the batch is the batch-1 result
+      if (B == 4) CHECK(std::equal(one.begin(), one.begin() + 6, run(1, 1).begin()));
+    }
   omp_set_num_threads(saved);
-  CHECK(one == two);
 }
 
 TEST_CASE("backward after a failed forward is an error, not a stale pass", "[model]") {

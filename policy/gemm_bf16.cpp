@@ -112,6 +112,10 @@ void pack_b_bf16(uint32_t* dst, const float* B, long b_rs, long b_cs, int k0, in
       // x W^T, q k^T: column n of B is contiguous along k, so its pairs are already adjacent;
       // 16 columns x 32 k through one register transpose, padding columns zero.
       for (int nb = 0; nb < kNR; nb += 16) {
+        if (nb >= nw) {  // padding columns only (the last panel of q k^T over 133 keys)
+          for (int kk = 0; kk < kp; ++kk) std::fill_n(d + kk * kNR + nb, 16, 0u);
+          continue;
+        }
         for (int kb = 0; kb < kc; kb += 32) {
           const int nk = std::min(32, kc - kb);
           __m512 r[16];

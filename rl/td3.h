@@ -53,7 +53,7 @@ struct Td3Config {
   double lr = -1;         // Adam, actor and critics
   double grad_clip = -1;  // gradient-norm clip (actor and critics separately); 0 disables it
   // Float products of every network (policy/gemm.h): "highest" (float) or "medium" (bfloat16
-  // operands, float accumulation: ~1.4x faster updates at the paper's size, ~1e-2 relative error).
+  // operands, float accumulation: up to 1.4x faster updates at the paper's size, ~1e-2 error).
   std::string matmul_precision = "highest";
 };
 

@@ -90,34 +90,6 @@ void kernel(int kc, const float* A, long a_rs, long a_cs, const float* Bp, long 
   store_block<MR, NV>(acc, C, ldc, ncols, alpha, load_c, bias);
 }
 
-// kernel<m, NV> for a run-time row count m in [1, MR].
-template <int NV, int MR>
-void kernel_rows(int m, int kc, const float* A, long a_rs, long a_cs, const float* Bp, long ldbp,
-                 float* C, long ldc, int ncols, float alpha, bool load_c, const float* bias) {
-  if constexpr (MR > 0) {
-    if (m == MR)
-      kernel<MR, NV>(kc, A, a_rs, a_cs, Bp, ldbp, C, ldc, ncols, alpha, load_c, bias);
-    else
-      kernel_rows<NV, MR - 1>(m, kc, A, a_rs, a_cs, Bp, ldbp, C, ldc, ncols, alpha, load_c, bias);
-  }
-}
-
-template <int NV>
-void panel_rows(int i0, int i1, int kc, const float* A, long a_rs, long a_cs, const float* Bp,
-                long ldbp, float* C, long ldc, int ncols, float alpha, bool load_c,
-                const float* bias) {
-  constexpr int MR = rows_for(NV);
-  for (int i = i0; i < i1; i += MR) {
-    const int m = std::min(MR, i1 - i);
-    const float* a = A + i * a_rs;
-    float* c = C + i * ldc;
-    if (m == MR)
-      kernel<MR, NV>(kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bias);
-    else
-      kernel_rows<NV, MR - 1>(m, kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bias);
-  }
-}
-
 // The columns of panels [p0, p1) of C.
 void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
                  const float* B, long b_rs, long b_cs, bool accumulate, const float* bias, float* C,
@@ -145,19 +117,11 @@ void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, lo
         const long ldbp = direct ? b_rs : kNR;
         const float* bp = first && bias ? bias + n0 : nullptr;
         float* c = C + n0;
-        switch ((ncols + 15) / 16) {
-          case 4:
-            panel_rows<4>(i0, i1, kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bp);
-            break;
-          case 3:
-            panel_rows<3>(i0, i1, kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bp);
-            break;
-          case 2:
-            panel_rows<2>(i0, i1, kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bp);
-            break;
-          default:
-            panel_rows<1>(i0, i1, kc, a, a_rs, a_cs, Bp, ldbp, c, ldc, ncols, alpha, load_c, bp);
-        }
+        for_row_blocks(ncols, i1 - i0, [&](auto nv, auto rows, int i) {
+          kernel<decltype(rows)::value, decltype(nv)::value>(kc, a + (i0 + i) * a_rs, a_rs, a_cs,
+                                                             Bp, ldbp, c + (i0 + i) * ldc, ldc,
+                                                             ncols, alpha, load_c, bp);
+        });
       }
     }
   }

@@ -157,32 +157,6 @@ void kernel_bf16(int kp, const uint32_t* Ap, PackedA la, const uint32_t* Bp, flo
   store_block<MR, NV>(acc, C, ldc, ncols, alpha, load_c, bias);
 }
 
-template <int NV, int MR>
-void kernel_bf16_rows(int m, int kp, const uint32_t* Ap, PackedA la, const uint32_t* Bp, float* C,
-                      long ldc, int ncols, float alpha, bool load_c, const float* bias) {
-  if constexpr (MR > 0) {
-    if (m == MR)
-      kernel_bf16<MR, NV>(kp, Ap, la, Bp, C, ldc, ncols, alpha, load_c, bias);
-    else
-      kernel_bf16_rows<NV, MR - 1>(m, kp, Ap, la, Bp, C, ldc, ncols, alpha, load_c, bias);
-  }
-}
-
-template <int NV>
-void panel_rows_bf16(int mb, int kp, const uint32_t* Ap, PackedA la, const uint32_t* Bp, float* C,
-                     long ldc, int ncols, float alpha, bool load_c, const float* bias) {
-  constexpr int MR = rows_for(NV);
-  for (int i = 0; i < mb; i += MR) {
-    const int m = std::min(MR, mb - i);
-    const uint32_t* a = Ap + i * la.rs;
-    float* c = C + i * ldc;
-    if (m == MR)
-      kernel_bf16<MR, NV>(kp, a, la, Bp, c, ldc, ncols, alpha, load_c, bias);
-    else
-      kernel_bf16_rows<NV, MR - 1>(m, kp, a, la, Bp, c, ldc, ncols, alpha, load_c, bias);
-  }
-}
-
 }  // namespace
 
 void gemm_panels_bf16(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
@@ -207,19 +181,10 @@ void gemm_panels_bf16(int M, int N, int K, float alpha, const float* A, long a_r
         const uint32_t* Bp = packed_b.data() + static_cast<std::size_t>(p - p0) * kp * kNR;
         const float* bp = first && bias ? bias + n0 : nullptr;
         float* c = C + i0 * ldc + n0;
-        switch ((ncols + 15) / 16) {
-          case 4:
-            panel_rows_bf16<4>(mb, kp, packed_a.data(), la, Bp, c, ldc, ncols, alpha, load_c, bp);
-            break;
-          case 3:
-            panel_rows_bf16<3>(mb, kp, packed_a.data(), la, Bp, c, ldc, ncols, alpha, load_c, bp);
-            break;
-          case 2:
-            panel_rows_bf16<2>(mb, kp, packed_a.data(), la, Bp, c, ldc, ncols, alpha, load_c, bp);
-            break;
-          default:
-            panel_rows_bf16<1>(mb, kp, packed_a.data(), la, Bp, c, ldc, ncols, alpha, load_c, bp);
-        }
+        for_row_blocks(ncols, mb, [&](auto nv, auto rows, int i) {
+          kernel_bf16<decltype(rows)::value, decltype(nv)::value>(
+              kp, packed_a.data() + i * la.rs, la, Bp, c + i * ldc, ldc, ncols, alpha, load_c, bp);
+        });
       }
     }
   }

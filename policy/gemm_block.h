@@ -4,6 +4,8 @@
 #ifdef __AVX512F__
 #include <immintrin.h>
 
+#include <type_traits>
+
 namespace anymorph::policy::gemm_detail {
 
 constexpr int kNR = 64;   // columns per packed panel of B: 4 zmm registers
@@ -14,6 +16,44 @@ constexpr int kMC = 144;  // rows of A per block, a multiple of every kernel's M
 // keep both FMA pipes busy through the FMA latency.
 constexpr int rows_for(int nv) {
   return nv == 4 ? 6 : nv == 3 ? 8 : nv == 2 ? 12 : 16;
+}
+
+// f(std::integral_constant<int, R>{}) for a run-time row count m in [1, MR]: the kernel
+// instantiated for exactly the rows left.
+template <int MR, class F>
+inline void with_rows(int m, F&& f) {
+  if constexpr (MR > 0) {
+    if (m == MR)
+      f(std::integral_constant<int, MR>{});
+    else
+      with_rows<MR - 1>(m, f);
+  }
+}
+
+// One panel ncols wide (NV = ceil(ncols / 16) vectors, 1..4), rows [0, m) in kernel calls of
+// rows_for(NV) rows and one shorter call for the rest: f(NV, R, i) with NV and R as
+// std::integral_constant, i the first row of the call.
+template <class F>
+inline void for_row_blocks(int ncols, int m, F&& f) {
+  auto rows = [&](auto nv) {
+    constexpr int MR = rows_for(decltype(nv)::value);
+    int i = 0;
+    for (; i + MR <= m; i += MR) f(nv, std::integral_constant<int, MR>{}, i);
+    if (i < m) with_rows<MR - 1>(m - i, [&](auto r) { f(nv, r, i); });
+  };
+  switch ((ncols + 15) / 16) {
+    case 4:
+      rows(std::integral_constant<int, 4>{});
+      break;
+    case 3:
+      rows(std::integral_constant<int, 3>{});
+      break;
+    case 2:
+      rows(std::integral_constant<int, 2>{});
+      break;
+    default:
+      rows(std::integral_constant<int, 1>{});
+  }
 }
 
 // In place: r[j] becomes column j of the 16 x 16 block whose rows were r[0..15] (three shuffle

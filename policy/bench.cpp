@@ -275,7 +275,7 @@ std::vector<GemmBenchRow> run_gemm_bench(int reps) {
   struct Shape {
     const char* name;
     int M, N, K, calls;
-    long a_rs, a_cs, b_rs, b_cs;  // negative: derived from the shape (see below)
+    long a_rs, a_cs, b_rs, b_cs;
   };
   const int R = 50 * 133, d = 128, ff = 256, Ns = 133, dh = 64;
   const Shape shapes[] = {
@@ -293,11 +293,11 @@ std::vector<GemmBenchRow> run_gemm_bench(int reps) {
   for (const Shape& s : shapes) {
     // Operands sized for their strides; the per-head products walk through `calls` different
     // operand blocks, as the attention does over a slice's samples.
-    const std::size_t a_n = static_cast<std::size_t>(
-                                std::max<long>((s.M - 1) * s.a_rs + (s.K - 1) * s.a_cs + 1, 1)) *
-                            s.calls,
-                      b_n = static_cast<std::size_t>((s.K - 1) * s.b_rs + (s.N - 1) * s.b_cs + 1) *
-                            s.calls;
+    auto extent = [&](long rows, long cols, long rs, long cs) {  // elements one operand spans
+      return static_cast<std::size_t>((rows - 1) * rs + (cols - 1) * cs + 1) * s.calls;
+    };
+    const std::size_t a_n = extent(s.M, s.K, s.a_rs, s.a_cs),
+                      b_n = extent(s.K, s.N, s.b_rs, s.b_cs);
     std::vector<float> A(a_n), B(b_n), C(static_cast<std::size_t>(s.M) * s.N * s.calls);
     for (float& x : A) x = static_cast<float>(rng.normal());
     for (float& x : B) x = static_cast<float>(rng.normal());

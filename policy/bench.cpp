@@ -211,7 +211,7 @@ PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
   Network<float>& actor = *actor_p;
   actor.init(0);
   actor.set_matmul_precision(o.matmul);
-  res.bf16 = o.matmul == MatmulPrecision::medium && bf16_matmul_available();
+  res.bf16 = bf16_products(o.matmul);
   std::vector<int64_t> obs(Ns), act(Na);
   std::iota(obs.begin(), obs.end(), 0);
   std::iota(act.begin(), act.end(), 0);

@@ -58,6 +58,10 @@ constexpr bool bf16_matmul_available() {
   return false;
 #endif
 }
+// Whether float products at p really run on bfloat16 operands here.
+constexpr bool bf16_products(MatmulPrecision p) {
+  return p == MatmulPrecision::medium && bf16_matmul_available();
+}
 
 // float: the AVX-512 kernel when compiled for it, else gemm_eigen. Deterministic: the summation
 // order depends only on the shapes.

@@ -38,10 +38,10 @@ void run_check(const CheckArgs& a) {
   std::printf("%s: %s V_obs=%d V_act=%d D=%d M=%d d=%d heads=%d ff=%d layers=%d, %s\n",
               a.weights.c_str(), kind_name(r.kind), c.V_obs, c.V_act, c.D, c.M, c.d_model, c.heads,
               c.ff, c.layers,
-              a.precision == "float" && mm == MatmulPrecision::medium
-                  ? (bf16_matmul_available() ? "float, bfloat16 products"
-                                             : "float (no AVX512-BF16 here: float products)")
-                  : a.precision.c_str());
+              a.precision != "float"          ? a.precision.c_str()
+              : bf16_products(mm)             ? "float, bfloat16 products"
+              : mm == MatmulPrecision::medium ? "float (no AVX512-BF16 here: float products)"
+                                              : "float");
   int bad = 0;
   for (const auto& e : r.entries) {
     const bool ok = e.rel_error < a.tol;

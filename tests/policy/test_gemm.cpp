@@ -64,8 +64,7 @@ Strides strides_for(int layout, int R, int C, int pad) {
 
 template <class T>
 void check_layouts(double tol, MatmulPrecision mm = MatmulPrecision::highest) {
-  const bool bf16 =
-      std::is_same_v<T, float> && mm == MatmulPrecision::medium && bf16_matmul_available();
+  const bool bf16 = std::is_same_v<T, float> && anymorph::policy::bf16_products(mm);
   std::mt19937_64 g(7);
   std::normal_distribution<double> nd;
   const Shape shapes[] = {{1, 1, 1},      {5, 3, 7},       {6, 64, 128},  {13, 65, 33},

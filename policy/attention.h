@@ -44,7 +44,7 @@ void zero_resize(V& v, std::size_t n) {
 // ctx [B*Nq, d] = concat_h softmax(Q_h K_h^T * scale) V_h; p [B, H, Nq, Nk] keeps the weights.
 // Q rows have stride ldq, K stride ldk, V stride ldv; head h reads columns [h*dh, (h+1)*dh).
 template <class T>
-void attention_core_forward(MatmulPrecision mm, T* ctx, T* p, const T* Q, int ldq, const T* K,
+void attention_core_forward(Matmul mm, T* ctx, T* p, const T* Q, int ldq, const T* K,
                             int ldk, const T* V, int ldv, int B, int Nq, int Nk, int H, int dh) {
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
   const int d = H * dh;
@@ -56,9 +56,9 @@ void attention_core_forward(MatmulPrecision mm, T* ctx, T* p, const T* Q, int ld
       const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;             // [Nk, dh]
       const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;             // [Nk, dh]
       T* s = p + (static_cast<std::size_t>(b) * H + h) * Nq * Nk;                   // [Nq, Nk]
-      gemm<T>(mm, Nq, Nk, dh, scale, q, ldq, 1, k, 1, ldk, false, nullptr, s, Nk);  // q k^T
+      gemm<T>(mm.precision, Nq, Nk, dh, scale, q, ldq, 1, k, 1, ldk, false, nullptr, s, Nk);  // q k^T
       softmax_rows(s, Nq, Nk);
-      gemm<T>(mm, Nq, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr,
+      gemm<T>(mm.precision, Nq, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr,
               ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, d);  // p v
     }
 }
@@ -67,7 +67,7 @@ void attention_core_forward(MatmulPrecision mm, T* ctx, T* p, const T* Q, int ld
 // lddk, lddv); with accumulate false they are overwritten instead (every element is written once).
 // ds [B, H, Nq, Nk] is scratch.
 template <class T>
-void attention_core_backward(MatmulPrecision mm, T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv,
+void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv,
                              T* ds, const T* dctx, const T* p, const T* Q, int ldq, const T* K,
                              int ldk, const T* V, int ldv, int B, int Nq, int Nk, int H, int dh,
                              bool accumulate = true) {
@@ -84,9 +84,9 @@ void attention_core_backward(MatmulPrecision mm, T* dQ, int lddq, T* dK, int ldd
       const T* pm = p + po;  // [Nq, Nk]
       T* g = ds + po;        // [Nq, Nk]: d p, then d scores
       const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;         // [Nq, dh]
-      gemm<T>(mm, Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g, Nk);  // dc v^T
+      gemm<T>(mm.precision, Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g, Nk);  // dc v^T
       if (dV)                                                                     // dV += p^T dc
-        gemm<T>(mm, Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, accumulate, nullptr,
+        gemm<T>(mm.precision, Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, accumulate, nullptr,
                 dV + static_cast<std::size_t>(b) * Nk * lddv + h * dh, lddv);
       // softmax backward, with the 1/sqrt(dh) of the scores folded in
       for (int i = 0; i < Nq; ++i) {
@@ -96,17 +96,17 @@ void attention_core_backward(MatmulPrecision mm, T* dQ, int lddq, T* dK, int ldd
         const T dot = (gi * pi).sum();
         gi = pi * (gi - dot) * scale;
       }
-      gemm<T>(mm, Nq, dh, Nk, T(1), g, Nk, 1, k, ldk, 1, accumulate, nullptr,
+      gemm<T>(mm.precision, Nq, dh, Nk, T(1), g, Nk, 1, k, ldk, 1, accumulate, nullptr,
               dQ + static_cast<std::size_t>(b) * Nq * lddq + h * dh, lddq);  // dQ += g k
       if (dK)                                                                // dK += g^T q
-        gemm<T>(mm, Nk, dh, Nq, T(1), g, 1, Nk, q, ldq, 1, accumulate, nullptr,
+        gemm<T>(mm.precision, Nk, dh, Nq, T(1), g, 1, Nk, q, ldq, 1, accumulate, nullptr,
                 dK + static_cast<std::size_t>(b) * Nk * lddk + h * dh, lddk);
     }
 }
 
 // out [B*Nq, d] = MHA(xq [B*Nq, d], xkv [B*Nk, d]); xkv == nullptr means self-attention (Nk = Nq).
 template <class T>
-void mha_forward(MatmulPrecision mm, T* out, AttentionCache<T>& c, const T* xq, const T* xkv,
+void mha_forward(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* xkv,
                  const T* P, const AttentionLayout& L, int B, int Nq, int Nk) {
   const int d = L.d, H = L.heads, dh = d / H;
   c.B = B;
@@ -138,7 +138,7 @@ void mha_forward(MatmulPrecision mm, T* out, AttentionCache<T>& c, const T* xq, 
 // dxq [B*Nq, d] += d/dxq. Cross-attention: dxkv [B*Nk, d] += d/dxkv unless dxkv is null (the
 // memory's gradient is not wanted). dP (nullable) accumulates the parameter gradients.
 template <class T>
-void mha_backward(MatmulPrecision mm, T* dxq, T* dxkv, T* dP, const T* dout,
+void mha_backward(Matmul mm, T* dxq, T* dxkv, T* dP, const T* dout,
                   const AttentionCache<T>& c, const T* xq, const T* xkv, const T* P,
                   const AttentionLayout& L, AttentionScratch<T>& s) {
   const int d = L.d, H = L.heads, dh = d / H, B = c.B, Nq = c.Nq, Nk = c.Nk;

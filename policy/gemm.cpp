@@ -90,6 +90,42 @@ void kernel(int kc, const float* A, long a_rs, long a_cs, const float* Bp, long 
   store_block<MR, NV>(acc, C, ldc, ncols, alpha, load_c, bias);
 }
 
+// Where one block of k of B's panels lies: panel p0 at base, the next panel stride floats on,
+// rows ld apart.
+struct BlockOfB {
+  const float* base;
+  long stride, ld;
+};
+
+// The columns of panels [p0, p1) of C; block_of_b(k0, kc) gives the panels of rows [k0, k0 + kc)
+// of B.
+template <class BlockOf>
+void gemm_blocks(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
+                 bool accumulate, const float* bias, float* C, long ldc, int p0, int p1,
+                 BlockOf&& block_of_b) {
+  for (int k0 = 0; k0 < K; k0 += kKC) {
+    const int kc = std::min(kKC, K - k0);
+    const BlockOfB blk = block_of_b(k0, kc);
+    const bool first = k0 == 0;
+    const bool load_c = first ? accumulate : true;
+    const float* a = A + k0 * a_cs;
+    for (int i0 = 0; i0 < M; i0 += kMC) {
+      const int i1 = std::min(M, i0 + kMC);
+      for (int p = p0; p < p1; ++p) {
+        const int n0 = p * kNR, ncols = std::min(kNR, N - n0);
+        const float* Bp = blk.base + (p - p0) * blk.stride;
+        const float* bp = first && bias ? bias + n0 : nullptr;
+        float* c = C + n0;
+        for_row_blocks(ncols, i1 - i0, [&](auto nv, auto rows, int i) {
+          kernel<decltype(rows)::value, decltype(nv)::value>(kc, a + (i0 + i) * a_rs, a_rs, a_cs,
+                                                             Bp, blk.ld, c + (i0 + i) * ldc, ldc,
+                                                             ncols, alpha, load_c, bp);
+        });
+      }
+    }
+  }
+}
+
 // The columns of panels [p0, p1) of C.
 void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
                  const float* B, long b_rs, long b_cs, bool accumulate, const float* bias, float* C,
@@ -102,59 +138,21 @@ void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, lo
   const bool direct = b_cs == 1 && N % 16 == 0;
   const std::size_t need = direct ? 0 : static_cast<std::size_t>(p1 - p0) * std::min(K, kKC) * kNR;
   if (packed.size() < need) packed.resize(need);
-  for (int k0 = 0; k0 < K; k0 += kKC) {
-    const int kc = std::min(kKC, K - k0);
-    if (!direct) pack_b(packed.data(), B, b_rs, b_cs, k0, kc, N, p0, p1);
-    const bool first = k0 == 0;
-    const bool load_c = first ? accumulate : true;
-    const float* a = A + k0 * a_cs;
-    for (int i0 = 0; i0 < M; i0 += kMC) {
-      const int i1 = std::min(M, i0 + kMC);
-      for (int p = p0; p < p1; ++p) {
-        const int n0 = p * kNR, ncols = std::min(kNR, N - n0);
-        const float* Bp = direct ? B + k0 * b_rs + n0
-                                 : packed.data() + static_cast<std::size_t>(p - p0) * kc * kNR;
-        const long ldbp = direct ? b_rs : kNR;
-        const float* bp = first && bias ? bias + n0 : nullptr;
-        float* c = C + n0;
-        for_row_blocks(ncols, i1 - i0, [&](auto nv, auto rows, int i) {
-          kernel<decltype(rows)::value, decltype(nv)::value>(kc, a + (i0 + i) * a_rs, a_rs, a_cs,
-                                                             Bp, ldbp, c + (i0 + i) * ldc, ldc,
-                                                             ncols, alpha, load_c, bp);
-        });
-      }
-    }
-  }
+  gemm_blocks(M, N, K, alpha, A, a_rs, a_cs, accumulate, bias, C, ldc, p0, p1,
+              [&](int k0, int kc) -> BlockOfB {
+                if (direct) return {B + k0 * b_rs + p0 * kNR, kNR, b_rs};
+                pack_b(packed.data(), B, b_rs, b_cs, k0, kc, N, p0, p1);
+                return {packed.data(), static_cast<long>(kc) * kNR, kNR};
+              });
 }
 
-}  // namespace
-
-void gemm_f32([[maybe_unused]] MatmulPrecision mm, int M, int N, int K, float alpha, const float* A,
-              long a_rs, long a_cs, const float* B, long b_rs, long b_cs, bool accumulate,
-              const float* bias, float* C, long ldc) {
-  if (M <= 0 || N <= 0) return;
-  if (K <= 0) {
-    for (int i = 0; i < M; ++i)
-      for (int j = 0; j < N; ++j) {
-        float& c = C[i * ldc + j];
-        c = (accumulate ? c : 0.f) + (bias ? bias[j] : 0.f);
-      }
-    return;
-  }
+// run(p0, p1) over the column panels of an M x N x K product: shared among the threads when
+// called outside any parallel region (batch 1: nothing else to split) and large enough; every
+// element is computed by the same code either way, so the result does not depend on the thread
+// count.
+template <class Run>
+void split_panels(int M, int N, int K, Run&& run) {
   const int panels = (N + kNR - 1) / kNR;
-  auto run = [&](int p0, int p1) {
-#ifdef __AVX512BF16__
-    if (mm == MatmulPrecision::medium) {
-      gemm_panels_bf16(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc, p0,
-                       p1);
-      return;
-    }
-#endif
-    gemm_panels(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc, p0, p1);
-  };
-  // A product called outside any parallel region (batch 1: nothing else to split) shares its
-  // column panels among the threads; every element is computed by the same code either way,
-  // so the result does not depend on the thread count.
   const int threads = omp_in_parallel() ? 1 : std::min(omp_get_max_threads(), panels);
   if (threads > 1 && 2.0 * M * N * K >= 2e6) {
 #pragma omp parallel num_threads(threads)
@@ -167,6 +165,76 @@ void gemm_f32([[maybe_unused]] MatmulPrecision mm, int M, int N, int K, float al
   run(0, panels);
 }
 
+// C for K <= 0: the bias and/or the old C only.
+void no_product(int M, int N, bool accumulate, const float* bias, float* C, long ldc) {
+  for (int i = 0; i < M; ++i)
+    for (int j = 0; j < N; ++j) {
+      float& c = C[i * ldc + j];
+      c = (accumulate ? c : 0.f) + (bias ? bias[j] : 0.f);
+    }
+}
+
+}  // namespace
+
+void gemm_f32([[maybe_unused]] MatmulPrecision mm, int M, int N, int K, float alpha, const float* A,
+              long a_rs, long a_cs, const float* B, long b_rs, long b_cs, bool accumulate,
+              const float* bias, float* C, long ldc) {
+  if (M <= 0 || N <= 0) return;
+  if (K <= 0) return no_product(M, N, accumulate, bias, C, ldc);
+  split_panels(M, N, K, [&](int p0, int p1) {
+#ifdef __AVX512BF16__
+    if (mm == MatmulPrecision::medium) {
+      gemm_panels_bf16(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc, p0,
+                       p1);
+      return;
+    }
+#endif
+    gemm_panels(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc, p0, p1);
+  });
+}
+
+void pack_b(MatmulPrecision mm, PackedB& out, int K, int N, const float* B, long b_rs, long b_cs) {
+  out.K = K;
+  out.N = N;
+  out.precision = mm;
+  out.f32.clear();
+  out.bf16.clear();
+  const int panels = (N + kNR - 1) / kNR;
+#ifdef __AVX512BF16__
+  if (mm == MatmulPrecision::medium) {
+    out.bf16.resize(packed_b_bf16_size(K, N));
+    pack_b_bf16_blocks(out.bf16.data(), B, b_rs, b_cs, K, N);
+    return;
+  }
+#endif
+  // Block k0 / kKC at k0 * panels * kNR, its panels kc * kNR apart (gemm_f32_packed).
+  out.f32.resize(static_cast<std::size_t>(K) * panels * kNR);
+  for (int k0 = 0; k0 < K; k0 += kKC)
+    pack_b(out.f32.data() + static_cast<std::size_t>(k0) * panels * kNR, B, b_rs, b_cs, k0,
+           std::min(kKC, K - k0), N, 0, panels);
+}
+
+void gemm_f32_packed(int M, float alpha, const float* A, long a_rs, long a_cs, const PackedB& B,
+                     bool accumulate, const float* bias, float* C, long ldc) {
+  const int N = B.N, K = B.K, panels = (N + kNR - 1) / kNR;
+  if (M <= 0 || N <= 0) return;
+  if (K <= 0) return no_product(M, N, accumulate, bias, C, ldc);
+  split_panels(M, N, K, [&](int p0, int p1) {
+#ifdef __AVX512BF16__
+    if (B.precision == MatmulPrecision::medium) {
+      gemm_panels_bf16_packed(M, N, K, alpha, A, a_rs, a_cs, B.bf16.data(), accumulate, bias, C,
+                              ldc, p0, p1);
+      return;
+    }
+#endif
+    gemm_blocks(M, N, K, alpha, A, a_rs, a_cs, accumulate, bias, C, ldc, p0, p1,
+                [&](int k0, int kc) -> BlockOfB {
+                  const float* blk = B.f32.data() + static_cast<std::size_t>(k0) * panels * kNR;
+                  return {blk + static_cast<long>(p0) * kc * kNR, static_cast<long>(kc) * kNR, kNR};
+                });
+  });
+}
+
 #else  // no AVX-512: Eigen's product
 
 void gemm_f32(MatmulPrecision, int M, int N, int K, float alpha, const float* A, long a_rs,
@@ -175,6 +243,32 @@ void gemm_f32(MatmulPrecision, int M, int N, int K, float alpha, const float* A,
   gemm_eigen(M, N, K, alpha, A, a_rs, a_cs, B, b_rs, b_cs, accumulate, bias, C, ldc);
 }
 
+void pack_b(MatmulPrecision mm, PackedB& out, int K, int N, const float* B, long b_rs, long b_cs) {
+  out.K = K;
+  out.N = N;
+  out.precision = mm;
+  out.bf16.clear();
+  out.f32.resize(static_cast<std::size_t>(K) * N);  // row-major
+  for (int k = 0; k < K; ++k)
+    for (int n = 0; n < N; ++n) out.f32[static_cast<std::size_t>(k) * N + n] = B[k * b_rs + n * b_cs];
+}
+
+void gemm_f32_packed(int M, float alpha, const float* A, long a_rs, long a_cs, const PackedB& B,
+                     bool accumulate, const float* bias, float* C, long ldc) {
+  gemm_eigen(M, B.N, B.K, alpha, A, a_rs, a_cs, B.f32.data(), B.N, 1, accumulate, bias, C, ldc);
+}
+
 #endif
+
+void PackedWeights::add(MatmulPrecision mm, const float* P, std::size_t w, int in, int out) {
+  entries_.emplace_back(std::pair{w, out}, PackedB{});
+  pack_b(mm, entries_.back().second, in, out, P + w, 1, in);  // B = W^T: (k, n) is W[n, k]
+}
+
+const PackedB* PackedWeights::find(std::size_t w, int out) const {
+  for (const auto& [key, b] : entries_)
+    if (key.first == w && key.second == out) return &b;
+  return nullptr;
+}
 
 }  // namespace anymorph::policy

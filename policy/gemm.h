@@ -13,8 +13,12 @@
 // double-precision tests check the same call sites.
 #pragma once
 #include <Eigen/Core>
+#include <cstddef>
+#include <cstdint>
 #include <string_view>
 #include <type_traits>
+#include <utility>
+#include <vector>
 
 namespace anymorph::policy {
 
@@ -68,6 +72,46 @@ constexpr bool bf16_products(MatmulPrecision p) {
 void gemm_f32(MatmulPrecision mm, int M, int N, int K, float alpha, const float* A, long a_rs,
               long a_cs, const float* B, long b_rs, long b_cs, bool accumulate, const float* bias,
               float* C, long ldc);
+
+// B [K, N] packed once for products that reuse it (a layer's weights between two updates): the
+// panels gemm_f32 would pack on every call, in its precision's format (float, or bf16 pairs at
+// `medium`). A product on a PackedB gives the same bits as gemm_f32 on B itself.
+struct PackedB {
+  int K = 0, N = 0;
+  MatmulPrecision precision = MatmulPrecision::highest;
+  // highest: per block of k, per 64-column panel, kc rows of 64 floats (without AVX-512: B
+  // row-major); medium with bf16: the same with pairs of k (uint32) in place of floats.
+  std::vector<float, Eigen::aligned_allocator<float>> f32;
+  std::vector<uint32_t, Eigen::aligned_allocator<uint32_t>> bf16;
+};
+// out = B [K, N] (element (k, n) at B[k * b_rs + n * b_cs]) packed for precision mm.
+void pack_b(MatmulPrecision mm, PackedB& out, int K, int N, const float* B, long b_rs, long b_cs);
+// C [M, B.N] = alpha A [M, B.K] B (+ C, or + bias), as gemm_f32 with B's precision.
+void gemm_f32_packed(int M, float alpha, const float* A, long a_rs, long a_cs, const PackedB& B,
+                     bool accumulate, const float* bias, float* C, long ldc);
+
+// The packed weight matrices of one parameter buffer, each found by (offset of W in the buffer,
+// rows of W used): the packed in-projection serves as q|k|v, as q alone and as k|v.
+class PackedWeights {
+ public:
+  void clear() { entries_.clear(); }
+  // Packs W [out, in] (row-major, at P + w) as the B = W^T of x W^T.
+  void add(MatmulPrecision mm, const float* P, std::size_t w, int in, int out);
+  const PackedB* find(std::size_t w, int out) const;
+
+ private:
+  std::vector<std::pair<std::pair<std::size_t, int>, PackedB>> entries_;
+};
+
+// What a layer's products need besides their operands: the precision, and the model's weights
+// already packed for it (null: each product packs its own).
+struct Matmul {
+  MatmulPrecision precision = MatmulPrecision::highest;
+  const PackedWeights* weights = nullptr;
+  Matmul(MatmulPrecision p = MatmulPrecision::highest,  // NOLINT: a precision is a Matmul
+         const PackedWeights* w = nullptr)
+      : precision(p), weights(w) {}
+};
 
 // C [M, N] (row stride ldc) = alpha A B + (accumulate ? C : 0) + (bias ? bias[j] : 0).
 template <class T>

@@ -157,20 +157,19 @@ void kernel_bf16(int kp, const uint32_t* Ap, PackedA la, const uint32_t* Bp, flo
   store_block<MR, NV>(acc, C, ldc, ncols, alpha, load_c, bias);
 }
 
-}  // namespace
-
-void gemm_panels_bf16(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
-                      const float* B, long b_rs, long b_cs, bool accumulate, const float* bias,
-                      float* C, long ldc, int p0, int p1) {
-  thread_local std::vector<uint32_t, Eigen::aligned_allocator<uint32_t>> packed_a, packed_b;
+// The columns of panels [p0, p1) of C; block_of_b(k0, kc) gives the packed panels of rows
+// [k0, k0 + kc) of B, panel p0 first, each kp * 64 pairs after the previous.
+template <class BlockOf>
+void gemm_blocks_bf16(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
+                      bool accumulate, const float* bias, float* C, long ldc, int p0, int p1,
+                      BlockOf&& block_of_b) {
+  thread_local std::vector<uint32_t, Eigen::aligned_allocator<uint32_t>> packed_a;
   const int kpmax = (std::min(K, kKC) + 1) / 2;
-  const std::size_t need_b = static_cast<std::size_t>(p1 - p0) * kpmax * kNR;
   const std::size_t need_a = static_cast<std::size_t>(kMC) * kpmax;  // kMC: a multiple of 16
-  if (packed_b.size() < need_b) packed_b.resize(need_b);
   if (packed_a.size() < need_a) packed_a.resize(need_a);
   for (int k0 = 0; k0 < K; k0 += kKC) {
     const int kc = std::min(kKC, K - k0), kp = (kc + 1) / 2;
-    pack_b_bf16(packed_b.data(), B, b_rs, b_cs, k0, kc, N, p0, p1);
+    const uint32_t* blk = block_of_b(k0, kc);
     const bool first = k0 == 0;
     const bool load_c = first ? accumulate : true;
     for (int i0 = 0; i0 < M; i0 += kMC) {
@@ -178,7 +177,7 @@ void gemm_panels_bf16(int M, int N, int K, float alpha, const float* A, long a_r
       const PackedA la = pack_a_bf16(packed_a.data(), A, a_rs, a_cs, i0, mb, k0, kc);
       for (int p = p0; p < p1; ++p) {
         const int n0 = p * kNR, ncols = std::min(kNR, N - n0);
-        const uint32_t* Bp = packed_b.data() + static_cast<std::size_t>(p - p0) * kp * kNR;
+        const uint32_t* Bp = blk + static_cast<std::size_t>(p - p0) * kp * kNR;
         const float* bp = first && bias ? bias + n0 : nullptr;
         float* c = C + i0 * ldc + n0;
         for_row_blocks(ncols, mb, [&](auto nv, auto rows, int i) {
@@ -188,6 +187,49 @@ void gemm_panels_bf16(int M, int N, int K, float alpha, const float* A, long a_r
       }
     }
   }
+}
+
+// Block k0 / kKC of a whole packed B: at k0 / 2 * panels * 64 pairs (every block but the last
+// has kKC rows, an even number).
+std::size_t block_offset_bf16(int k0, int N) {
+  return static_cast<std::size_t>(k0 / 2) * ((N + kNR - 1) / kNR) * kNR;
+}
+
+}  // namespace
+
+void gemm_panels_bf16(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
+                      const float* B, long b_rs, long b_cs, bool accumulate, const float* bias,
+                      float* C, long ldc, int p0, int p1) {
+  thread_local std::vector<uint32_t, Eigen::aligned_allocator<uint32_t>> packed_b;
+  const std::size_t need_b = static_cast<std::size_t>(p1 - p0) * ((std::min(K, kKC) + 1) / 2) * kNR;
+  if (packed_b.size() < need_b) packed_b.resize(need_b);
+  gemm_blocks_bf16(M, N, K, alpha, A, a_rs, a_cs, accumulate, bias, C, ldc, p0, p1,
+                   [&](int k0, int kc) -> const uint32_t* {
+                     pack_b_bf16(packed_b.data(), B, b_rs, b_cs, k0, kc, N, p0, p1);
+                     return packed_b.data();
+                   });
+}
+
+std::size_t packed_b_bf16_size(int K, int N) {
+  const int full = K / kKC * kKC, rest = K - full;
+  return block_offset_bf16(full, N) + block_offset_bf16((rest + 1) / 2 * 2, N);
+}
+
+void pack_b_bf16_blocks(uint32_t* dst, const float* B, long b_rs, long b_cs, int K, int N) {
+  const int panels = (N + kNR - 1) / kNR;
+  for (int k0 = 0; k0 < K; k0 += kKC)
+    pack_b_bf16(dst + block_offset_bf16(k0, N), B, b_rs, b_cs, k0, std::min(kKC, K - k0), N, 0,
+                panels);
+}
+
+void gemm_panels_bf16_packed(int M, int N, int K, float alpha, const float* A, long a_rs,
+                             long a_cs, const uint32_t* Bp, bool accumulate, const float* bias,
+                             float* C, long ldc, int p0, int p1) {
+  gemm_blocks_bf16(M, N, K, alpha, A, a_rs, a_cs, accumulate, bias, C, ldc, p0, p1,
+                   [&](int k0, int kc) -> const uint32_t* {
+                     return Bp + block_offset_bf16(k0, N) +
+                            static_cast<std::size_t>(p0) * ((kc + 1) / 2) * kNR;
+                   });
 }
 }  // namespace anymorph::policy::gemm_detail
 #endif  // __AVX512BF16__

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
+#include <type_traits>
 
 #include "policy/embedding.h"
 #include "policy/features.h"
@@ -72,15 +73,23 @@ template <class T>
 Model<T>::Model(const ModelConfig& cfg, Kind kind)
     : layout_(cfg, kind), params_(layout_.tensors.total()), grads_(layout_.tensors.total()) {}
 
+namespace {
+const TensorSpec& find_tensor(const TensorList& t, std::string_view name) {
+  const TensorSpec* s = t.find(name);
+  if (!s) throw std::out_of_range("model has no tensor named " + std::string(name));
+  return *s;
+}
+}  // namespace
+
 template <class T>
 std::span<T> Model<T>::param(std::string_view name) {
-  const TensorSpec* s = layout_.tensors.find(name);
-  if (!s) throw std::out_of_range("model has no tensor named " + std::string(name));
-  return std::span<T>(params_).subspan(s->offset, s->size);
+  const TensorSpec& s = find_tensor(layout_.tensors, name);
+  return params().subspan(s.offset, s.size);
 }
 template <class T>
 std::span<const T> Model<T>::param(std::string_view name) const {
-  return const_cast<Model*>(this)->param(name);
+  const TensorSpec& s = find_tensor(layout_.tensors, name);
+  return params().subspan(s.offset, s.size);
 }
 
 template <class T>
@@ -93,12 +102,13 @@ void Model<T>::copy_params_from(const Model& other) {
   if (!(other.config() == config()) || other.kind() != kind())
     throw std::invalid_argument("copy_params_from: models differ in config or kind");
   params_ = other.params_;
+  ++version_;
 }
 
 template <class T>
 void Model<T>::init(uint64_t seed) {
   Rng rng(seed);
-  T* P = params_.data();
+  T* P = params().data();
   auto uniform = [&](std::size_t off, std::size_t n, double bound) {
     for (std::size_t i = 0; i < n; ++i) P[off + i] = static_cast<T>(rng.uniform(-bound, bound));
   };
@@ -167,11 +177,13 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
   ws.slices.plan(B);
   ws.parts.resize(ws.slices.count());
   // Validate once, outside the parallel region (exceptions must not cross it).
-  forward_pass(ws.parts[0], {in.obs_ids, in.act_ids, in.state, in.action, 0}, out);
+  const Matmul mm{matmul_};
+  forward_pass(mm, ws.parts[0], {in.obs_ids, in.act_ids, in.state, in.action, 0}, out);
+  const Matmul packed = forward_matmul();
   const std::size_t Ns = in.obs_ids.size(), Na = in.act_ids.size();
   ws.slices.run([&](int c, int b0, int n) {
     forward_pass(
-        ws.parts[c],
+        packed, ws.parts[c],
         {in.obs_ids, in.act_ids, in.state + b0 * Ns, in.action ? in.action + b0 * Na : nullptr, n},
         out + b0 * Na);
   });
@@ -197,8 +209,45 @@ void Model<T>::backward(Workspace<T>& ws, const T* dout, const BackwardRequest<T
 }
 
 template <class T>
-void Model<T>::forward_pass(Pass<T>& ws, const Inputs<T>& in, T* out) const {
-  const MatmulPrecision mm = matmul_;
+Matmul Model<T>::forward_matmul() const {
+  if constexpr (!std::is_same_v<T, float>) {
+    return {matmul_};
+  } else {
+    if (panels_.version.load(std::memory_order_acquire) != version_) {
+      const std::lock_guard<std::mutex> lock(panels_.mu);
+      if (panels_.version.load(std::memory_order_relaxed) != version_) {
+        PackedWeights& w = panels_.panels;
+        const T* P = params_.data();
+        const ModelLayout& L = layout_;
+        w.clear();
+        auto add = [&](const LinearLayout& l) { w.add(matmul_, P, l.w, l.in, l.out); };
+        add(L.obs_proj);
+        add(L.act_proj);
+        for (const EncoderLayerLayout& e : L.encoder) {
+          add(e.self_attn.qkv());
+          add(e.self_attn.out());
+          add(e.linear1);
+          add(e.linear2);
+        }
+        for (const DecoderLayerLayout& e : L.decoder) {
+          add(e.self_attn.qkv());
+          add(e.self_attn.out());
+          add(e.cross_attn.q());
+          add(e.cross_attn.kv());
+          add(e.cross_attn.out());
+          add(e.linear1);
+          add(e.linear2);
+        }
+        add(L.head);
+        panels_.version.store(version_, std::memory_order_release);
+      }
+    }
+    return {matmul_, &panels_.panels};
+  }
+}
+
+template <class T>
+void Model<T>::forward_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out) const {
   const ModelLayout& L = layout_;
   const ModelConfig& c = L.cfg;
   const bool critic = L.kind == Kind::Critic;
@@ -261,7 +310,7 @@ void Model<T>::forward_pass(Pass<T>& ws, const Inputs<T>& in, T* out) const {
 template <class T>
 void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T>& req,
                              T* dP) const {
-  const MatmulPrecision mm = matmul_;
+  const Matmul mm{matmul_};
   const ModelLayout& L = layout_;
   const ModelConfig& c = L.cfg;
   const bool critic = L.kind == Kind::Critic;
@@ -328,7 +377,7 @@ void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T
     // d(state)): dxo[:, :D] = dsrc0 W[:, :D].
     linear_backward(mm, static_cast<T*>(nullptr), dP, ws.dsrc0.data(), ws.xo.data(), P, L.obs_proj,
                     Rs);
-    gemm<T>(mm, Rs, D, L.obs_proj.out, T(1), ws.dsrc0.data(), L.obs_proj.out, 1, P + L.obs_proj.w,
+    gemm<T>(mm.precision, Rs, D, L.obs_proj.out, T(1), ws.dsrc0.data(), L.obs_proj.out, 1, P + L.obs_proj.w,
             L.obs_proj.in, 1, false, nullptr, ws.dxo.data(), wo);
   }
   if (dP) embedding_backward(dP, ws.dxo.data(), wo, ws.obs_ids.data(), Ns, B, L.obs_embedding);

@@ -19,7 +19,9 @@
 // sliced over the threads; smaller ones, and calls from inside a parallel region (e.g. one
 // environment per thread), run on the calling thread alone. Same thread count, same numbers.
 #pragma once
+#include <atomic>
 #include <cstdint>
+#include <mutex>
 #include <span>
 #include <string>
 #include <vector>
@@ -127,6 +129,22 @@ struct Workspace {
   std::vector<Pass<T>> parts;  // [slices]
 };
 
+// Model<float>'s weight matrices packed for its forward products (gemm.h PackedWeights), rebuilt
+// by the first forward after the weights change. Forwards may run concurrently (one environment
+// per thread): the rebuild is serialised, and a forward sees only complete panels. A copy of a
+// model packs its own.
+struct WeightPanelCache {
+  std::mutex mu;
+  std::atomic<uint64_t> version{~uint64_t(0)};  // the Model::version_ they were packed from
+  PackedWeights panels;
+  WeightPanelCache() = default;
+  WeightPanelCache(const WeightPanelCache&) {}
+  WeightPanelCache& operator=(const WeightPanelCache&) {
+    version = ~uint64_t(0);
+    return *this;
+  }
+};
+
 template <class T>
 class Model {
  public:
@@ -137,7 +155,12 @@ class Model {
   Kind kind() const { return layout_.kind; }
   const TensorList& tensors() const { return layout_.tensors; }
 
-  std::span<T> params() { return params_; }
+  // Non-const access counts as a change of the weights (the next forward repacks them, as
+  // PyTorch's in-place version counters do): write through a span taken after the latest forward.
+  std::span<T> params() {
+    ++version_;
+    return params_;
+  }
   std::span<const T> params() const { return params_; }
   std::span<T> grads() { return grads_; }
   std::span<const T> grads() const { return grads_; }
@@ -154,7 +177,10 @@ class Model {
   // How float products round (gemm.h: `highest` float, `medium` bfloat16 operands with float
   // accumulation); a run-time choice, not part of the weights. Double ignores it.
   MatmulPrecision matmul_precision() const { return matmul_; }
-  void set_matmul_precision(MatmulPrecision p) { matmul_ = p; }
+  void set_matmul_precision(MatmulPrecision p) {
+    matmul_ = p;
+    ++version_;  // the panels' format
+  }
 
   // out [B, N_A]: tanh actions (actor) or per-motor Q values (critic). Throws on bad ids/sizes.
   void forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const;
@@ -164,12 +190,16 @@ class Model {
   void cross_attention_last(const Workspace<T>& ws, T* out) const;
 
  private:
-  void forward_pass(Pass<T>& ws, const Inputs<T>& in, T* out) const;
+  void forward_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out) const;
+  // The forward's products: the precision and, for float, the packed weights (rebuilt if stale).
+  Matmul forward_matmul() const;
   void backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T>& req, T* dP) const;
 
   ModelLayout layout_;
   Buffer<T> params_, grads_;
   MatmulPrecision matmul_ = MatmulPrecision::highest;
+  uint64_t version_ = 0;  // counts changes of params_ and matmul_
+  mutable WeightPanelCache panels_;
 };
 
 extern template class Model<float>;

@@ -50,7 +50,7 @@ void add_into(T* y, const T* x, std::size_t n) {
   for (std::size_t i = 0; i < n; ++i) y[i] += x[i];
 }
 template <class T>
-void feed_forward(MatmulPrecision mm, T* out, Buffer<T>& h, const T* x, const T* P,
+void feed_forward(Matmul mm, T* out, Buffer<T>& h, const T* x, const T* P,
                   const LinearLayout& l1, const LinearLayout& l2, int R) {
   h.resize(static_cast<std::size_t>(R) * l1.out);
   linear_forward(mm, h.data(), x, P, l1, R);
@@ -59,7 +59,7 @@ void feed_forward(MatmulPrecision mm, T* out, Buffer<T>& h, const T* x, const T*
 }
 // dx += d/dx of FF at x given dout; dh is scratch.
 template <class T>
-void feed_forward_backward(MatmulPrecision mm, T* dx, T* dP, const T* dout, const Buffer<T>& h,
+void feed_forward_backward(Matmul mm, T* dx, T* dP, const T* dout, const Buffer<T>& h,
                            const T* x, const T* P, const LinearLayout& l1, const LinearLayout& l2,
                            int R, Buffer<T>& dh) {
   dh.resize(h.size());
@@ -79,7 +79,7 @@ void norm_forward(Buffer<T>& out, Buffer<T>& m, Buffer<T>& s, const T* x, const 
 
 // c.out [B*N, d] = layer(x [B*N, d]).
 template <class T>
-void encoder_layer_forward(MatmulPrecision mm, EncoderLayerCache<T>& c, const T* x, const T* P,
+void encoder_layer_forward(Matmul mm, EncoderLayerCache<T>& c, const T* x, const T* P,
                            const EncoderLayerLayout& L, int B, int N) {
   const int R = B * N, d = L.norm1.dim;
   const std::size_t n = static_cast<std::size_t>(R) * d;
@@ -95,7 +95,7 @@ void encoder_layer_forward(MatmulPrecision mm, EncoderLayerCache<T>& c, const T*
 
 // dx [B*N, d] += d/dx given dout [B*N, d]; dP (nullable) accumulates parameter gradients.
 template <class T>
-void encoder_layer_backward(MatmulPrecision mm, T* dx, T* dP, const T* dout,
+void encoder_layer_backward(Matmul mm, T* dx, T* dP, const T* dout,
                             const EncoderLayerCache<T>& c, const T* x, const T* P,
                             const EncoderLayerLayout& L, LayerScratch<T>& s,
                             bool dx_accumulate = true) {
@@ -120,7 +120,7 @@ void encoder_layer_backward(MatmulPrecision mm, T* dx, T* dP, const T* dout,
 
 // c.out [B*Na, d] = layer(y [B*Na, d], mem [B*Ns, d]).
 template <class T>
-void decoder_layer_forward(MatmulPrecision mm, DecoderLayerCache<T>& c, const T* y, const T* mem,
+void decoder_layer_forward(Matmul mm, DecoderLayerCache<T>& c, const T* y, const T* mem,
                            const T* P, const DecoderLayerLayout& L, int B, int Na, int Ns) {
   const int R = B * Na, d = L.norm1.dim;
   const std::size_t n = static_cast<std::size_t>(R) * d;
@@ -140,7 +140,7 @@ void decoder_layer_forward(MatmulPrecision mm, DecoderLayerCache<T>& c, const T*
 
 // dy += d/dy; dmem [B*Ns, d] += d/dmem unless null; dP (nullable) accumulates.
 template <class T>
-void decoder_layer_backward(MatmulPrecision mm, T* dy, T* dmem, T* dP, const T* dout,
+void decoder_layer_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout,
                             const DecoderLayerCache<T>& c, const T* y, const T* mem, const T* P,
                             const DecoderLayerLayout& L, LayerScratch<T>& s,
                             bool dy_accumulate = true) {
@@ -183,7 +183,7 @@ struct DecoderCache {
 
 // c.out [B*N, d] = norm(layers(x [B*N, d])).
 template <class T>
-void encoder_forward(MatmulPrecision mm, EncoderCache<T>& c, const T* x, const T* P,
+void encoder_forward(Matmul mm, EncoderCache<T>& c, const T* x, const T* P,
                      const std::vector<EncoderLayerLayout>& L, const LayerNormLayout& norm, int B,
                      int N) {
   c.layers.resize(L.size());
@@ -197,7 +197,7 @@ void encoder_forward(MatmulPrecision mm, EncoderCache<T>& c, const T* x, const T
 
 // dx [B*N, d] += d/dx given dout [B*N, d] (the gradient of c.out); = with dx_accumulate false.
 template <class T>
-void encoder_backward(MatmulPrecision mm, T* dx, T* dP, const T* dout, const EncoderCache<T>& c,
+void encoder_backward(Matmul mm, T* dx, T* dP, const T* dout, const EncoderCache<T>& c,
                       const T* x, const T* P, const std::vector<EncoderLayerLayout>& L,
                       const LayerNormLayout& norm, LayerScratch<T>& s, bool dx_accumulate = true) {
   const std::size_t n = c.out.size();
@@ -219,7 +219,7 @@ void encoder_backward(MatmulPrecision mm, T* dx, T* dP, const T* dout, const Enc
 }
 
 template <class T>
-void decoder_forward(MatmulPrecision mm, DecoderCache<T>& c, const T* y, const T* mem, const T* P,
+void decoder_forward(Matmul mm, DecoderCache<T>& c, const T* y, const T* mem, const T* P,
                      const std::vector<DecoderLayerLayout>& L, const LayerNormLayout& norm, int B,
                      int Na, int Ns) {
   c.layers.resize(L.size());
@@ -233,7 +233,7 @@ void decoder_forward(MatmulPrecision mm, DecoderCache<T>& c, const T* y, const T
 
 // dy [B*Na, d] += d/dy; dmem [B*Ns, d] += d/dmem unless null.
 template <class T>
-void decoder_backward(MatmulPrecision mm, T* dy, T* dmem, T* dP, const T* dout,
+void decoder_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout,
                       const DecoderCache<T>& c, const T* y, const T* mem, const T* P,
                       const std::vector<DecoderLayerLayout>& L, const LayerNormLayout& norm,
                       LayerScratch<T>& s) {

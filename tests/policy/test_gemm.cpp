@@ -1,7 +1,8 @@
 // policy/gemm.h: the float kernel (AVX-512 where compiled for it) against a double-accumulated
 // reference on every operand layout the layers use, with row and column tails, K beyond one
 // packed block, accumulation, bias and alpha; the bfloat16 kernel (MatmulPrecision::medium)
-// against the same reference on operands rounded to bfloat16; and the double path (Eigen).
+// against the same reference on operands rounded to bfloat16, and B packed once (PackedB) giving
+// the same bits as B packed per call; and the double path (Eigen).
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdint>
@@ -14,6 +15,9 @@
 
 using anymorph::policy::bf16_matmul_available;
 using anymorph::policy::gemm;
+using anymorph::policy::gemm_f32_packed;
+using anymorph::policy::pack_b;
+using anymorph::policy::PackedB;
 using anymorph::policy::MatmulPrecision;
 
 namespace {
@@ -84,8 +88,19 @@ void check_layouts(double tol, MatmulPrecision mm = MatmulPrecision::highest) {
           const std::vector<T>* bp = mode == 2 ? &bias : nullptr;
           const std::vector<double> want =
               reference(s, alpha, A, sa.rs, sa.cs, B, sb.rs, sb.cs, acc, bp, C, ldc, bf16);
+          std::vector<T> C_packed = C;
           gemm<T>(mm, s.M, s.N, s.K, static_cast<T>(alpha), A.data(), sa.rs, sa.cs, B.data(), sb.rs,
                   sb.cs, acc, bp ? bias.data() : nullptr, C.data(), ldc);
+          if constexpr (std::is_same_v<T, float>) {
+            // B packed once (a layer's weights) gives the very same bits as B packed per call.
+            PackedB pb;
+            pack_b(mm, pb, s.K, s.N, B.data(), sb.rs, sb.cs);
+            gemm_f32_packed(s.M, static_cast<T>(alpha), A.data(), sa.rs, sa.cs, pb, acc,
+                            bp ? bias.data() : nullptr, C_packed.data(), ldc);
+            INFO("packed B: M " << s.M << " N " << s.N << " K " << s.K << " layouts " << at << bt
+                                << " mode " << mode);
+            REQUIRE(C_packed == C);
+          }
           double worst = 0;
           for (int i = 0; i < s.M; ++i)
             for (int j = 0; j < ldc; ++j) {

@@ -368,6 +368,67 @@ TEST_CASE("a float forward is bit-identical on 1 and 2 threads, at both matmul p
   omp_set_num_threads(saved);
 }
 
+TEST_CASE("a float forward sees every change of the weights through its packed panels",
+          "[model]") {
+  // The forward multiplies by weight panels packed once per change of the weights; a stale
+  // panel would give the old model's outputs. Each change is checked against a fresh model
+  // holding the same weights (which packs from scratch).
+  const ModelConfig cfg{20, 9, 4, 8, 16, 2, 24, 2};
+  const std::vector<int64_t> obs = {3, 7, 0, 19, 5}, act = {8, 2, 4};
+  const int B = 3;
+  std::mt19937_64 g(6);
+  std::normal_distribution<float> nd;
+  std::vector<float> state(B * 5);
+  for (float& x : state) x = nd(g);
+  Model<float> m(cfg, Kind::Actor);
+  m.init(1);
+  Workspace<float> ws;
+  auto run = [&](const Model<float>& model) {
+    Workspace<float> w;
+    std::vector<float> out(B * 3);
+    model.forward(w, {obs, act, state.data(), nullptr, B}, out.data());
+    return out;
+  };
+  auto fresh = [&] {
+    Model<float> f(cfg, Kind::Actor);
+    f.copy_params_from(m);
+    f.set_matmul_precision(m.matmul_precision());
+    return run(f);
+  };
+  std::vector<float> before = run(m);
+  auto changed = [&](const char* what) {
+    INFO(what);
+    const std::vector<float> now = run(m);
+    CHECK(now != before);
+    CHECK(now == fresh());
+    before = now;
+  };
+  for (float& w : m.params().subspan(m.layout().obs_proj.w, 40)) w *= 1.5f;
+  changed("params()");
+  for (float& w : m.param("transformer.encoder.layers.1.linear2.weight")) w = -w;
+  changed("param(name)");
+  for (float& w : m.param("transformer.decoder.layers.0.multihead_attn.in_proj_weight")) w *= 2.f;
+  changed("param(name), the cross-attention's k|v rows");
+  Model<float> other(cfg, Kind::Actor);
+  other.init(9);
+  m.copy_params_from(other);
+  changed("copy_params_from");
+  m.init(3);
+  changed("init");
+  if (bf16_matmul_available()) {
+    m.set_matmul_precision(MatmulPrecision::medium);
+    changed("set_matmul_precision");
+  }
+  // Forwards running at once on one model (one environment per thread) after a change all see
+  // the new weights.
+  for (float& w : m.param("head.weight")) w *= 3.f;
+  const std::vector<float> want = fresh();
+  std::vector<std::vector<float>> outs(4);
+#pragma omp parallel for num_threads(2) schedule(static, 1)
+  for (int i = 0; i < 4; ++i) outs[i] = run(m);
+  for (const auto& o : outs) CHECK(o == want);
+}
+
 TEST_CASE("backward after a failed forward is an error, not a stale pass", "[model]") {
   Model<double> m(ModelConfig{20, 9, 4, 8, 8, 2, 10, 1}, Kind::Actor);
   Workspace<double> ws;

@@ -2,13 +2,15 @@
 // no dropout): packed in-projection q|k|v, per-head softmax(q k^T / sqrt(d_h)) v, out-projection.
 // Self-attention projects q, k, v in one GEMM; cross-attention projects q from the queries and
 // k|v from the memory. The softmax weights stay in the cache: the backward needs them and
-// callers read them out (attention_mean_over_heads).
+// callers read them out (attention_mean_over_heads). The forward can be shared by a team of
+// threads (slices.h), with two syncs: every query needs every key, every row every head.
 #pragma once
 #include <cmath>
 #include <vector>
 
 #include "policy/linear.h"
 #include "policy/params.h"
+#include "policy/slices.h"
 #include "policy/softmax.h"
 #include "policy/tensor.h"
 
@@ -43,24 +45,26 @@ void zero_resize(V& v, std::size_t n) {
 
 // ctx [B*Nq, d] = concat_h softmax(Q_h K_h^T * scale) V_h; p [B, H, Nq, Nk] keeps the weights.
 // Q rows have stride ldq, K stride ldk, V stride ldv; head h reads columns [h*dh, (h+1)*dh).
+// In a team, each thread takes its share of the (sample, head) pairs: each head's keys and values
+// are then packed once.
 template <class T>
-void attention_core_forward(Matmul mm, T* ctx, T* p, const T* Q, int ldq, const T* K,
-                            int ldk, const T* V, int ldv, int B, int Nq, int Nk, int H, int dh) {
+void attention_core_forward(Matmul mm, T* ctx, T* p, const T* Q, int ldq, const T* K, int ldk,
+                            const T* V, int ldv, int B, int Nq, int Nk, int H, int dh,
+                            const Team& team = {}) {
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
-  const int d = H * dh;
-#pragma omp parallel for schedule(static) \
-    collapse(2) if (static_cast <long>(B) * H * Nq * Nk * dh > 32768)
-  for (int b = 0; b < B; ++b)
-    for (int h = 0; h < H; ++h) {
-      const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;             // [Nq, dh]
-      const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;             // [Nk, dh]
-      const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;             // [Nk, dh]
-      T* s = p + (static_cast<std::size_t>(b) * H + h) * Nq * Nk;                   // [Nq, Nk]
-      gemm<T>(mm.precision, Nq, Nk, dh, scale, q, ldq, 1, k, 1, ldk, false, nullptr, s, Nk);  // q k^T
-      softmax_rows(s, Nq, Nk);
-      gemm<T>(mm.precision, Nq, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr,
-              ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, d);  // p v
-    }
+  const int d = H * dh, bh0 = team.lo(B * H), bh1 = team.hi(B * H);
+#pragma omp parallel for schedule(static) if (static_cast <long>(bh1 - bh0) * Nq * Nk * dh > 32768)
+  for (int bh = bh0; bh < bh1; ++bh) {
+    const int b = bh / H, h = bh % H;
+    const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;             // [Nq, dh]
+    const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;             // [Nk, dh]
+    const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;             // [Nk, dh]
+    T* s = p + static_cast<std::size_t>(bh) * Nq * Nk;                            // [Nq, Nk]
+    gemm<T>(mm.precision, Nq, Nk, dh, scale, q, ldq, 1, k, 1, ldk, false, nullptr, s, Nk);  // q k^T
+    softmax_rows(s, Nq, Nk);
+    gemm<T>(mm.precision, Nq, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr,
+            ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, d);  // p v
+  }
 }
 
 // Given dctx [B*Nq, d]: dQ += (stride lddq), and when dK is not null dK += and dV += (strides
@@ -104,35 +108,60 @@ void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV,
     }
 }
 
-// out [B*Nq, d] = MHA(xq [B*Nq, d], xkv [B*Nk, d]); xkv == nullptr means self-attention (Nk = Nq).
+// Sizes c for B samples of Nq queries attending to Nk keys (self-attention: Nk = Nq).
 template <class T>
-void mha_forward(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* xkv,
-                 const T* P, const AttentionLayout& L, int B, int Nq, int Nk) {
-  const int d = L.d, H = L.heads, dh = d / H;
+void mha_size(AttentionCache<T>& c, const AttentionLayout& L, int B, int Nq, int Nk, bool self) {
+  const int d = L.d;
   c.B = B;
   c.Nq = Nq;
-  c.self = xkv == nullptr;
-  c.Nk = c.self ? Nq : Nk;
-  Nk = c.Nk;
-  const std::size_t Rq = static_cast<std::size_t>(B) * Nq, Rk = static_cast<std::size_t>(B) * Nk;
-  c.p.resize(static_cast<std::size_t>(B) * H * Nq * Nk);
+  c.self = self;
+  c.Nk = self ? Nq : Nk;
+  const std::size_t Rq = static_cast<std::size_t>(B) * Nq, Rk = static_cast<std::size_t>(B) * c.Nk;
+  c.p.resize(static_cast<std::size_t>(B) * L.heads * Nq * c.Nk);
   c.ctx.resize(Rq * d);
+  c.q.resize(Rq * (self ? 3 : 1) * d);
+  if (!self) c.kv.resize(Rk * 2 * d);
+}
+
+// out [B*Nq, d] = MHA(xq [B*Nq, d], xkv [B*Nk, d]) on a cache sized by mha_size (cross-attention:
+// xkv is the memory). In a team each thread projects its rows of queries and memory, attends with
+// its heads once all keys and values are there, and projects out its rows once all heads are.
+template <class T>
+void mha_forward_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* xkv,
+                      const T* P, const AttentionLayout& L, const Team& team) {
+  const int d = L.d, H = L.heads, dh = d / H, B = c.B, Nq = c.Nq, Nk = c.Nk;
   if (c.self) {
-    c.q.resize(Rq * 3 * d);
-    linear_forward(mm, c.q.data(), xq, P, L.qkv(), static_cast<int>(Rq));
+    team.rows(B, Nq, [&](std::size_t r, int n) {
+      linear_forward(mm, c.q.data() + r * 3 * d, xq + r * d, P, L.qkv(), n);
+    });
+    team.sync();
     const T* qkv = c.q.data();
     attention_core_forward(mm, c.ctx.data(), c.p.data(), qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d,
-                           3 * d, B, Nq, Nk, H, dh);
+                           3 * d, B, Nq, Nk, H, dh, team);
   } else {
-    c.q.resize(Rq * d);
-    c.kv.resize(Rk * 2 * d);
-    linear_forward(mm, c.q.data(), xq, P, L.q(), static_cast<int>(Rq));
-    linear_forward(mm, c.kv.data(), xkv, P, L.kv(), static_cast<int>(Rk));
+    team.rows(B, Nq, [&](std::size_t r, int n) {
+      linear_forward(mm, c.q.data() + r * d, xq + r * d, P, L.q(), n);
+    });
+    team.rows(B, Nk, [&](std::size_t r, int n) {
+      linear_forward(mm, c.kv.data() + r * 2 * d, xkv + r * d, P, L.kv(), n);
+    });
+    team.sync();
     const T* kv = c.kv.data();
     attention_core_forward(mm, c.ctx.data(), c.p.data(), c.q.data(), d, kv, 2 * d, kv + d, 2 * d, B,
-                           Nq, Nk, H, dh);
+                           Nq, Nk, H, dh, team);
   }
-  linear_forward(mm, out, c.ctx.data(), P, L.out(), static_cast<int>(Rq));
+  team.sync();  // a row's heads come from different threads
+  team.rows(B, Nq, [&](std::size_t r, int n) {
+    linear_forward(mm, out + r * d, c.ctx.data() + r * d, P, L.out(), n);
+  });
+}
+
+// out [B*Nq, d] = MHA(xq [B*Nq, d], xkv [B*Nk, d]); xkv == nullptr means self-attention (Nk = Nq).
+template <class T>
+void mha_forward(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* xkv, const T* P,
+                 const AttentionLayout& L, int B, int Nq, int Nk) {
+  mha_size(c, L, B, Nq, Nk, xkv == nullptr);
+  mha_forward_rows(mm, out, c, xq, xkv, P, L, Team{});
 }
 
 // dxq [B*Nq, d] += d/dxq. Cross-attention: dxkv [B*Nk, d] += d/dxkv unless dxkv is null (the

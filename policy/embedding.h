@@ -19,14 +19,19 @@ inline void check_ids(const int64_t* ids, int n, int vocab, const char* what) {
                               std::to_string(vocab) + ")");
 }
 
+// Rows [r0, r0 + R) of samples of N tokens: row r, columns [0, dim), of out [*, ldout] =
+// E[ids[r % N]].
+template <class T>
+void embedding_rows(T* out, int ldout, const int64_t* ids, int N, std::size_t r0, int R,
+                    const T* P, const EmbeddingLayout& L) {
+  for (std::size_t r = r0; r < r0 + R; ++r)
+    std::memcpy(out + r * ldout, P + L.w + ids[r % N] * L.dim, sizeof(T) * L.dim);
+}
 // out [B*N, ldout] columns [0, dim) = E[ids[n]] for every sample b (row b*N + n).
 template <class T>
 void embedding_forward(T* out, int ldout, const int64_t* ids, int N, int B, const T* P,
                        const EmbeddingLayout& L) {
-  for (int b = 0; b < B; ++b)
-    for (int n = 0; n < N; ++n)
-      std::memcpy(out + (static_cast<std::size_t>(b) * N + n) * ldout, P + L.w + ids[n] * L.dim,
-                  sizeof(T) * L.dim);
+  embedding_rows(out, ldout, ids, N, 0, B * N, P, L);
 }
 
 // dE[ids[n]] += sum over b of dout[b*N + n, 0:dim). Serial in (b, n) order: repeated ids

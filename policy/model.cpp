@@ -180,6 +180,16 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
   const Matmul mm{matmul_};
   forward_pass(mm, ws.parts[0], {in.obs_ids, in.act_ids, in.state, in.action, 0}, out);
   const Matmul packed = forward_matmul();
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  if (ws.slices.count() == 1 && threads > 1) {
+    // Too few samples to slice: the threads share the one pass by rows (slices.h Team).
+    Pass<T>& pass = ws.parts[0];
+    size_pass(pass, in);
+#pragma omp parallel num_threads(threads)
+    rows_pass(packed, pass, in, out, Team{omp_get_thread_num(), omp_get_num_threads()});
+    ws.B = B;
+    return;
+  }
   const std::size_t Ns = in.obs_ids.size(), Na = in.act_ids.size();
   ws.slices.run([&](int c, int b0, int n) {
     forward_pass(
@@ -248,63 +258,92 @@ Matmul Model<T>::forward_matmul() const {
 
 template <class T>
 void Model<T>::forward_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out) const {
-  const ModelLayout& L = layout_;
-  const ModelConfig& c = L.cfg;
-  const bool critic = L.kind == Kind::Critic;
-  const int B = in.batch, Ns = static_cast<int>(in.obs_ids.size()),
-            Na = static_cast<int>(in.act_ids.size());
+  const ModelConfig& c = layout_.cfg;
+  const bool critic = layout_.kind == Kind::Critic;
+  const int Ns = static_cast<int>(in.obs_ids.size()), Na = static_cast<int>(in.act_ids.size());
   if (Ns <= 0 || Na <= 0)
     throw std::invalid_argument("forward: need at least one obs and act token");
   if (!in.state) throw std::invalid_argument("forward: state is missing");
   if (critic && !in.action) throw std::invalid_argument("forward: the critic needs the action");
   check_ids(in.obs_ids.data(), Ns, c.V_obs, "obs_ids");
   check_ids(in.act_ids.data(), Na, c.V_act, "act_ids");
-  if (B == 0) return;  // validation only
-  const T* P = params_.data();
-  const int d = c.d_model, D = c.D, M = c.M;
-  const int Rs = B * Ns, Ra = B * Na;
+  if (in.batch == 0) return;  // validation only
+  size_pass(ws, in);
+  rows_pass(mm, ws, in, out, Team{});
+}
+
+template <class T>
+void Model<T>::size_pass(Pass<T>& ws, const Inputs<T>& in) const {
+  const ModelLayout& L = layout_;
+  const ModelConfig& c = L.cfg;
+  const int B = in.batch, Ns = static_cast<int>(in.obs_ids.size()),
+            Na = static_cast<int>(in.act_ids.size());
+  const std::size_t Rs = static_cast<std::size_t>(B) * Ns, Ra = static_cast<std::size_t>(B) * Na;
+  const int d = c.d_model;
   ws.B = B;
   ws.Ns = Ns;
   ws.Na = Na;
   ws.obs_ids.assign(in.obs_ids.begin(), in.obs_ids.end());
   ws.act_ids.assign(in.act_ids.begin(), in.act_ids.end());
+  ws.xo.resize(Rs * (c.D + c.M));
+  for (Buffer<T>* b : {&ws.src0, &ws.src}) b->resize(Rs * d);
+  for (Buffer<T>* b : {&ws.src_m, &ws.src_s}) b->resize(Rs);
+  encoder_size(ws.enc, L.encoder, B, Ns);
+  ws.xa.resize(Ra * L.act_proj.in);
+  for (Buffer<T>* b : {&ws.tgt0, &ws.tgt}) b->resize(Ra * d);
+  for (Buffer<T>* b : {&ws.tgt_m, &ws.tgt_s, &ws.z, &ws.out}) b->resize(Ra);
+  decoder_size(ws.dec, L.decoder, B, Na, Ns);
+  ws.hin.resize(Ra * (c.D + d));
+}
+
+template <class T>
+void Model<T>::rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out,
+                         const Team& team) const {
+  const ModelLayout& L = layout_;
+  const ModelConfig& c = L.cfg;
+  const bool critic = L.kind == Kind::Critic;
+  const T* P = params_.data();
+  const int B = ws.B, Ns = ws.Ns, Na = ws.Na, d = c.d_model, D = c.D, M = c.M;
+  const int64_t* obs_ids = ws.obs_ids.data();
+  const int64_t* act_ids = ws.act_ids.data();
 
   // encoder input: [E_obs(id) ; phi(s)] -> obs_proj -> obs_norm
   const int wo = D + M;
-  ws.xo.resize(static_cast<std::size_t>(Rs) * wo);
-  embedding_forward(ws.xo.data(), wo, in.obs_ids.data(), Ns, B, P, L.obs_embedding);
-  phi_forward(ws.xo.data() + D, wo, in.state, Rs, M);
-  ws.src0.resize(static_cast<std::size_t>(Rs) * d);
-  linear_forward(mm, ws.src0.data(), ws.xo.data(), P, L.obs_proj, Rs);
-  detail::norm_forward(ws.src, ws.src_m, ws.src_s, ws.src0.data(), P, L.obs_norm, Rs);
-  encoder_forward(mm, ws.enc, ws.src.data(), P, L.encoder, L.encoder_norm, B, Ns);
+  team.rows(B, Ns, [&](std::size_t r, int n) {
+    T* xo = ws.xo.data() + r * wo;
+    embedding_rows(ws.xo.data(), wo, obs_ids, Ns, r, n, P, L.obs_embedding);
+    phi_forward(xo + D, wo, in.state + r, n, M);
+    linear_forward(mm, ws.src0.data() + r * d, xo, P, L.obs_proj, n);
+    layernorm_forward(ws.src.data() + r * d, ws.src_m.data() + r, ws.src_s.data() + r,
+                      ws.src0.data() + r * d, P, L.obs_norm, n);
+  });
+  encoder_rows(mm, ws.enc, ws.src.data(), P, L.encoder, L.encoder_norm, team);
 
   // decoder input: E_act(id) (critic: [E_act ; phi(a)]) -> act_proj -> act_norm
   const int wa = L.act_proj.in;
-  ws.xa.resize(static_cast<std::size_t>(Ra) * wa);
-  embedding_forward(ws.xa.data(), wa, in.act_ids.data(), Na, B, P, L.act_embedding);
-  if (critic) phi_forward(ws.xa.data() + D, wa, in.action, Ra, M);
-  ws.tgt0.resize(static_cast<std::size_t>(Ra) * d);
-  linear_forward(mm, ws.tgt0.data(), ws.xa.data(), P, L.act_proj, Ra);
-  detail::norm_forward(ws.tgt, ws.tgt_m, ws.tgt_s, ws.tgt0.data(), P, L.act_norm, Ra);
-  decoder_forward(mm, ws.dec, ws.tgt.data(), ws.enc.out.data(), P, L.decoder, L.decoder_norm, B, Na,
-                  Ns);
+  team.rows(B, Na, [&](std::size_t r, int n) {
+    T* xa = ws.xa.data() + r * wa;
+    embedding_rows(ws.xa.data(), wa, act_ids, Na, r, n, P, L.act_embedding);
+    if (critic) phi_forward(xa + D, wa, in.action + r, n, M);
+    linear_forward(mm, ws.tgt0.data() + r * d, xa, P, L.act_proj, n);
+    layernorm_forward(ws.tgt.data() + r * d, ws.tgt_m.data() + r, ws.tgt_s.data() + r,
+                      ws.tgt0.data() + r * d, P, L.act_norm, n);
+  });
+  decoder_rows(mm, ws.dec, ws.tgt.data(), ws.enc.out.data(), P, L.decoder, L.decoder_norm, team);
 
   // head: Linear([E_act(id) ; dec_out]) -> 1 (actor: tanh)
   const int wh = D + d;
-  ws.hin.resize(static_cast<std::size_t>(Ra) * wh);
-  embedding_forward(ws.hin.data(), wh, in.act_ids.data(), Na, B, P, L.act_embedding);
-  for (int r = 0; r < Ra; ++r)
-    std::memcpy(ws.hin.data() + static_cast<std::size_t>(r) * wh + D,
-                ws.dec.out.data() + static_cast<std::size_t>(r) * d, sizeof(T) * d);
-  ws.z.resize(Ra);
-  linear_forward(mm, ws.z.data(), ws.hin.data(), P, L.head, Ra);
-  ws.out.resize(Ra);
-  if (critic)
-    ws.out = ws.z;
-  else
-    tanh_forward(ws.out.data(), ws.z.data(), Ra);
-  std::copy(ws.out.begin(), ws.out.end(), out);
+  team.rows(B, Na, [&](std::size_t r, int n) {
+    embedding_rows(ws.hin.data(), wh, act_ids, Na, r, n, P, L.act_embedding);
+    for (std::size_t i = r; i < r + n; ++i)
+      std::memcpy(ws.hin.data() + i * wh + D, ws.dec.out.data() + i * d, sizeof(T) * d);
+    linear_forward(mm, ws.z.data() + r, ws.hin.data() + r * wh, P, L.head, n);
+    if (critic)
+      std::copy(ws.z.data() + r, ws.z.data() + r + n, ws.out.data() + r);
+    else
+      tanh_forward(ws.out.data() + r, ws.z.data() + r, n);
+    std::copy(ws.out.data() + r, ws.out.data() + r + n, out + r);
+  });
 }
 
 template <class T>

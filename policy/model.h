@@ -16,8 +16,10 @@
 // A backward uses the workspace of the latest forward of the same model. Parameters and gradients
 // are each one contiguous buffer laid out by layout().tensors (PyTorch names and shapes).
 // Threads: omp_get_max_threads() of the caller. Batches of at least 2 samples per thread are
-// sliced over the threads; smaller ones, and calls from inside a parallel region (e.g. one
-// environment per thread), run on the calling thread alone. Same thread count, same numbers.
+// sliced over the threads; a smaller batch's forward is shared by the threads row by row (Team,
+// slices.h; its backward shares each product's columns); calls from inside a parallel region
+// (e.g. one environment per thread) run on the calling thread alone. Same thread count, same
+// numbers.
 #pragma once
 #include <atomic>
 #include <cstdint>
@@ -190,7 +192,11 @@ class Model {
   void cross_attention_last(const Workspace<T>& ws, T* out) const;
 
  private:
+  // Validates the inputs, then (batch > 0) sizes ws and computes.
   void forward_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out) const;
+  void size_pass(Pass<T>& ws, const Inputs<T>& in) const;  // every buffer the forward writes
+  // The forward on a sized pass; a team shares it by rows.
+  void rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out, const Team& team) const;
   // The forward's products: the precision and, for float, the packed weights (rebuilt if stale).
   Matmul forward_matmul() const;
   void backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T>& req, T* dP) const;

@@ -1,6 +1,8 @@
-// A batch cut into one slice per thread, for every model family: each slice runs the whole
-// network with single-threaded products, and the slices' parameter gradients are summed in
-// slice order, so results are reproducible for a thread count.
+// How a pass is shared among threads. A batch cut into one slice per thread, for every model
+// family: each slice runs the whole network with single-threaded products, and the slices'
+// parameter gradients are summed in slice order, so results are reproducible for a thread count.
+// A batch too small to slice (the AnyMorph model's forward at batch 1): a Team shares the one
+// pass by rows and heads.
 #pragma once
 #include <omp.h>
 
@@ -11,6 +13,35 @@
 #include "policy/tensor.h"
 
 namespace anymorph::policy {
+
+// The threads of one parallel region sharing a single pass (a batch too small to slice: one
+// sample). In each row-wise step (products, norms, activations) thread t of nt takes tokens
+// [lo(N), hi(N)) of every sample, and in attention those tokens' queries; sync() waits for the
+// team before a step reads rows of other threads (attention reads every key and value). A
+// row's result does not depend on which thread computes it, nor on the rows beside it, so a team
+// gives the same bits as one thread. The default Team is one thread: the whole pass.
+struct Team {
+  int t = 0, nt = 1;
+  int lo(int N) const { return static_cast<int>(static_cast<long>(N) * t / nt); }
+  int hi(int N) const { return static_cast<int>(static_cast<long>(N) * (t + 1) / nt); }
+  // f(first row, rows) over this thread's rows of B samples of N tokens (one call for a team of
+  // one).
+  template <class F>
+  void rows(int B, int N, F&& f) const {
+    if (nt == 1) {
+      f(std::size_t{0}, B * N);
+      return;
+    }
+    const int a = lo(N), n = hi(N) - a;
+    if (n > 0)
+      for (int b = 0; b < B; ++b) f(static_cast<std::size_t>(b) * N + a, n);
+  }
+  void sync() const {
+    if (nt > 1) {
+#pragma omp barrier
+    }
+  }
+};
 
 template <class T>
 struct BatchSlices {

@@ -3,6 +3,9 @@
 // each stack). Rows are samples-major: row b*N + n is token n of sample b.
 //   encoder layer: x1 = norm1(x + SA(x));          out = norm2(x1 + FF(x1))
 //   decoder layer: y1 = norm1(y + SA(y)); y2 = norm2(y1 + CA(y1, mem)); out = norm3(y2 + FF(y2))
+// Each forward is a sizing step (*_size: every buffer the pass writes) and the computation
+// (*_rows), which a team of threads (slices.h) can share by rows: the stack's only
+// synchronisations are the attentions'.
 #pragma once
 #include <algorithm>
 #include <vector>
@@ -49,13 +52,20 @@ void add_into(T* y, const T* x, std::size_t n) {
 #pragma omp parallel for schedule(static) if (n >= 65536)
   for (std::size_t i = 0; i < n; ++i) y[i] += x[i];
 }
+// out [R, d] = linear2(relu(linear1(x))), h [R, ff] keeps relu's output.
 template <class T>
-void feed_forward(Matmul mm, T* out, Buffer<T>& h, const T* x, const T* P,
-                  const LinearLayout& l1, const LinearLayout& l2, int R) {
-  h.resize(static_cast<std::size_t>(R) * l1.out);
-  linear_forward(mm, h.data(), x, P, l1, R);
-  relu_forward(h.data(), h.size());
-  linear_forward(mm, out, h.data(), P, l2, R);
+void feed_forward(Matmul mm, T* out, T* h, const T* x, const T* P, const LinearLayout& l1,
+                  const LinearLayout& l2, int R) {
+  linear_forward(mm, h, x, P, l1, R);
+  relu_forward(h, static_cast<std::size_t>(R) * l1.out);
+  linear_forward(mm, out, h, P, l2, R);
+}
+// out = norm(r + x) on R rows of width L.dim; r is overwritten by the sum (the norm's input).
+template <class T>
+void add_norm(T* out, T* mean, T* rstd, T* r, const T* x, const T* P, const LayerNormLayout& L,
+              int R) {
+  add_into(r, x, static_cast<std::size_t>(R) * L.dim);
+  layernorm_forward(out, mean, rstd, r, P, L, R);
 }
 // dx += d/dx of FF at x given dout; dh is scratch.
 template <class T>
@@ -77,20 +87,39 @@ void norm_forward(Buffer<T>& out, Buffer<T>& m, Buffer<T>& s, const T* x, const 
 }
 }  // namespace detail
 
+template <class T>
+void encoder_layer_size(EncoderLayerCache<T>& c, const EncoderLayerLayout& L, int B, int N) {
+  const std::size_t R = static_cast<std::size_t>(B) * N, n = R * L.norm1.dim;
+  mha_size(c.sa, L.self_attn, B, N, N, true);
+  for (Buffer<T>* b : {&c.r1, &c.x1, &c.r2, &c.out}) b->resize(n);
+  for (Buffer<T>* b : {&c.m1, &c.s1, &c.m2, &c.s2}) b->resize(R);
+  c.h.resize(R * L.linear1.out);
+}
+
+// c.out [B*N, d] = layer(x [B*N, d]) on a cache sized by encoder_layer_size; a team syncs in the
+// attention only.
+template <class T>
+void encoder_layer_rows(Matmul mm, EncoderLayerCache<T>& c, const T* x, const T* P,
+                        const EncoderLayerLayout& L, const Team& team) {
+  const int d = L.norm1.dim, ff = L.linear1.out;
+  mha_forward_rows(mm, c.r1.data(), c.sa, x, static_cast<const T*>(nullptr), P, L.self_attn, team);
+  team.rows(c.sa.B, c.sa.Nq, [&](std::size_t r, int n) {
+    const std::size_t o = r * d;
+    detail::add_norm(c.x1.data() + o, c.m1.data() + r, c.s1.data() + r, c.r1.data() + o, x + o, P,
+                     L.norm1, n);
+    detail::feed_forward(mm, c.r2.data() + o, c.h.data() + r * ff, c.x1.data() + o, P, L.linear1,
+                         L.linear2, n);
+    detail::add_norm(c.out.data() + o, c.m2.data() + r, c.s2.data() + r, c.r2.data() + o,
+                     c.x1.data() + o, P, L.norm2, n);
+  });
+}
+
 // c.out [B*N, d] = layer(x [B*N, d]).
 template <class T>
 void encoder_layer_forward(Matmul mm, EncoderLayerCache<T>& c, const T* x, const T* P,
                            const EncoderLayerLayout& L, int B, int N) {
-  const int R = B * N, d = L.norm1.dim;
-  const std::size_t n = static_cast<std::size_t>(R) * d;
-  c.r1.resize(n);
-  mha_forward(mm, c.r1.data(), c.sa, x, static_cast<const T*>(nullptr), P, L.self_attn, B, N, N);
-  detail::add_into(c.r1.data(), x, n);
-  detail::norm_forward(c.x1, c.m1, c.s1, c.r1.data(), P, L.norm1, R);
-  c.r2.resize(n);
-  detail::feed_forward(mm, c.r2.data(), c.h, c.x1.data(), P, L.linear1, L.linear2, R);
-  detail::add_into(c.r2.data(), c.x1.data(), n);
-  detail::norm_forward(c.out, c.m2, c.s2, c.r2.data(), P, L.norm2, R);
+  encoder_layer_size(c, L, B, N);
+  encoder_layer_rows(mm, c, x, P, L, Team{});
 }
 
 // dx [B*N, d] += d/dx given dout [B*N, d]; dP (nullable) accumulates parameter gradients.
@@ -118,24 +147,47 @@ void encoder_layer_backward(Matmul mm, T* dx, T* dP, const T* dout,
                static_cast<const T*>(nullptr), P, L.self_attn, s.attn);
 }
 
+template <class T>
+void decoder_layer_size(DecoderLayerCache<T>& c, const DecoderLayerLayout& L, int B, int Na,
+                        int Ns) {
+  const std::size_t R = static_cast<std::size_t>(B) * Na, n = R * L.norm1.dim;
+  mha_size(c.sa, L.self_attn, B, Na, Na, true);
+  mha_size(c.ca, L.cross_attn, B, Na, Ns, false);
+  for (Buffer<T>* b : {&c.r1, &c.x1, &c.r2, &c.x2, &c.r3, &c.out}) b->resize(n);
+  for (Buffer<T>* b : {&c.m1, &c.s1, &c.m2, &c.s2, &c.m3, &c.s3}) b->resize(R);
+  c.h.resize(R * L.linear1.out);
+}
+
+// c.out [B*Na, d] = layer(y [B*Na, d], mem [B*Ns, d]) on a cache sized by decoder_layer_size; a
+// team syncs in the two attentions only.
+template <class T>
+void decoder_layer_rows(Matmul mm, DecoderLayerCache<T>& c, const T* y, const T* mem, const T* P,
+                        const DecoderLayerLayout& L, const Team& team) {
+  const int d = L.norm1.dim, ff = L.linear1.out, B = c.sa.B, Na = c.sa.Nq;
+  mha_forward_rows(mm, c.r1.data(), c.sa, y, static_cast<const T*>(nullptr), P, L.self_attn, team);
+  team.rows(B, Na, [&](std::size_t r, int n) {
+    const std::size_t o = r * d;
+    detail::add_norm(c.x1.data() + o, c.m1.data() + r, c.s1.data() + r, c.r1.data() + o, y + o, P,
+                     L.norm1, n);
+  });
+  mha_forward_rows(mm, c.r2.data(), c.ca, c.x1.data(), mem, P, L.cross_attn, team);
+  team.rows(B, Na, [&](std::size_t r, int n) {
+    const std::size_t o = r * d;
+    detail::add_norm(c.x2.data() + o, c.m2.data() + r, c.s2.data() + r, c.r2.data() + o,
+                     c.x1.data() + o, P, L.norm2, n);
+    detail::feed_forward(mm, c.r3.data() + o, c.h.data() + r * ff, c.x2.data() + o, P, L.linear1,
+                         L.linear2, n);
+    detail::add_norm(c.out.data() + o, c.m3.data() + r, c.s3.data() + r, c.r3.data() + o,
+                     c.x2.data() + o, P, L.norm3, n);
+  });
+}
+
 // c.out [B*Na, d] = layer(y [B*Na, d], mem [B*Ns, d]).
 template <class T>
 void decoder_layer_forward(Matmul mm, DecoderLayerCache<T>& c, const T* y, const T* mem,
                            const T* P, const DecoderLayerLayout& L, int B, int Na, int Ns) {
-  const int R = B * Na, d = L.norm1.dim;
-  const std::size_t n = static_cast<std::size_t>(R) * d;
-  c.r1.resize(n);
-  mha_forward(mm, c.r1.data(), c.sa, y, static_cast<const T*>(nullptr), P, L.self_attn, B, Na, Na);
-  detail::add_into(c.r1.data(), y, n);
-  detail::norm_forward(c.x1, c.m1, c.s1, c.r1.data(), P, L.norm1, R);
-  c.r2.resize(n);
-  mha_forward(mm, c.r2.data(), c.ca, c.x1.data(), mem, P, L.cross_attn, B, Na, Ns);
-  detail::add_into(c.r2.data(), c.x1.data(), n);
-  detail::norm_forward(c.x2, c.m2, c.s2, c.r2.data(), P, L.norm2, R);
-  c.r3.resize(n);
-  detail::feed_forward(mm, c.r3.data(), c.h, c.x2.data(), P, L.linear1, L.linear2, R);
-  detail::add_into(c.r3.data(), c.x2.data(), n);
-  detail::norm_forward(c.out, c.m3, c.s3, c.r3.data(), P, L.norm3, R);
+  decoder_layer_size(c, L, B, Na, Ns);
+  decoder_layer_rows(mm, c, y, mem, P, L, Team{});
 }
 
 // dy += d/dy; dmem [B*Ns, d] += d/dmem unless null; dP (nullable) accumulates.
@@ -181,18 +233,40 @@ struct DecoderCache {
   Buffer<T> mean, rstd, out;
 };
 
+template <class T>
+void encoder_size(EncoderCache<T>& c, const std::vector<EncoderLayerLayout>& L, int B, int N) {
+  c.layers.resize(L.size());
+  for (std::size_t l = 0; l < L.size(); ++l) encoder_layer_size(c.layers[l], L[l], B, N);
+  const std::size_t R = static_cast<std::size_t>(B) * N;
+  c.mean.resize(R);
+  c.rstd.resize(R);
+  c.out.resize(R * L[0].norm1.dim);
+}
+
+// The stack on a cache sized by encoder_size (B, N as sized).
+template <class T>
+void encoder_rows(Matmul mm, EncoderCache<T>& c, const T* x, const T* P,
+                  const std::vector<EncoderLayerLayout>& L, const LayerNormLayout& norm,
+                  const Team& team) {
+  const T* in = x;
+  for (std::size_t l = 0; l < L.size(); ++l) {
+    encoder_layer_rows(mm, c.layers[l], in, P, L[l], team);
+    in = c.layers[l].out.data();
+  }
+  const auto& a = c.layers[0].sa;
+  team.rows(a.B, a.Nq, [&](std::size_t r, int n) {
+    layernorm_forward(c.out.data() + r * norm.dim, c.mean.data() + r, c.rstd.data() + r,
+                      in + r * norm.dim, P, norm, n);
+  });
+}
+
 // c.out [B*N, d] = norm(layers(x [B*N, d])).
 template <class T>
 void encoder_forward(Matmul mm, EncoderCache<T>& c, const T* x, const T* P,
                      const std::vector<EncoderLayerLayout>& L, const LayerNormLayout& norm, int B,
                      int N) {
-  c.layers.resize(L.size());
-  const T* in = x;
-  for (std::size_t l = 0; l < L.size(); ++l) {
-    encoder_layer_forward(mm, c.layers[l], in, P, L[l], B, N);
-    in = c.layers[l].out.data();
-  }
-  detail::norm_forward(c.out, c.mean, c.rstd, in, P, norm, B * N);
+  encoder_size(c, L, B, N);
+  encoder_rows(mm, c, x, P, L, norm, Team{});
 }
 
 // dx [B*N, d] += d/dx given dout [B*N, d] (the gradient of c.out); = with dx_accumulate false.
@@ -219,16 +293,39 @@ void encoder_backward(Matmul mm, T* dx, T* dP, const T* dout, const EncoderCache
 }
 
 template <class T>
+void decoder_size(DecoderCache<T>& c, const std::vector<DecoderLayerLayout>& L, int B, int Na,
+                  int Ns) {
+  c.layers.resize(L.size());
+  for (std::size_t l = 0; l < L.size(); ++l) decoder_layer_size(c.layers[l], L[l], B, Na, Ns);
+  const std::size_t R = static_cast<std::size_t>(B) * Na;
+  c.mean.resize(R);
+  c.rstd.resize(R);
+  c.out.resize(R * L[0].norm1.dim);
+}
+
+// The stack on a cache sized by decoder_size.
+template <class T>
+void decoder_rows(Matmul mm, DecoderCache<T>& c, const T* y, const T* mem, const T* P,
+                  const std::vector<DecoderLayerLayout>& L, const LayerNormLayout& norm,
+                  const Team& team) {
+  const T* in = y;
+  for (std::size_t l = 0; l < L.size(); ++l) {
+    decoder_layer_rows(mm, c.layers[l], in, mem, P, L[l], team);
+    in = c.layers[l].out.data();
+  }
+  const auto& a = c.layers[0].sa;
+  team.rows(a.B, a.Nq, [&](std::size_t r, int n) {
+    layernorm_forward(c.out.data() + r * norm.dim, c.mean.data() + r, c.rstd.data() + r,
+                      in + r * norm.dim, P, norm, n);
+  });
+}
+
+template <class T>
 void decoder_forward(Matmul mm, DecoderCache<T>& c, const T* y, const T* mem, const T* P,
                      const std::vector<DecoderLayerLayout>& L, const LayerNormLayout& norm, int B,
                      int Na, int Ns) {
-  c.layers.resize(L.size());
-  const T* in = y;
-  for (std::size_t l = 0; l < L.size(); ++l) {
-    decoder_layer_forward(mm, c.layers[l], in, mem, P, L[l], B, Na, Ns);
-    in = c.layers[l].out.data();
-  }
-  detail::norm_forward(c.out, c.mean, c.rstd, in, P, norm, B * Na);
+  decoder_size(c, L, B, Na, Ns);
+  decoder_rows(mm, c, y, mem, P, L, norm, Team{});
 }
 
 // dy [B*Na, d] += d/dy; dmem [B*Ns, d] += d/dmem unless null.

@@ -312,7 +312,10 @@ TEST_CASE("model forward rejects bad inputs with a clear message", "[model]") {
 TEST_CASE("batch slicing over threads is exact and deterministic", "[model]") {
   const ModelConfig cfg{20, 9, 4, 8, 8, 2, 10, 2};
   const std::vector<int64_t> obs = {3, 7, 0, 19}, act = {8, 2};
-  const int B = 7;  // uneven slices
+  // 7: uneven slices (3 threads: 2, 2, 3 samples); 2: too few to slice, the threads share the
+  // forward by rows and heads (a team of 2 or 3) and the backward by columns.
+  const int B = GENERATE(7, 2);
+  INFO("batch " << B);
   Model<double> m(cfg, Kind::Critic);
   m.init(2);
   std::mt19937_64 g(1);
@@ -335,35 +338,39 @@ TEST_CASE("batch slicing over threads is exact and deterministic", "[model]") {
 
 TEST_CASE("a float forward is bit-identical on 1 and 2 threads, at both matmul precisions",
           "[model]") {
-  // At batch 1 the threads share each product's column panels (gemm_f32) and the heads; at batch
-  // 4 they take two samples each. Either way every output element is computed by the same
-  // instructions (a row's products do not depend on the rows around it).
-  Model<float> m(ModelConfig::paper(), Kind::Actor);
+  // At batches 1 to 3 the threads share the pass by rows and heads (Team); at batch 4 they take
+  // two samples each. Either way every output element is computed by the same instructions (a
+  // row's products do not depend on the rows around it).
+  const Kind kind = GENERATE(Kind::Actor, Kind::Critic);
+  INFO(kind_name(kind));
+  Model<float> m(ModelConfig::paper(), kind);
   m.init(4);
   std::vector<int64_t> obs(133), act = {0, 1, 2, 3, 4, 5};
   for (int i = 0; i < 133; ++i) obs[i] = i;
   std::mt19937_64 g(2);
   std::normal_distribution<float> nd;
-  std::vector<float> state(4 * 133);
+  std::vector<float> state(4 * 133), action(4 * 6);
   for (float& x : state) x = nd(g);
+  for (float& x : action) x = std::tanh(nd(g));
   auto run = [&](int threads, int B) {
     omp_set_num_threads(threads);
     Workspace<float> ws;
     std::vector<float> out(B * 6), attn(B * 6 * 133);
-    m.forward(ws, {obs, act, state.data(), nullptr, B}, out.data());
+    m.forward(ws, {obs, act, state.data(), kind == Kind::Critic ? action.data() : nullptr, B},
+              out.data());
     m.cross_attention_last(ws, attn.data());
     out.insert(out.end(), attn.begin(), attn.end());
     return out;
   };
   const int saved = omp_get_max_threads();
   for (MatmulPrecision mm : {MatmulPrecision::highest, MatmulPrecision::medium})
-    for (int B : {1, 4}) {
+    for (int B : {1, 2, 3, 4}) {
       m.set_matmul_precision(mm);
       INFO("matmul precision " << matmul_precision_name(mm) << ", batch " << B);
       const std::vector<float> one = run(1, B), two = run(2, B);
       CHECK(one == two);
       // the first sample of the batch is the batch-1 result
-      if (B == 4) CHECK(std::equal(one.begin(), one.begin() + 6, run(1, 1).begin()));
+      if (B > 1) CHECK(std::equal(one.begin(), one.begin() + 6, run(1, 1).begin()));
     }
   omp_set_num_threads(saved);
 }

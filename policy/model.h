@@ -17,7 +17,7 @@
 // are each one contiguous buffer laid out by layout().tensors (PyTorch names and shapes).
 // Threads: omp_get_max_threads() of the caller. Batches of at least 2 samples per thread are
 // sliced over the threads; a smaller batch's forward is shared by the threads row by row (Team,
-// slices.h; its backward shares each product's columns); calls from inside a parallel region
+// slices.h), its backward runs on the calling thread; calls from inside a parallel region
 // (e.g. one environment per thread) run on the calling thread alone. Same thread count, same
 // numbers.
 #pragma once

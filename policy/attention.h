@@ -56,10 +56,10 @@ void attention_core_forward(Matmul mm, T* ctx, T* p, const T* Q, int ldq, const 
 #pragma omp parallel for schedule(static) if (static_cast <long>(bh1 - bh0) * Nq * Nk * dh > 32768)
   for (int bh = bh0; bh < bh1; ++bh) {
     const int b = bh / H, h = bh % H;
-    const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;             // [Nq, dh]
-    const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;             // [Nk, dh]
-    const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;             // [Nk, dh]
-    T* s = p + static_cast<std::size_t>(bh) * Nq * Nk;                            // [Nq, Nk]
+    const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;  // [Nq, dh]
+    const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;  // [Nk, dh]
+    const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;  // [Nk, dh]
+    T* s = p + static_cast<std::size_t>(bh) * Nq * Nk;                 // [Nq, Nk]
     gemm<T>(mm.precision, Nq, Nk, dh, scale, q, ldq, 1, k, 1, ldk, false, nullptr, s, Nk);  // q k^T
     softmax_rows(s, Nq, Nk);
     gemm<T>(mm.precision, Nq, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr,
@@ -71,9 +71,9 @@ void attention_core_forward(Matmul mm, T* ctx, T* p, const T* Q, int ldq, const 
 // lddk, lddv); with accumulate false they are overwritten instead (every element is written once).
 // ds [B, H, Nq, Nk] is scratch.
 template <class T>
-void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv,
-                             T* ds, const T* dctx, const T* p, const T* Q, int ldq, const T* K,
-                             int ldk, const T* V, int ldv, int B, int Nq, int Nk, int H, int dh,
+void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv, T* ds,
+                             const T* dctx, const T* p, const T* Q, int ldq, const T* K, int ldk,
+                             const T* V, int ldv, int B, int Nq, int Nk, int H, int dh,
                              bool accumulate = true) {
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
   const int d = H * dh;
@@ -87,9 +87,10 @@ void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV,
       const std::size_t po = (static_cast<std::size_t>(b) * H + h) * Nq * Nk;
       const T* pm = p + po;  // [Nq, Nk]
       T* g = ds + po;        // [Nq, Nk]: d p, then d scores
-      const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;         // [Nq, dh]
-      gemm<T>(mm.precision, Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g, Nk);  // dc v^T
-      if (dV)                                                                     // dV += p^T dc
+      const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;  // [Nq, dh]
+      gemm<T>(mm.precision, Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g,
+              Nk);  // dc v^T
+      if (dV)       // dV += p^T dc
         gemm<T>(mm.precision, Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, accumulate, nullptr,
                 dV + static_cast<std::size_t>(b) * Nk * lddv + h * dh, lddv);
       // softmax backward, with the 1/sqrt(dh) of the scores folded in
@@ -167,9 +168,9 @@ void mha_forward(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* 
 // dxq [B*Nq, d] += d/dxq. Cross-attention: dxkv [B*Nk, d] += d/dxkv unless dxkv is null (the
 // memory's gradient is not wanted). dP (nullable) accumulates the parameter gradients.
 template <class T>
-void mha_backward(Matmul mm, T* dxq, T* dxkv, T* dP, const T* dout,
-                  const AttentionCache<T>& c, const T* xq, const T* xkv, const T* P,
-                  const AttentionLayout& L, AttentionScratch<T>& s) {
+void mha_backward(Matmul mm, T* dxq, T* dxkv, T* dP, const T* dout, const AttentionCache<T>& c,
+                  const T* xq, const T* xkv, const T* P, const AttentionLayout& L,
+                  AttentionScratch<T>& s) {
   const int d = L.d, H = L.heads, dh = d / H, B = c.B, Nq = c.Nq, Nk = c.Nk;
   const std::size_t Rq = static_cast<std::size_t>(B) * Nq, Rk = static_cast<std::size_t>(B) * Nk;
   // Fresh scratch is overwritten, not zeroed and accumulated into.

@@ -22,8 +22,8 @@ inline void check_ids(const int64_t* ids, int n, int vocab, const char* what) {
 // Rows [r0, r0 + R) of samples of N tokens: row r, columns [0, dim), of out [*, ldout] =
 // E[ids[r % N]].
 template <class T>
-void embedding_rows(T* out, int ldout, const int64_t* ids, int N, std::size_t r0, int R,
-                    const T* P, const EmbeddingLayout& L) {
+void embedding_rows(T* out, int ldout, const int64_t* ids, int N, std::size_t r0, int R, const T* P,
+                    const EmbeddingLayout& L) {
   for (std::size_t r = r0; r < r0 + R; ++r)
     std::memcpy(out + r * ldout, P + L.w + ids[r % N] * L.dim, sizeof(T) * L.dim);
 }

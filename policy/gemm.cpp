@@ -250,7 +250,8 @@ void pack_b(MatmulPrecision mm, PackedB& out, int K, int N, const float* B, long
   out.bf16.clear();
   out.f32.resize(static_cast<std::size_t>(K) * N);  // row-major
   for (int k = 0; k < K; ++k)
-    for (int n = 0; n < N; ++n) out.f32[static_cast<std::size_t>(k) * N + n] = B[k * b_rs + n * b_cs];
+    for (int n = 0; n < N; ++n)
+      out.f32[static_cast<std::size_t>(k) * N + n] = B[k * b_rs + n * b_cs];
 }
 
 void gemm_f32_packed(int M, float alpha, const float* A, long a_rs, long a_cs, const PackedB& B,

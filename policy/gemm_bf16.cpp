@@ -222,9 +222,9 @@ void pack_b_bf16_blocks(uint32_t* dst, const float* B, long b_rs, long b_cs, int
                 panels);
 }
 
-void gemm_panels_bf16_packed(int M, int N, int K, float alpha, const float* A, long a_rs,
-                             long a_cs, const uint32_t* Bp, bool accumulate, const float* bias,
-                             float* C, long ldc, int p0, int p1) {
+void gemm_panels_bf16_packed(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
+                             const uint32_t* Bp, bool accumulate, const float* bias, float* C,
+                             long ldc, int p0, int p1) {
   gemm_blocks_bf16(M, N, K, alpha, A, a_rs, a_cs, accumulate, bias, C, ldc, p0, p1,
                    [&](int k0, int kc) -> const uint32_t* {
                      return Bp + block_offset_bf16(k0, N) +

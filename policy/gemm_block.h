@@ -120,9 +120,9 @@ void gemm_panels_bf16(int M, int N, int K, float alpha, const float* A, long a_r
 std::size_t packed_b_bf16_size(int K, int N);
 void pack_b_bf16_blocks(uint32_t* dst, const float* B, long b_rs, long b_cs, int K, int N);
 // gemm_panels_bf16 on such a packed B.
-void gemm_panels_bf16_packed(int M, int N, int K, float alpha, const float* A, long a_rs,
-                             long a_cs, const uint32_t* Bp, bool accumulate, const float* bias,
-                             float* C, long ldc, int p0, int p1);
+void gemm_panels_bf16_packed(int M, int N, int K, float alpha, const float* A, long a_rs, long a_cs,
+                             const uint32_t* Bp, bool accumulate, const float* bias, float* C,
+                             long ldc, int p0, int p1);
 #endif
 
 }  // namespace anymorph::policy::gemm_detail

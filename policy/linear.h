@@ -11,8 +11,8 @@ namespace anymorph::policy {
 
 // out [R, L.out] = in [R, L.in] (row stride ldin) W^T + b.   P: parameter buffer.
 template <class T>
-void linear_forward(Matmul mm, T* out, const T* in, int ldin, const T* P,
-                    const LinearLayout& L, int R) {
+void linear_forward(Matmul mm, T* out, const T* in, int ldin, const T* P, const LinearLayout& L,
+                    int R) {
   if constexpr (std::is_same_v<T, float>) {
     if (const PackedB* w = mm.weights ? mm.weights->find(L.w, L.out) : nullptr) {
       gemm_f32_packed(R, 1.f, in, ldin, 1, *w, false, P + L.b, out, L.out);
@@ -24,8 +24,7 @@ void linear_forward(Matmul mm, T* out, const T* in, int ldin, const T* P,
           L.out);
 }
 template <class T>
-void linear_forward(Matmul mm, T* out, const T* in, const T* P, const LinearLayout& L,
-                    int R) {
+void linear_forward(Matmul mm, T* out, const T* in, const T* P, const LinearLayout& L, int R) {
   linear_forward(mm, out, in, L.in, P, L, R);
 }
 
@@ -33,15 +32,15 @@ void linear_forward(Matmul mm, T* out, const T* in, const T* P, const LinearLayo
 // which spares the caller zeroing a fresh buffer), and, when dP is not null,
 // dW [out, in] += dout^T x, db [out] += column sums of dout. din may be null (not needed).
 template <class T>
-void linear_backward(Matmul mm, T* din, int lddin, T* dP, const T* dout, const T* in,
-                     int ldin, const T* P, const LinearLayout& L, int R,
-                     bool din_accumulate = true) {
+void linear_backward(Matmul mm, T* din, int lddin, T* dP, const T* dout, const T* in, int ldin,
+                     const T* P, const LinearLayout& L, int R, bool din_accumulate = true) {
   if (din)  // din [R, in] (+)= dout [R, out] W [out, in]
-    gemm<T>(mm.precision, R, L.in, L.out, T(1), dout, L.out, 1, P + L.w, L.in, 1, din_accumulate, nullptr,
-            din, lddin);
+    gemm<T>(mm.precision, R, L.in, L.out, T(1), dout, L.out, 1, P + L.w, L.in, 1, din_accumulate,
+            nullptr, din, lddin);
   if (dP) {
     // dW [out, in] += dout^T [out, R] x [R, in]
-    gemm<T>(mm.precision, L.out, L.in, R, T(1), dout, 1, L.out, in, ldin, 1, true, nullptr, dP + L.w, L.in);
+    gemm<T>(mm.precision, L.out, L.in, R, T(1), dout, 1, L.out, in, ldin, 1, true, nullptr,
+            dP + L.w, L.in);
     colsum_accumulate(dP + L.b, dout, R, L.out, L.out);
   }
 }

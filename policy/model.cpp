@@ -416,8 +416,8 @@ void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T
     // d(state)): dxo[:, :D] = dsrc0 W[:, :D].
     linear_backward(mm, static_cast<T*>(nullptr), dP, ws.dsrc0.data(), ws.xo.data(), P, L.obs_proj,
                     Rs);
-    gemm<T>(mm.precision, Rs, D, L.obs_proj.out, T(1), ws.dsrc0.data(), L.obs_proj.out, 1, P + L.obs_proj.w,
-            L.obs_proj.in, 1, false, nullptr, ws.dxo.data(), wo);
+    gemm<T>(mm.precision, Rs, D, L.obs_proj.out, T(1), ws.dsrc0.data(), L.obs_proj.out, 1,
+            P + L.obs_proj.w, L.obs_proj.in, 1, false, nullptr, ws.dxo.data(), wo);
   }
   if (dP) embedding_backward(dP, ws.dxo.data(), wo, ws.obs_ids.data(), Ns, B, L.obs_embedding);
   if (req.d_state) phi_backward(req.d_state, ws.dxo.data() + D, wo, ws.xo.data() + D, wo, Rs, M);

@@ -69,9 +69,9 @@ void add_norm(T* out, T* mean, T* rstd, T* r, const T* x, const T* P, const Laye
 }
 // dx += d/dx of FF at x given dout; dh is scratch.
 template <class T>
-void feed_forward_backward(Matmul mm, T* dx, T* dP, const T* dout, const Buffer<T>& h,
-                           const T* x, const T* P, const LinearLayout& l1, const LinearLayout& l2,
-                           int R, Buffer<T>& dh) {
+void feed_forward_backward(Matmul mm, T* dx, T* dP, const T* dout, const Buffer<T>& h, const T* x,
+                           const T* P, const LinearLayout& l1, const LinearLayout& l2, int R,
+                           Buffer<T>& dh) {
   dh.resize(h.size());
   linear_backward(mm, dh.data(), dP, dout, h.data(), P, l2, R, false);
   relu_backward(dh.data(), h.data(), h.size());
@@ -124,9 +124,8 @@ void encoder_layer_forward(Matmul mm, EncoderLayerCache<T>& c, const T* x, const
 
 // dx [B*N, d] += d/dx given dout [B*N, d]; dP (nullable) accumulates parameter gradients.
 template <class T>
-void encoder_layer_backward(Matmul mm, T* dx, T* dP, const T* dout,
-                            const EncoderLayerCache<T>& c, const T* x, const T* P,
-                            const EncoderLayerLayout& L, LayerScratch<T>& s,
+void encoder_layer_backward(Matmul mm, T* dx, T* dP, const T* dout, const EncoderLayerCache<T>& c,
+                            const T* x, const T* P, const EncoderLayerLayout& L, LayerScratch<T>& s,
                             bool dx_accumulate = true) {
   const int R = c.sa.B * c.sa.Nq;
   const std::size_t n = c.r1.size();
@@ -184,8 +183,8 @@ void decoder_layer_rows(Matmul mm, DecoderLayerCache<T>& c, const T* y, const T*
 
 // c.out [B*Na, d] = layer(y [B*Na, d], mem [B*Ns, d]).
 template <class T>
-void decoder_layer_forward(Matmul mm, DecoderLayerCache<T>& c, const T* y, const T* mem,
-                           const T* P, const DecoderLayerLayout& L, int B, int Na, int Ns) {
+void decoder_layer_forward(Matmul mm, DecoderLayerCache<T>& c, const T* y, const T* mem, const T* P,
+                           const DecoderLayerLayout& L, int B, int Na, int Ns) {
   decoder_layer_size(c, L, B, Na, Ns);
   decoder_layer_rows(mm, c, y, mem, P, L, Team{});
 }
@@ -271,8 +270,8 @@ void encoder_forward(Matmul mm, EncoderCache<T>& c, const T* x, const T* P,
 
 // dx [B*N, d] += d/dx given dout [B*N, d] (the gradient of c.out); = with dx_accumulate false.
 template <class T>
-void encoder_backward(Matmul mm, T* dx, T* dP, const T* dout, const EncoderCache<T>& c,
-                      const T* x, const T* P, const std::vector<EncoderLayerLayout>& L,
+void encoder_backward(Matmul mm, T* dx, T* dP, const T* dout, const EncoderCache<T>& c, const T* x,
+                      const T* P, const std::vector<EncoderLayerLayout>& L,
                       const LayerNormLayout& norm, LayerScratch<T>& s, bool dx_accumulate = true) {
   const std::size_t n = c.out.size();
   const int R = static_cast<int>(c.mean.size());
@@ -330,8 +329,8 @@ void decoder_forward(Matmul mm, DecoderCache<T>& c, const T* y, const T* mem, co
 
 // dy [B*Na, d] += d/dy; dmem [B*Ns, d] += d/dmem unless null.
 template <class T>
-void decoder_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout,
-                      const DecoderCache<T>& c, const T* y, const T* mem, const T* P,
+void decoder_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout, const DecoderCache<T>& c,
+                      const T* y, const T* mem, const T* P,
                       const std::vector<DecoderLayerLayout>& L, const LayerNormLayout& norm,
                       LayerScratch<T>& s) {
   const std::size_t n = c.out.size();

@@ -16,9 +16,9 @@
 using anymorph::policy::bf16_matmul_available;
 using anymorph::policy::gemm;
 using anymorph::policy::gemm_f32_packed;
+using anymorph::policy::MatmulPrecision;
 using anymorph::policy::pack_b;
 using anymorph::policy::PackedB;
-using anymorph::policy::MatmulPrecision;
 
 namespace {
 

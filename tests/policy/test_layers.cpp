@@ -375,8 +375,7 @@ TEST_CASE("a float forward is bit-identical on 1 and 2 threads, at both matmul p
   omp_set_num_threads(saved);
 }
 
-TEST_CASE("a float forward sees every change of the weights through its packed panels",
-          "[model]") {
+TEST_CASE("a float forward sees every change of the weights through its packed panels", "[model]") {
   // The forward multiplies by weight panels packed once per change of the weights; a stale
   // panel would give the old model's outputs. Each change is checked against a fresh model
   // holding the same weights (which packs from scratch).

@@ -427,11 +427,18 @@ TEST_CASE("a float forward sees every change of the weights through its packed p
   }
   // Forwards running at once on one model (one environment per thread) after a change all see
   // the new weights.
+  // (The reference is computed inside a region too: without AVX-512 the products are Eigen's,
+  // whose blocking, hence last bits, differ between one thread and several.)
   for (float& w : m.param("head.weight")) w *= 3.f;
-  const std::vector<float> want = fresh();
+  std::vector<float> want;
   std::vector<std::vector<float>> outs(4);
-#pragma omp parallel for num_threads(2) schedule(static, 1)
-  for (int i = 0; i < 4; ++i) outs[i] = run(m);
+#pragma omp parallel num_threads(2)
+  {
+#pragma omp single
+    want = fresh();
+#pragma omp for schedule(static, 1)
+    for (int i = 0; i < 4; ++i) outs[i] = run(m);
+  }
   for (const auto& o : outs) CHECK(o == want);
 }
 

@@ -5,6 +5,8 @@
 // callers read them out (attention_mean_over_heads). The forward can be shared by a team of
 // threads (slices.h), with two syncs: every query needs every key, every row every head.
 #pragma once
+#include <omp.h>
+
 #include <cmath>
 #include <vector>
 
@@ -32,7 +34,7 @@ struct AttentionScratch {
   Buffer<T> dctx;  // [B*Nq, d]
   Buffer<T> dq;    // [B*Nq, 3d] (self) or [B*Nq, d] (cross)
   Buffer<T> dkv;   // [B*Nk, 2d]
-  Buffer<T> ds;    // [B, H, Nq, Nk]
+  Buffer<T> ds;    // [Nq, Nk] per thread
 };
 
 namespace detail {
@@ -69,24 +71,27 @@ void attention_core_forward(Matmul mm, T* ctx, T* p, const T* Q, int ldq, const 
 
 // Given dctx [B*Nq, d]: dQ += (stride lddq), and when dK is not null dK += and dV += (strides
 // lddk, lddv); with accumulate false they are overwritten instead (every element is written once).
-// ds [B, H, Nq, Nk] is scratch.
+// ds is scratch: one [Nq, Nk] block per thread, reused over the (sample, head) pairs (a block
+// per pair would stream B H Nq Nk floats through memory for nothing).
 template <class T>
-void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv, T* ds,
-                             const T* dctx, const T* p, const T* Q, int ldq, const T* K, int ldk,
-                             const T* V, int ldv, int B, int Nq, int Nk, int H, int dh,
-                             bool accumulate = true) {
+void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV, int lddv,
+                             Buffer<T>& ds, const T* dctx, const T* p, const T* Q, int ldq,
+                             const T* K, int ldk, const T* V, int ldv, int B, int Nq, int Nk, int H,
+                             int dh, bool accumulate = true) {
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
   const int d = H * dh;
-#pragma omp parallel for schedule(static) \
-    collapse(2) if (static_cast <long>(B) * H * Nq * Nk * dh > 32768)
+  const bool parallel = static_cast<long>(B) * H * Nq * Nk * dh > 32768;
+  const std::size_t block = static_cast<std::size_t>(Nq) * Nk;
+  ds.resize(block * (parallel && !omp_in_parallel() ? omp_get_max_threads() : 1));
+#pragma omp parallel for schedule(static) collapse(2) if (parallel)
   for (int b = 0; b < B; ++b)
     for (int h = 0; h < H; ++h) {
       const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;  // [Nq, dh]
       const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;  // [Nk, dh]
       const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;  // [Nk, dh]
       const std::size_t po = (static_cast<std::size_t>(b) * H + h) * Nq * Nk;
-      const T* pm = p + po;  // [Nq, Nk]
-      T* g = ds + po;        // [Nq, Nk]: d p, then d scores
+      const T* pm = p + po;                             // [Nq, Nk]
+      T* g = ds.data() + block * omp_get_thread_num();  // [Nq, Nk]: d p, then d scores
       const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;  // [Nq, dh]
       gemm<T>(mm.precision, Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g,
               Nk);  // dc v^T
@@ -177,12 +182,11 @@ void mha_backward(Matmul mm, T* dxq, T* dxkv, T* dP, const T* dout, const Attent
   s.dctx.resize(Rq * d);
   linear_backward(mm, s.dctx.data(), dP, dout, c.ctx.data(), P, L.out(), static_cast<int>(Rq),
                   false);
-  s.ds.resize(c.p.size());
   if (c.self) {
     s.dq.resize(Rq * 3 * d);
     T* dqkv = s.dq.data();
     const T* qkv = c.q.data();
-    attention_core_backward(mm, dqkv, 3 * d, dqkv + d, 3 * d, dqkv + 2 * d, 3 * d, s.ds.data(),
+    attention_core_backward(mm, dqkv, 3 * d, dqkv + d, 3 * d, dqkv + 2 * d, 3 * d, s.ds,
                             s.dctx.data(), c.p.data(), qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d,
                             3 * d, B, Nq, Nk, H, dh, false);
     linear_backward(mm, dxq, dP, dqkv, xq, P, L.qkv(), static_cast<int>(Rq));
@@ -192,9 +196,9 @@ void mha_backward(Matmul mm, T* dxq, T* dxkv, T* dP, const T* dout, const Attent
     if (need_kv) s.dkv.resize(Rk * 2 * d);
     T* dkv = need_kv ? s.dkv.data() : nullptr;
     const T* kv = c.kv.data();
-    attention_core_backward(mm, s.dq.data(), d, dkv, 2 * d, dkv ? dkv + d : nullptr, 2 * d,
-                            s.ds.data(), s.dctx.data(), c.p.data(), c.q.data(), d, kv, 2 * d,
-                            kv + d, 2 * d, B, Nq, Nk, H, dh, false);
+    attention_core_backward(mm, s.dq.data(), d, dkv, 2 * d, dkv ? dkv + d : nullptr, 2 * d, s.ds,
+                            s.dctx.data(), c.p.data(), c.q.data(), d, kv, 2 * d, kv + d, 2 * d, B,
+                            Nq, Nk, H, dh, false);
     linear_backward(mm, dxq, dP, s.dq.data(), xq, P, L.q(), static_cast<int>(Rq));
     if (need_kv) linear_backward(mm, dxkv, dP, dkv, xkv, P, L.kv(), static_cast<int>(Rk));
   }

@@ -3,19 +3,19 @@
 #include <cmath>
 #include <cstddef>
 
+#include "policy/tensor.h"
+
 namespace anymorph::policy {
 
 // x [n] = max(x, 0) in place; the output alone is enough for the backward.
 template <class T>
 void relu_forward(T* x, std::size_t n) {
-#pragma omp parallel for schedule(static) if (n >= 65536)
-  for (std::size_t i = 0; i < n; ++i) x[i] = x[i] > T(0) ? x[i] : T(0);
+  parallel_for(n, n >= 65536, [&](std::size_t i) { x[i] = x[i] > T(0) ? x[i] : T(0); });
 }
 // dx [n] (in place, the gradient w.r.t. the output on entry) *= 1[y > 0].
 template <class T>
 void relu_backward(T* dx, const T* y, std::size_t n) {
-#pragma omp parallel for schedule(static) if (n >= 65536)
-  for (std::size_t i = 0; i < n; ++i) dx[i] = y[i] > T(0) ? dx[i] : T(0);
+  parallel_for(n, n >= 65536, [&](std::size_t i) { dx[i] = y[i] > T(0) ? dx[i] : T(0); });
 }
 
 // y [n] = tanh(x [n]).

@@ -55,8 +55,8 @@ void attention_core_forward(Matmul mm, T* ctx, T* p, const T* Q, int ldq, const 
                             const Team& team = {}) {
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
   const int d = H * dh, bh0 = team.lo(B * H), bh1 = team.hi(B * H);
-#pragma omp parallel for schedule(static) if (static_cast <long>(bh1 - bh0) * Nq * Nk * dh > 32768)
-  for (int bh = bh0; bh < bh1; ++bh) {
+  parallel_for(bh1 - bh0, static_cast<long>(bh1 - bh0) * Nq * Nk * dh > 32768, [&](int i) {
+    const int bh = bh0 + i;
     const int b = bh / H, h = bh % H;
     const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;  // [Nq, dh]
     const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;  // [Nk, dh]
@@ -66,7 +66,7 @@ void attention_core_forward(Matmul mm, T* ctx, T* p, const T* Q, int ldq, const 
     softmax_rows(s, Nq, Nk);
     gemm<T>(mm.precision, Nq, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr,
             ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, d);  // p v
-  }
+  });
 }
 
 // Given dctx [B*Nq, d]: dQ += (stride lddq), and when dK is not null dK += and dV += (strides
@@ -80,38 +80,38 @@ void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV,
                              int dh, bool accumulate = true) {
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
   const int d = H * dh;
-  const bool parallel = static_cast<long>(B) * H * Nq * Nk * dh > 32768;
+  const bool worth_it = static_cast<long>(B) * H * Nq * Nk * dh > 32768,
+             shared = shares_loop(B * H, worth_it);
   const std::size_t block = static_cast<std::size_t>(Nq) * Nk;
-  ds.resize(block * (parallel && !omp_in_parallel() ? omp_get_max_threads() : 1));
-#pragma omp parallel for schedule(static) collapse(2) if (parallel)
-  for (int b = 0; b < B; ++b)
-    for (int h = 0; h < H; ++h) {
-      const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;  // [Nq, dh]
-      const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;  // [Nk, dh]
-      const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;  // [Nk, dh]
-      const std::size_t po = (static_cast<std::size_t>(b) * H + h) * Nq * Nk;
-      const T* pm = p + po;                             // [Nq, Nk]
-      T* g = ds.data() + block * omp_get_thread_num();  // [Nq, Nk]: d p, then d scores
-      const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;  // [Nq, dh]
-      gemm<T>(mm.precision, Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g,
-              Nk);  // dc v^T
-      if (dV)       // dV += p^T dc
-        gemm<T>(mm.precision, Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, accumulate, nullptr,
-                dV + static_cast<std::size_t>(b) * Nk * lddv + h * dh, lddv);
-      // softmax backward, with the 1/sqrt(dh) of the scores folded in
-      for (int i = 0; i < Nq; ++i) {
-        Eigen::Map<Eigen::Array<T, 1, Eigen::Dynamic>> gi(g + static_cast<std::size_t>(i) * Nk, Nk);
-        Eigen::Map<const Eigen::Array<T, 1, Eigen::Dynamic>> pi(
-            pm + static_cast<std::size_t>(i) * Nk, Nk);
-        const T dot = (gi * pi).sum();
-        gi = pi * (gi - dot) * scale;
-      }
-      gemm<T>(mm.precision, Nq, dh, Nk, T(1), g, Nk, 1, k, ldk, 1, accumulate, nullptr,
-              dQ + static_cast<std::size_t>(b) * Nq * lddq + h * dh, lddq);  // dQ += g k
-      if (dK)                                                                // dK += g^T q
-        gemm<T>(mm.precision, Nk, dh, Nq, T(1), g, 1, Nk, q, ldq, 1, accumulate, nullptr,
-                dK + static_cast<std::size_t>(b) * Nk * lddk + h * dh, lddk);
+  ds.resize(block * (shared ? omp_get_max_threads() : 1));
+  parallel_for(B * H, worth_it, [&](int bh) {
+    const int b = bh / H, h = bh % H;
+    const T* q = Q + static_cast<std::size_t>(b) * Nq * ldq + h * dh;  // [Nq, dh]
+    const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;  // [Nk, dh]
+    const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;  // [Nk, dh]
+    const std::size_t po = (static_cast<std::size_t>(b) * H + h) * Nq * Nk;
+    const T* pm = p + po;                                                // [Nq, Nk]
+    T* g = ds.data() + block * (shared ? omp_get_thread_num() : 0);      // d p, then d scores
+    const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;  // [Nq, dh]
+    gemm<T>(mm.precision, Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g,
+            Nk);  // dc v^T
+    if (dV)       // dV += p^T dc
+      gemm<T>(mm.precision, Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, accumulate, nullptr,
+              dV + static_cast<std::size_t>(b) * Nk * lddv + h * dh, lddv);
+    // softmax backward, with the 1/sqrt(dh) of the scores folded in
+    for (int i = 0; i < Nq; ++i) {
+      Eigen::Map<Eigen::Array<T, 1, Eigen::Dynamic>> gi(g + static_cast<std::size_t>(i) * Nk, Nk);
+      Eigen::Map<const Eigen::Array<T, 1, Eigen::Dynamic>> pi(pm + static_cast<std::size_t>(i) * Nk,
+                                                              Nk);
+      const T dot = (gi * pi).sum();
+      gi = pi * (gi - dot) * scale;
     }
+    gemm<T>(mm.precision, Nq, dh, Nk, T(1), g, Nk, 1, k, ldk, 1, accumulate, nullptr,
+            dQ + static_cast<std::size_t>(b) * Nq * lddq + h * dh, lddq);  // dQ += g k
+    if (dK)                                                                // dK += g^T q
+      gemm<T>(mm.precision, Nk, dh, Nq, T(1), g, 1, Nk, q, ldq, 1, accumulate, nullptr,
+              dK + static_cast<std::size_t>(b) * Nk * lddk + h * dh, lddk);
+  });
 }
 
 // Sizes c for B samples of Nq queries attending to Nk keys (self-attention: Nk = Nq).

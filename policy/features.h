@@ -8,6 +8,8 @@
 #include <string>
 #include <type_traits>
 
+#include "policy/tensor.h"
+
 namespace anymorph::policy {
 
 inline constexpr int kMaxPhiFeatures = 1024;  // M bound: the frequencies live on the stack
@@ -47,8 +49,7 @@ void phi_forward(T* out, int ldout, const T* x, int R, int M) {
   double k[kMaxPhiFeatures / 2];
   phi_frequencies(k, M);
   const int H = M / 2;
-#pragma omp parallel for schedule(static) if (static_cast <long>(R) * M >= 65536)
-  for (int r = 0; r < R; ++r) {
+  parallel_for(R, static_cast<long>(R) * M >= 65536, [&](int r) {
     T* o = out + static_cast<std::size_t>(r) * ldout;
     const double xr = static_cast<double>(x[r]);
     if constexpr (std::is_same_v<T, float>) {
@@ -67,7 +68,7 @@ void phi_forward(T* out, int ldout, const T* x, int R, int M) {
         o[2 * i + 1] = static_cast<T>(std::sin(z));
       }
     }
-  }
+  });
 }
 
 // dx [R] += dphi . phi'(x), with phi' from the stored features f = phi(x) [R, ldf]:
@@ -76,8 +77,7 @@ template <class T>
 void phi_backward(T* dx, const T* dphi, int lddphi, const T* f, int ldf, int R, int M) {
   double kd[kMaxPhiFeatures / 2];
   phi_frequencies(kd, M);
-#pragma omp parallel for schedule(static) if (static_cast <long>(R) * M >= 65536)
-  for (int r = 0; r < R; ++r) {
+  parallel_for(R, static_cast<long>(R) * M >= 65536, [&](int r) {
     const T* d = dphi + static_cast<std::size_t>(r) * lddphi;
     const T* fr = f + static_cast<std::size_t>(r) * ldf;
     T acc = 0;
@@ -86,7 +86,7 @@ void phi_backward(T* dx, const T* dphi, int lddphi, const T* f, int ldf, int R, 
       acc += k * (d[2 * i + 1] * fr[2 * i] - d[2 * i] * fr[2 * i + 1]);
     }
     dx[r] += acc;
-  }
+  });
 }
 
 }  // namespace anymorph::policy

@@ -16,8 +16,7 @@ void layernorm_forward(T* out, T* mean, T* rstd, const T* x, const T* P, const L
   const int C = L.dim;
   const T* g = P + L.g;
   const T* bb = P + L.b;
-#pragma omp parallel for schedule(static) if (static_cast <long>(R) * C >= 65536)
-  for (int r = 0; r < R; ++r) {
+  parallel_for(R, static_cast<long>(R) * C >= 65536, [&](int r) {
     const T* xr = x + static_cast<std::size_t>(r) * C;
     T* yr = out + static_cast<std::size_t>(r) * C;
     // simd reductions: sums in vector lanes (a fixed order, so still deterministic), which
@@ -33,7 +32,7 @@ void layernorm_forward(T* out, T* mean, T* rstd, const T* x, const T* P, const L
     for (int c = 0; c < C; ++c) yr[c] = (xr[c] - m) * s * g[c] + bb[c];
     mean[r] = m;
     rstd[r] = s;
-  }
+  });
 }
 
 // dx [R, C] += d/dx (= with accumulate false); when dP is not null, dg += sum_r dout * xhat,
@@ -44,8 +43,7 @@ void layernorm_backward(T* dx, T* dP, const T* dout, const T* x, const T* mean, 
   const int C = L.dim;
   const T* g = P + L.g;
   if (dx) {
-#pragma omp parallel for schedule(static) if (static_cast <long>(R) * C >= 65536)
-    for (int r = 0; r < R; ++r) {
+    parallel_for(R, static_cast<long>(R) * C >= 65536, [&](int r) {
       const T* xr = x + static_cast<std::size_t>(r) * C;
       const T* dyr = dout + static_cast<std::size_t>(r) * C;
       T* dxr = dx + static_cast<std::size_t>(r) * C;
@@ -65,7 +63,7 @@ void layernorm_backward(T* dx, T* dP, const T* dout, const T* x, const T* mean, 
       else
         for (int c = 0; c < C; ++c)
           dxr[c] = (dyr[c] * g[c] - dmean - (xr[c] - m) * s * dnorm_mean) * s;
-    }
+    });
   }
   if (dP) {
     // Column-parallel so that each column sums rows in order (thread-count independent).
@@ -73,8 +71,7 @@ void layernorm_backward(T* dx, T* dP, const T* dout, const T* x, const T* mean, 
     T* db = dP + L.b;
     constexpr int kBlock = 16;
     const int nblocks = (C + kBlock - 1) / kBlock;
-#pragma omp parallel for schedule(static) if (static_cast <long>(R) * C >= 65536)
-    for (int blk = 0; blk < nblocks; ++blk) {
+    parallel_for(nblocks, static_cast<long>(R) * C >= 65536, [&](int blk) {
       const int c0 = blk * kBlock, c1 = std::min(C, c0 + kBlock);
       T pg[kBlock] = {}, pb[kBlock] = {};
       for (int r = 0; r < R; ++r) {
@@ -90,7 +87,7 @@ void layernorm_backward(T* dx, T* dP, const T* dout, const T* x, const T* mean, 
         dg[c] += pg[c - c0];
         db[c] += pb[c - c0];
       }
-    }
+    });
   }
 }
 

@@ -185,8 +185,13 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
     // Too few samples to slice: the threads share the one pass by rows (slices.h Team).
     Pass<T>& pass = ws.parts[0];
     size_pass(pass, in);
+    SpinBarrier barrier;
 #pragma omp parallel num_threads(threads)
-    rows_pass(packed, pass, in, out, Team{omp_get_thread_num(), omp_get_num_threads()});
+    {
+#pragma omp single
+      barrier.init(omp_get_num_threads());
+      rows_pass(packed, pass, in, out, Team{omp_get_thread_num(), omp_get_num_threads(), &barrier});
+    }
     ws.B = B;
     return;
   }

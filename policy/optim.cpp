@@ -4,6 +4,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "policy/tensor.h"
+
 namespace anymorph::policy {
 
 template <class T>
@@ -34,15 +36,14 @@ void Adam<T>::step(std::span<const ParamRef<T>> group) {
     T* m = m_.data() + off;
     T* v = v_.data() + off;
     const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(g.params.size());
-#pragma omp parallel for schedule(static) if (n >= 65536)
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
+    parallel_for(n, n >= 65536, [&](std::ptrdiff_t i) {
       T grad = gr[i];
       if (wd != T(0)) grad = grad + wd * p[i];
       m[i] = m[i] * b1 + a1 * grad;
       v[i] = v[i] * b2 + a2 * grad * grad;
       const T denom = std::sqrt(v[i]) / bc2_sqrt + eps;
       p[i] = p[i] + (-step_size) * m[i] / denom;
-    }
+    });
     off += g.params.size();
   }
 }
@@ -74,8 +75,7 @@ void polyak_update(std::span<T> target, std::span<const T> source, double tau) {
   const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(target.size());
   T* t = target.data();
   const T* s = source.data();
-#pragma omp parallel for schedule(static) if (n >= 65536)
-  for (std::ptrdiff_t i = 0; i < n; ++i) t[i] = t[i] * keep + take * s[i];
+  parallel_for(n, n >= 65536, [&](std::ptrdiff_t i) { t[i] = t[i] * keep + take * s[i]; });
 }
 
 template class Adam<float>;

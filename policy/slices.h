@@ -6,8 +6,12 @@
 #pragma once
 #include <omp.h>
 
+#include <immintrin.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cstddef>
+#include <thread>
 #include <vector>
 
 #include "policy/tensor.h"
@@ -20,8 +24,36 @@ namespace anymorph::policy {
 // team before a step reads rows of other threads (attention reads every key and value). A
 // row's result does not depend on which thread computes it, nor on the rows beside it, so a team
 // gives the same bits as one thread. The default Team is one thread: the whole pass.
+// A barrier for a Team's threads that spins (pausing, then yielding) instead of sleeping:
+// libgomp's barrier makes a futex system call at every release, which on this kind of virtual
+// machine costs more than the work between two syncs of a batch-1 forward.
+class SpinBarrier {
+ public:
+  void init(int n) { n_ = n; }
+  void wait() {
+    const unsigned gen = gen_.load(std::memory_order_acquire);
+    if (count_.fetch_add(1, std::memory_order_acq_rel) == n_ - 1) {
+      count_.store(0, std::memory_order_relaxed);
+      gen_.store(gen + 1, std::memory_order_release);
+      return;
+    }
+    for (int spins = 0; gen_.load(std::memory_order_acquire) == gen; ++spins) {
+      if (spins < 8192)
+        _mm_pause();
+      else
+        std::this_thread::yield();  // more threads than cores: let the others run
+    }
+  }
+
+ private:
+  int n_ = 1;
+  std::atomic<int> count_{0};
+  std::atomic<unsigned> gen_{0};
+};
+
 struct Team {
   int t = 0, nt = 1;
+  SpinBarrier* barrier = nullptr;  // shared by the team; null for a team of one
   int lo(int N) const { return static_cast<int>(static_cast<long>(N) * t / nt); }
   int hi(int N) const { return static_cast<int>(static_cast<long>(N) * (t + 1) / nt); }
   // f(first row, rows) over this thread's rows of B samples of N tokens (one call for a team of
@@ -37,9 +69,7 @@ struct Team {
       for (int b = 0; b < B; ++b) f(static_cast<std::size_t>(b) * N + a, n);
   }
   void sync() const {
-    if (nt > 1) {
-#pragma omp barrier
-    }
+    if (nt > 1) barrier->wait();
   }
 };
 

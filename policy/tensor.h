@@ -1,6 +1,8 @@
 // Flat, aligned storage for every activation and parameter in policy/, and the one reduction
 // the layers share. Products over these buffers go through gemm.h.
 #pragma once
+#include <omp.h>
+
 #include <Eigen/Core>
 #include <algorithm>
 #include <cstddef>
@@ -52,6 +54,25 @@ bool operator==(const BufferAllocator<T>&, const BufferAllocator<U>&) noexcept {
 template <class T>
 using Buffer = std::vector<T, BufferAllocator<T>>;
 
+// f(i) for i in [0, n), shared by the threads (static schedule) when worth_it and the caller is
+// not already in a parallel region (where a nested region would run on one thread anyway), else a
+// plain loop. Not `#pragma omp parallel for if (...)`: libgomp opens a region even when the
+// condition is false, and every region ends with a futex system call, 1.6 us here (3.2 us
+// nested), which for the row-wise steps of a batch-1 forward was more than their work.
+template <class I>
+bool shares_loop(I n, bool worth_it) {  // whether parallel_for(n, worth_it, f) uses the threads
+  return worth_it && n > 1 && !omp_in_parallel() && omp_get_max_threads() > 1;
+}
+template <class I, class F>
+void parallel_for(I n, bool worth_it, F&& f) {
+  if (shares_loop(n, worth_it)) {
+#pragma omp parallel for schedule(static)
+    for (I i = 0; i < n; ++i) f(i);
+    return;
+  }
+  for (I i = 0; i < n; ++i) f(i);
+}
+
 // acc[c] += sum_r X[r, c] for X [R, C] (row stride ld). Parallel over column blocks, so every
 // column is summed serially in row order: the result does not depend on the thread count.
 template <class T>
@@ -60,8 +81,7 @@ void colsum_accumulate(T* acc, const T* X, int R, int C, int ld) {
   // over the rows in order: the result does not depend on the blocking or the thread count.
   constexpr int kBlock = 256;
   const int nblocks = (C + kBlock - 1) / kBlock;
-#pragma omp parallel for schedule(static) if (static_cast <long>(R) * C > 32768 && nblocks > 1)
-  for (int blk = 0; blk < nblocks; ++blk) {
+  parallel_for(nblocks, static_cast<long>(R) * C > 32768 && nblocks > 1, [&](int blk) {
     const int c0 = blk * kBlock, w = std::min(C, c0 + kBlock) - c0;
     T part[kBlock] = {};
     for (int r = 0; r < R; ++r) {
@@ -70,7 +90,7 @@ void colsum_accumulate(T* acc, const T* X, int R, int C, int ld) {
       for (int c = 0; c < w; ++c) part[c] += row[c];
     }
     for (int c = 0; c < w; ++c) acc[c0 + c] += part[c];
-  }
+  });
 }
 
 }  // namespace anymorph::policy

@@ -49,8 +49,7 @@ struct LayerScratch {
 namespace detail {
 template <class T>
 void add_into(T* y, const T* x, std::size_t n) {
-#pragma omp parallel for schedule(static) if (n >= 65536)
-  for (std::size_t i = 0; i < n; ++i) y[i] += x[i];
+  parallel_for(n, n >= 65536, [&](std::size_t i) { y[i] += x[i]; });
 }
 // out [R, d] = linear2(relu(linear1(x))), h [R, ff] keeps relu's output.
 template <class T>

@@ -261,15 +261,25 @@ void gemm_f32_packed(int M, float alpha, const float* A, long a_rs, long a_cs, c
 
 #endif
 
-void PackedWeights::add(MatmulPrecision mm, const float* P, std::size_t w, int in, int out) {
-  entries_.emplace_back(std::pair{w, out}, PackedB{});
-  pack_b(mm, entries_.back().second, in, out, P + w, 1, in);  // B = W^T: (k, n) is W[n, k]
+namespace {
+// The entry of (w, out) in a PackedWeights' list, or null; const or not as the list.
+template <class Entries>
+auto* entry_of(Entries& entries, std::size_t w, int out) {
+  decltype(&entries.front().second) found = nullptr;
+  for (auto& [key, b] : entries)
+    if (key.first == w && key.second == out) found = &b;
+  return found;
+}
+}  // namespace
+
+void PackedWeights::pack(MatmulPrecision mm, const float* P, std::size_t w, int in, int out) {
+  PackedB* b = entry_of(entries_, w, out);
+  if (!b) b = &entries_.emplace_back(std::pair{w, out}, PackedB{}).second;
+  pack_b(mm, *b, in, out, P + w, 1, in);  // B = W^T: (k, n) is W[n, k]
 }
 
 const PackedB* PackedWeights::find(std::size_t w, int out) const {
-  for (const auto& [key, b] : entries_)
-    if (key.first == w && key.second == out) return &b;
-  return nullptr;
+  return entry_of(entries_, w, out);
 }
 
 }  // namespace anymorph::policy

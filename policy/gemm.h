@@ -94,9 +94,9 @@ void gemm_f32_packed(int M, float alpha, const float* A, long a_rs, long a_cs, c
 // rows of W used): the packed in-projection serves as q|k|v, as q alone and as k|v.
 class PackedWeights {
  public:
-  void clear() { entries_.clear(); }
-  // Packs W [out, in] (row-major, at P + w) as the B = W^T of x W^T.
-  void add(MatmulPrecision mm, const float* P, std::size_t w, int in, int out);
+  // Packs W [out, in] (row-major, at P + w) as the B = W^T of x W^T, into the storage it had
+  // when packed before (a repack allocates nothing).
+  void pack(MatmulPrecision mm, const float* P, std::size_t w, int in, int out);
   const PackedB* find(std::size_t w, int out) const;
 
  private:

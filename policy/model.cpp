@@ -234,8 +234,7 @@ Matmul Model<T>::forward_matmul() const {
         PackedWeights& w = panels_.panels;
         const T* P = params_.data();
         const ModelLayout& L = layout_;
-        w.clear();
-        auto add = [&](const LinearLayout& l) { w.add(matmul_, P, l.w, l.in, l.out); };
+        auto add = [&](const LinearLayout& l) { w.pack(matmul_, P, l.w, l.in, l.out); };
         add(L.obs_proj);
         add(L.act_proj);
         for (const EncoderLayerLayout& e : L.encoder) {

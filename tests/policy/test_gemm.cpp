@@ -192,3 +192,41 @@ TEST_CASE("gemm results do not depend on what the scratch held before") {
     CHECK(C1 == C2);
   }
 }
+
+TEST_CASE("packed weights repack in place and are found by offset and rows") {
+  // A model repacks its weights after every optimiser step: into the storage it already has.
+  std::mt19937_64 g(4);
+  std::normal_distribution<float> nd;
+  std::vector<float> P(3 * 40 * 24 + 10);
+  for (float& x : P) x = nd(g);
+  for (MatmulPrecision mm : {MatmulPrecision::highest, MatmulPrecision::medium}) {
+    anymorph::policy::PackedWeights w;
+    w.pack(mm, P.data(), 10, 24, 120);  // all 3 x 40 rows (like q|k|v)
+    w.pack(mm, P.data(), 10, 24, 40);   // the first 40 (like q)
+    const PackedB* all = w.find(10, 120);
+    const PackedB* q = w.find(10, 40);
+    REQUIRE(all);
+    REQUIRE(q);
+    CHECK(all != q);
+    CHECK(w.find(10, 80) == nullptr);
+    CHECK(w.find(11, 40) == nullptr);
+    const void* storage = all->f32.empty() ? static_cast<const void*>(all->bf16.data())
+                                           : static_cast<const void*>(all->f32.data());
+    // x W^T on the packed W equals gemm on W itself, before and after W changes
+    std::vector<float> x(7 * 24), c1(7 * 120), c2(7 * 120);
+    for (float& v : x) v = nd(g);
+    for (int round = 0; round < 2; ++round) {
+      if (round == 1) {
+        for (float& v : P) v *= -0.5f;
+        w.pack(mm, P.data(), 10, 24, 120);
+        CHECK(w.find(10, 120) == all);
+        CHECK(storage == (all->f32.empty() ? static_cast<const void*>(all->bf16.data())
+                                           : static_cast<const void*>(all->f32.data())));
+      }
+      gemm_f32_packed(7, 1.f, x.data(), 24, 1, *all, false, nullptr, c1.data(), 120);
+      gemm<float>(mm, 7, 120, 24, 1.f, x.data(), 24, 1, P.data() + 10, 1, 24, false, nullptr,
+                  c2.data(), 120);
+      CHECK(c1 == c2);
+    }
+  }
+}

@@ -6,7 +6,9 @@
 #pragma once
 #include <omp.h>
 
+#if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
+#endif
 
 #include <algorithm>
 #include <atomic>
@@ -20,16 +22,25 @@ namespace anymorph::policy {
 
 // The threads of one parallel region sharing a single pass (a batch too small to slice: one
 // sample). In each row-wise step (products, norms, activations) thread t of nt takes tokens
-// [lo(N), hi(N)) of every sample, and in attention those tokens' queries; sync() waits for the
-// team before a step reads rows of other threads (attention reads every key and value). A
+// [lo(N), hi(N)) of every sample, and in attention its share of the (sample, head) pairs; sync()
+// waits for the team before a step reads what other threads wrote (attention reads every key
+// and value, the out-projection every head of its rows). A
 // row's result does not depend on which thread computes it, nor on the rows beside it, so a team
 // gives the same bits as one thread. The default Team is one thread: the whole pass.
 // A barrier for a Team's threads that spins (pausing, then yielding) instead of sleeping:
 // libgomp's barrier makes a futex system call at every release, which on this kind of virtual
 // machine costs more than the work between two syncs of a batch-1 forward.
 class SpinBarrier {
+  static void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+    _mm_pause();  // lets the core's other hardware thread run while this one waits
+#endif
+  }
+
  public:
-  void init(int n) { n_ = n; }
+  void init(int n) {
+    n_ = n;
+  }
   void wait() {
     const unsigned gen = gen_.load(std::memory_order_acquire);
     if (count_.fetch_add(1, std::memory_order_acq_rel) == n_ - 1) {
@@ -39,7 +50,7 @@ class SpinBarrier {
     }
     for (int spins = 0; gen_.load(std::memory_order_acquire) == gen; ++spins) {
       if (spins < 8192)
-        _mm_pause();
+        cpu_relax();
       else
         std::this_thread::yield();  // more threads than cores: let the others run
     }

@@ -76,14 +76,6 @@ void feed_forward_backward(Matmul mm, T* dx, T* dP, const T* dout, const Buffer<
   relu_backward(dh.data(), h.data(), h.size());
   linear_backward(mm, dx, dP, dh.data(), x, P, l1, R);
 }
-template <class T>
-void norm_forward(Buffer<T>& out, Buffer<T>& m, Buffer<T>& s, const T* x, const T* P,
-                  const LayerNormLayout& L, int R) {
-  out.resize(static_cast<std::size_t>(R) * L.dim);
-  m.resize(R);
-  s.resize(R);
-  layernorm_forward(out.data(), m.data(), s.data(), x, P, L, R);
-}
 }  // namespace detail
 
 template <class T>

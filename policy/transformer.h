@@ -223,14 +223,30 @@ struct DecoderCache {
   Buffer<T> mean, rstd, out;
 };
 
+namespace detail {
+// A stack's final LayerNorm (EncoderCache or DecoderCache): sizing, and its rows of a team.
+template <class Cache>
+void final_norm_size(Cache& c, std::size_t R, int d) {
+  c.mean.resize(R);
+  c.rstd.resize(R);
+  c.out.resize(R * d);
+}
+template <class Cache, class T>
+void final_norm_rows(Cache& c, const T* in, const T* P, const LayerNormLayout& norm,
+                     const Team& team) {
+  const auto& a = c.layers[0].sa;
+  team.rows(a.B, a.Nq, [&](std::size_t r, int n) {
+    layernorm_forward(c.out.data() + r * norm.dim, c.mean.data() + r, c.rstd.data() + r,
+                      in + r * norm.dim, P, norm, n);
+  });
+}
+}  // namespace detail
+
 template <class T>
 void encoder_size(EncoderCache<T>& c, const std::vector<EncoderLayerLayout>& L, int B, int N) {
   c.layers.resize(L.size());
   for (std::size_t l = 0; l < L.size(); ++l) encoder_layer_size(c.layers[l], L[l], B, N);
-  const std::size_t R = static_cast<std::size_t>(B) * N;
-  c.mean.resize(R);
-  c.rstd.resize(R);
-  c.out.resize(R * L[0].norm1.dim);
+  detail::final_norm_size(c, static_cast<std::size_t>(B) * N, L[0].norm1.dim);
 }
 
 // The stack on a cache sized by encoder_size (B, N as sized).
@@ -243,11 +259,7 @@ void encoder_rows(Matmul mm, EncoderCache<T>& c, const T* x, const T* P,
     encoder_layer_rows(mm, c.layers[l], in, P, L[l], team);
     in = c.layers[l].out.data();
   }
-  const auto& a = c.layers[0].sa;
-  team.rows(a.B, a.Nq, [&](std::size_t r, int n) {
-    layernorm_forward(c.out.data() + r * norm.dim, c.mean.data() + r, c.rstd.data() + r,
-                      in + r * norm.dim, P, norm, n);
-  });
+  detail::final_norm_rows(c, in, P, norm, team);
 }
 
 // c.out [B*N, d] = norm(layers(x [B*N, d])).
@@ -287,10 +299,7 @@ void decoder_size(DecoderCache<T>& c, const std::vector<DecoderLayerLayout>& L, 
                   int Ns) {
   c.layers.resize(L.size());
   for (std::size_t l = 0; l < L.size(); ++l) decoder_layer_size(c.layers[l], L[l], B, Na, Ns);
-  const std::size_t R = static_cast<std::size_t>(B) * Na;
-  c.mean.resize(R);
-  c.rstd.resize(R);
-  c.out.resize(R * L[0].norm1.dim);
+  detail::final_norm_size(c, static_cast<std::size_t>(B) * Na, L[0].norm1.dim);
 }
 
 // The stack on a cache sized by decoder_size.
@@ -303,11 +312,7 @@ void decoder_rows(Matmul mm, DecoderCache<T>& c, const T* y, const T* mem, const
     decoder_layer_rows(mm, c.layers[l], in, mem, P, L[l], team);
     in = c.layers[l].out.data();
   }
-  const auto& a = c.layers[0].sa;
-  team.rows(a.B, a.Nq, [&](std::size_t r, int n) {
-    layernorm_forward(c.out.data() + r * norm.dim, c.mean.data() + r, c.rstd.data() + r,
-                      in + r * norm.dim, P, norm, n);
-  });
+  detail::final_norm_rows(c, in, P, norm, team);
 }
 
 template <class T>

@@ -73,6 +73,7 @@ void pack_b(float* dst, const float* B, long b_rs, long b_cs, int k0, int kc, in
 template <int MR, int NV>
 void kernel(int kc, const float* A, long a_rs, long a_cs, const float* Bp, long ldbp, float* C,
             long ldc, int ncols, float alpha, bool load_c, const float* bias) {
+  prefetch_block<MR, NV>(C, ldc, ncols);
   __m512 acc[MR][NV];
   for (int r = 0; r < MR; ++r)
     for (int v = 0; v < NV; ++v) acc[r][v] = _mm512_setzero_ps();

@@ -49,6 +49,13 @@ inline void interleave_rows(uint32_t* dst, const float* r0, const float* r1, __m
       dst, _mm512_permutexvar_epi16(inter, reinterpret_cast<__m512i>(_mm512_cvtne2ps_pbh(hi, lo))));
 }
 
+// The cache lines of n floats from p, requested ahead of their packing: packed operands are
+// read once, mostly from L3 or memory (a layer's activations outgrow L2), and the hardware
+// prefetcher alone leaves the packing stalled on loads.
+inline void prefetch_floats(const float* p, int n) {
+  for (int i = 0; i < n; i += 16) _mm_prefetch(reinterpret_cast<const char*>(p + i), _MM_HINT_T0);
+}
+
 // Up to 32 contiguous floats (n of them, the rest zero) as pairs.
 inline __m512 pairs_from(const float* src, int n) {
   return pairs_of(_mm512_maskz_loadu_ps(lanes(n), src),
@@ -61,8 +68,10 @@ PackedA pack_a_bf16(uint32_t* dst, const float* A, long a_rs, long a_cs, int i0,
                     int kc) {
   const int kp = (kc + 1) / 2;
   if (a_cs == 1) {
+    constexpr int ahead = 4;  // rows
     for (int r = 0; r < mb; ++r) {
       const float* src = A + (i0 + r) * a_rs + k0;
+      if (r + ahead < mb) prefetch_floats(src + ahead * a_rs, kc);
       float* d = reinterpret_cast<float*>(dst + static_cast<std::size_t>(r) * kp);
       for (int k = 0; k < kc; k += 32)
         _mm512_mask_storeu_ps(d + k / 2, lanes((std::min(32, kc - k) + 1) / 2),
@@ -74,9 +83,14 @@ PackedA pack_a_bf16(uint32_t* dst, const float* A, long a_rs, long a_cs, int i0,
     // A^T stored row-major (dy^T x, p^T dc): rows k and k + 1 of A^T interleaved are pair kk of
     // 16 consecutive rows of A.
     const long ks = (mb + 15) / 16 * 16;
+    constexpr int ahead = 4;  // pairs of rows
     for (int kk = 0; kk < kp; ++kk) {
       const float* r0 = A + (k0 + 2 * kk) * a_cs + i0;
       const float* r1 = 2 * kk + 1 < kc ? r0 + a_cs : nullptr;
+      if (2 * (kk + ahead) + 1 < kc) {
+        prefetch_floats(r0 + 2 * ahead * a_cs, mb);
+        prefetch_floats(r0 + (2 * ahead + 1) * a_cs, mb);
+      }
       for (int rb = 0; rb < mb; rb += 16)
         interleave_rows(dst + kk * ks + rb, r0 + rb, r1 ? r1 + rb : nullptr, lanes(mb - rb));
     }
@@ -100,9 +114,14 @@ void pack_b_bf16(uint32_t* dst, const float* B, long b_rs, long b_cs, int k0, in
     uint32_t* d = dst + static_cast<std::size_t>(p - p0) * kp * kNR;
     const int n0 = p * kNR, nw = std::min(kNR, N - n0);
     if (b_cs == 1) {
+      constexpr int ahead = 4;  // pairs of rows
       for (int kk = 0; kk < kp; ++kk) {
         const float* r0 = B + (k0 + 2 * kk) * b_rs + n0;
         const float* r1 = 2 * kk + 1 < kc ? r0 + b_rs : nullptr;
+        if (2 * (kk + ahead) + 1 < kc) {
+          prefetch_floats(r0 + 2 * ahead * b_rs, nw);
+          prefetch_floats(r0 + (2 * ahead + 1) * b_rs, nw);
+        }
         for (int c = 0; c < kNR; c += 16)
           interleave_rows(d + kk * kNR + c, r0 + c, r1 ? r1 + c : nullptr, lanes(nw - c));
       }
@@ -119,9 +138,15 @@ void pack_b_bf16(uint32_t* dst, const float* B, long b_rs, long b_cs, int k0, in
         for (int kb = 0; kb < kc; kb += 32) {
           const int nk = std::min(32, kc - kb);
           __m512 r[16];
-          for (int i = 0; i < 16; ++i)
-            r[i] = nb + i < nw ? pairs_from(B + (n0 + nb + i) * b_cs + k0 + kb, nk)
-                               : _mm512_setzero_ps();
+          for (int i = 0; i < 16; ++i) {
+            if (nb + i >= nw) {
+              r[i] = _mm512_setzero_ps();
+              continue;
+            }
+            const float* src = B + (n0 + nb + i) * b_cs + k0 + kb;
+            if (kb + 64 < kc) prefetch_floats(src + 64, 32);
+            r[i] = pairs_from(src, nk);
+          }
           transpose16(r);
           for (int j = 0; j < (nk + 1) / 2; ++j)
             _mm512_storeu_ps(reinterpret_cast<float*>(d + (kb / 2 + j) * kNR + nb), r[j]);
@@ -141,6 +166,7 @@ void pack_b_bf16(uint32_t* dst, const float* B, long b_rs, long b_cs, int k0, in
 template <int MR, int NV>
 void kernel_bf16(int kp, const uint32_t* Ap, PackedA la, const uint32_t* Bp, float* C, long ldc,
                  int ncols, float alpha, bool load_c, const float* bias) {
+  prefetch_block<MR, NV>(C, ldc, ncols);
   __m512 acc[MR][NV];
   for (int r = 0; r < MR; ++r)
     for (int v = 0; v < NV; ++v) acc[r][v] = _mm512_setzero_ps();

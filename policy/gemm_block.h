@@ -90,6 +90,15 @@ inline __mmask16 lanes(int n) {
   return n >= 16 ? __mmask16(0xFFFF) : n <= 0 ? __mmask16(0) : __mmask16((1u << n) - 1u);
 }
 
+// Requests the lines of C [MR, ncols] that store_block will write, at the start of a kernel call:
+// C is mostly a fresh stream of rows too big for the caches, and a store that misses stalls the
+// epilogue for a memory round trip; the kernel's loop hides the prefetch.
+template <int MR, int NV>
+inline void prefetch_block(float* C, long ldc, int ncols) {
+  for (int r = 0; r < MR; ++r)
+    for (int v = 0; v < NV && 16 * v < ncols; ++v) __builtin_prefetch(C + r * ldc + 16 * v, 1, 3);
+}
+
 // The epilogue both kernels share: C [MR, ncols] of one panel = alpha acc (+ bias) (+ C when
 // load_c); columns past ncols are not touched.
 template <int MR, int NV>

@@ -42,53 +42,46 @@ void layernorm_backward(T* dx, T* dP, const T* dout, const T* x, const T* mean, 
                         const T* P, const LayerNormLayout& L, int R, bool accumulate = true) {
   const int C = L.dim;
   const T* g = P + L.g;
-  if (dx) {
-    parallel_for(R, static_cast<long>(R) * C >= 65536, [&](int r) {
-      const T* xr = x + static_cast<std::size_t>(r) * C;
-      const T* dyr = dout + static_cast<std::size_t>(r) * C;
-      T* dxr = dx + static_cast<std::size_t>(r) * C;
-      const T m = mean[r], s = rstd[r];
-      T dmean = 0, dnorm_mean = 0;
-#pragma omp simd reduction(+ : dmean, dnorm_mean)
+  T* dg = dP ? dP + L.g : nullptr;
+  T* db = dP ? dP + L.b : nullptr;
+  // Row r's dx and, with sums, its terms of dg and db: one pass over dout and x (they come from
+  // memory: a slice's rows outgrow the caches).
+  auto row = [&](int r, bool sums) {
+    const T* xr = x + static_cast<std::size_t>(r) * C;
+    const T* dyr = dout + static_cast<std::size_t>(r) * C;
+    const T m = mean[r], s = rstd[r];
+    if (sums) {
+#pragma omp simd
       for (int c = 0; c < C; ++c) {
-        const T dn = dyr[c] * g[c];
-        dmean += dn;
-        dnorm_mean += dn * (xr[c] - m) * s;
+        dg[c] += dyr[c] * (xr[c] - m) * s;
+        db[c] += dyr[c];
       }
-      dmean /= C;
-      dnorm_mean /= C;
-      if (accumulate)
-        for (int c = 0; c < C; ++c)
-          dxr[c] += (dyr[c] * g[c] - dmean - (xr[c] - m) * s * dnorm_mean) * s;
-      else
-        for (int c = 0; c < C; ++c)
-          dxr[c] = (dyr[c] * g[c] - dmean - (xr[c] - m) * s * dnorm_mean) * s;
-    });
-  }
+    }
+    if (!dx) return;
+    T* dxr = dx + static_cast<std::size_t>(r) * C;
+    T dmean = 0, dnorm_mean = 0;
+#pragma omp simd reduction(+ : dmean, dnorm_mean)
+    for (int c = 0; c < C; ++c) {
+      const T dn = dyr[c] * g[c];
+      dmean += dn;
+      dnorm_mean += dn * (xr[c] - m) * s;
+    }
+    dmean /= C;
+    dnorm_mean /= C;
+    if (accumulate)
+      for (int c = 0; c < C; ++c)
+        dxr[c] += (dyr[c] * g[c] - dmean - (xr[c] - m) * s * dnorm_mean) * s;
+    else
+      for (int c = 0; c < C; ++c)
+        dxr[c] = (dyr[c] * g[c] - dmean - (xr[c] - m) * s * dnorm_mean) * s;
+  };
   if (dP) {
-    // Column-parallel so that each column sums rows in order (thread-count independent).
-    T* dg = dP + L.g;
-    T* db = dP + L.b;
-    constexpr int kBlock = 16;
-    const int nblocks = (C + kBlock - 1) / kBlock;
-    parallel_for(nblocks, static_cast<long>(R) * C >= 65536, [&](int blk) {
-      const int c0 = blk * kBlock, c1 = std::min(C, c0 + kBlock);
-      T pg[kBlock] = {}, pb[kBlock] = {};
-      for (int r = 0; r < R; ++r) {
-        const T* xr = x + static_cast<std::size_t>(r) * C;
-        const T* dyr = dout + static_cast<std::size_t>(r) * C;
-        const T m = mean[r], s = rstd[r];
-        for (int c = c0; c < c1; ++c) {
-          pg[c - c0] += dyr[c] * (xr[c] - m) * s;
-          pb[c - c0] += dyr[c];
-        }
-      }
-      for (int c = c0; c < c1; ++c) {
-        dg[c] += pg[c - c0];
-        db[c] += pb[c - c0];
-      }
-    });
+    // The parameter sums run over the rows in order, on one thread: the result does not depend
+    // on the thread count. (The model's backward already runs one batch slice per thread.)
+    for (int r = 0; r < R; ++r) row(r, true);
+    return;
   }
+  parallel_for(R, static_cast<long>(R) * C >= 65536, [&](int r) { row(r, false); });
 }
 
 }  // namespace anymorph::policy

@@ -66,7 +66,8 @@ void add_norm(T* out, T* mean, T* rstd, T* r, const T* x, const T* P, const Laye
   add_into(r, x, static_cast<std::size_t>(R) * L.dim);
   layernorm_forward(out, mean, rstd, r, P, L, R);
 }
-// dx += d/dx of FF at x given dout; dh is scratch.
+// dx += d/dx of FF at x given dout; dh is scratch. dx may be dout: dout is read before dx is
+// written.
 template <class T>
 void feed_forward_backward(Matmul mm, T* dx, T* dP, const T* dout, const Buffer<T>& h, const T* x,
                            const T* P, const LinearLayout& l1, const LinearLayout& l2, int R,
@@ -123,18 +124,21 @@ void encoder_layer_backward(Matmul mm, T* dx, T* dP, const T* dout, const Encode
   s.dr.resize(n);
   layernorm_backward(s.dr.data(), dP, dout, c.r2.data(), c.m2.data(), c.s2.data(), P, L.norm2, R,
                      false);
-  s.dx.assign(s.dr.begin(), s.dr.end());
-  detail::feed_forward_backward(mm, s.dx.data(), dP, s.dr.data(), c.h, c.x1.data(), P, L.linear1,
+  // d/dx1 = the residual's d/dr2 plus the FF's, in place (the FF reads all of dr before it adds)
+  detail::feed_forward_backward(mm, s.dr.data(), dP, s.dr.data(), c.h, c.x1.data(), P, L.linear1,
                                 L.linear2, R, s.dh);
-  s.dr.resize(n);
-  layernorm_backward(s.dr.data(), dP, s.dx.data(), c.r1.data(), c.m1.data(), c.s1.data(), P,
-                     L.norm1, R, false);
-  if (dx_accumulate)
-    detail::add_into(dx, s.dr.data(), n);
-  else
-    std::copy(s.dr.begin(), s.dr.end(), dx);
-  mha_backward(mm, dx, static_cast<T*>(nullptr), dP, s.dr.data(), c.sa, x,
-               static_cast<const T*>(nullptr), P, L.self_attn, s.attn);
+  // d/dr1 goes straight to dx when dx is not accumulated into (mha_backward reads its dout
+  // before it writes dx)
+  T* dr1 = dx;
+  if (dx_accumulate) {
+    s.dx.resize(n);
+    dr1 = s.dx.data();
+  }
+  layernorm_backward(dr1, dP, s.dr.data(), c.r1.data(), c.m1.data(), c.s1.data(), P, L.norm1, R,
+                     false);
+  if (dx_accumulate) detail::add_into(dx, dr1, n);
+  mha_backward(mm, dx, static_cast<T*>(nullptr), dP, dr1, c.sa, x, static_cast<const T*>(nullptr),
+               P, L.self_attn, s.attn);
 }
 
 template <class T>
@@ -191,24 +195,24 @@ void decoder_layer_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout,
   s.dr.resize(n);
   layernorm_backward(s.dr.data(), dP, dout, c.r3.data(), c.m3.data(), c.s3.data(), P, L.norm3, R,
                      false);
-  s.dx.assign(s.dr.begin(), s.dr.end());
-  detail::feed_forward_backward(mm, s.dx.data(), dP, s.dr.data(), c.h, c.x2.data(), P, L.linear1,
-                                L.linear2, R, s.dh);
-  s.dr.resize(n);
-  layernorm_backward(s.dr.data(), dP, s.dx.data(), c.r2.data(), c.m2.data(), c.s2.data(), P,
+  detail::feed_forward_backward(mm, s.dr.data(), dP, s.dr.data(), c.h, c.x2.data(), P, L.linear1,
+                                L.linear2, R, s.dh);  // d/dx2, in place as in the encoder
+  s.dx.resize(n);
+  layernorm_backward(s.dx.data(), dP, s.dr.data(), c.r2.data(), c.m2.data(), c.s2.data(), P,
                      L.norm2, R, false);
-  s.dx.assign(s.dr.begin(), s.dr.end());
-  mha_backward(mm, s.dx.data(), dmem, dP, s.dr.data(), c.ca, c.x1.data(), mem, P, L.cross_attn,
+  // d/dx1 = d/dr2 plus the cross-attention's d/dx1, in place
+  mha_backward(mm, s.dx.data(), dmem, dP, s.dx.data(), c.ca, c.x1.data(), mem, P, L.cross_attn,
                s.attn);
-  s.dr.resize(n);
-  layernorm_backward(s.dr.data(), dP, s.dx.data(), c.r1.data(), c.m1.data(), c.s1.data(), P,
-                     L.norm1, R, false);
-  if (dy_accumulate)
-    detail::add_into(dy, s.dr.data(), n);
-  else
-    std::copy(s.dr.begin(), s.dr.end(), dy);
-  mha_backward(mm, dy, static_cast<T*>(nullptr), dP, s.dr.data(), c.sa, y,
-               static_cast<const T*>(nullptr), P, L.self_attn, s.attn);
+  T* dr1 = dy;
+  if (dy_accumulate) {
+    s.dr.resize(n);
+    dr1 = s.dr.data();
+  }
+  layernorm_backward(dr1, dP, s.dx.data(), c.r1.data(), c.m1.data(), c.s1.data(), P, L.norm1, R,
+                     false);
+  if (dy_accumulate) detail::add_into(dy, dr1, n);
+  mha_backward(mm, dy, static_cast<T*>(nullptr), dP, dr1, c.sa, y, static_cast<const T*>(nullptr),
+               P, L.self_attn, s.attn);
 }
 
 // A stack: layers, then the final LayerNorm (nn.TransformerEncoder/Decoder's `norm`).

@@ -1,3 +1,10 @@
+// GCC 12's AVX-512 headers initialise their "undefined" vectors from themselves, and once inlined
+// into loops over arrays of vectors (softmax_block) that trips -Wuninitialized on the header's own
+// lines (GCC bug 105593, fixed in later releases; Debian 12 has 12.2). The pragma must precede the
+// first include of the headers (Eigen's, below) to cover their lines.
+#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ == 12
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#endif
 #include "policy/softmax.h"
 
 #include <cmath>
@@ -34,36 +41,60 @@ inline __mmask16 tail_mask(int n) {
   return static_cast<__mmask16>((1u << n) - 1u);
 }
 
-}  // namespace
-
-void softmax_rows_f32(float* x, int R, int C) {
+// NR rows together: each row alone is a chain of dependent steps (max, its reduction, the exps'
+// sum, its reduction, the division), and interleaving independent rows fills that latency (4 rows
+// take about a third of the time of one after another at C = 133).
+template <int NR>
+void softmax_block(float* x, int C) {
   const int full = C / 16 * 16;
   const __mmask16 tm = tail_mask(C - full);
   const __m512 neg_inf = _mm512_set1_ps(-INFINITY);
-  for (int i = 0; i < R; ++i) {
-    float* row = x + static_cast<std::size_t>(i) * C;
-    __m512 vmax = neg_inf;
-    for (int c = 0; c < full; c += 16) vmax = _mm512_max_ps(vmax, _mm512_loadu_ps(row + c));
-    if (tm) vmax = _mm512_max_ps(vmax, _mm512_mask_loadu_ps(neg_inf, tm, row + full));
-    const __m512 m = _mm512_set1_ps(_mm512_reduce_max_ps(vmax));
-    __m512 vsum = _mm512_setzero_ps();
-    for (int c = 0; c < full; c += 16) {
-      const __m512 e = exp_nonpositive(_mm512_sub_ps(_mm512_loadu_ps(row + c), m));
-      _mm512_storeu_ps(row + c, e);
-      vsum = _mm512_add_ps(vsum, e);
-    }
-    if (tm) {
-      const __m512 e = exp_nonpositive(_mm512_sub_ps(_mm512_maskz_loadu_ps(tm, row + full), m));
-      _mm512_mask_storeu_ps(row + full, tm, e);
-      vsum = _mm512_mask_add_ps(vsum, tm, vsum, e);
-    }
-    const __m512 inv = _mm512_set1_ps(1.f / _mm512_reduce_add_ps(vsum));
-    for (int c = 0; c < full; c += 16)
-      _mm512_storeu_ps(row + c, _mm512_mul_ps(_mm512_loadu_ps(row + c), inv));
-    if (tm)
-      _mm512_mask_storeu_ps(row + full, tm,
-                            _mm512_mul_ps(_mm512_maskz_loadu_ps(tm, row + full), inv));
+  float* row[NR];
+  __m512 v[NR];
+  for (int j = 0; j < NR; ++j) {
+    row[j] = x + static_cast<std::size_t>(j) * C;
+    v[j] = neg_inf;
   }
+  for (int c = 0; c < full; c += 16)
+    for (int j = 0; j < NR; ++j) v[j] = _mm512_max_ps(v[j], _mm512_loadu_ps(row[j] + c));
+  if (tm)
+    for (int j = 0; j < NR; ++j)
+      v[j] = _mm512_max_ps(v[j], _mm512_mask_loadu_ps(neg_inf, tm, row[j] + full));
+  __m512 m[NR];
+  for (int j = 0; j < NR; ++j) {
+    m[j] = _mm512_set1_ps(_mm512_reduce_max_ps(v[j]));
+    v[j] = _mm512_setzero_ps();
+  }
+  for (int c = 0; c < full; c += 16)
+    for (int j = 0; j < NR; ++j) {
+      const __m512 e = exp_nonpositive(_mm512_sub_ps(_mm512_loadu_ps(row[j] + c), m[j]));
+      _mm512_storeu_ps(row[j] + c, e);
+      v[j] = _mm512_add_ps(v[j], e);
+    }
+  if (tm)
+    for (int j = 0; j < NR; ++j) {
+      const __m512 e =
+          exp_nonpositive(_mm512_sub_ps(_mm512_maskz_loadu_ps(tm, row[j] + full), m[j]));
+      _mm512_mask_storeu_ps(row[j] + full, tm, e);
+      v[j] = _mm512_mask_add_ps(v[j], tm, v[j], e);
+    }
+  for (int j = 0; j < NR; ++j) v[j] = _mm512_set1_ps(1.f / _mm512_reduce_add_ps(v[j]));
+  for (int c = 0; c < full; c += 16)
+    for (int j = 0; j < NR; ++j)
+      _mm512_storeu_ps(row[j] + c, _mm512_mul_ps(_mm512_loadu_ps(row[j] + c), v[j]));
+  if (tm)
+    for (int j = 0; j < NR; ++j)
+      _mm512_mask_storeu_ps(row[j] + full, tm,
+                            _mm512_mul_ps(_mm512_maskz_loadu_ps(tm, row[j] + full), v[j]));
+}
+
+}  // namespace
+
+void softmax_rows_f32(float* x, int R, int C) {
+  constexpr int kRows = 4;
+  int i = 0;
+  for (; i + kRows <= R; i += kRows) softmax_block<kRows>(x + static_cast<std::size_t>(i) * C, C);
+  for (; i < R; ++i) softmax_block<1>(x + static_cast<std::size_t>(i) * C, C);
 }
 
 #else

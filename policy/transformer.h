@@ -77,6 +77,27 @@ void feed_forward_backward(Matmul mm, T* dx, T* dP, const T* dout, const Buffer<
   relu_backward(dh.data(), h.data(), h.size());
   linear_backward(mm, dx, dP, dh.data(), x, P, l1, R);
 }
+// A layer's bottom, x -> self-attention -> + x -> norm1, backward: dx (+)= d/dx given dn1 =
+// d/d(norm1's output). d/dr1 is formed straight in dx when dx is not accumulated into
+// (mha_backward reads its dout before it writes dx), else in scratch.
+template <class T>
+void self_attention_norm_backward(Matmul mm, T* dx, bool dx_accumulate, Buffer<T>& scratch, T* dP,
+                                  const T* dn1, const T* r1, const T* m1, const T* s1,
+                                  const LayerNormLayout& norm, const AttentionCache<T>& sa,
+                                  const T* x, const T* P, const AttentionLayout& L,
+                                  AttentionScratch<T>& s) {
+  const int R = sa.B * sa.Nq;
+  const std::size_t n = static_cast<std::size_t>(R) * norm.dim;
+  T* dr1 = dx;
+  if (dx_accumulate) {
+    scratch.resize(n);
+    dr1 = scratch.data();
+  }
+  layernorm_backward(dr1, dP, dn1, r1, m1, s1, P, norm, R, false);
+  if (dx_accumulate) add_into(dx, dr1, n);
+  mha_backward(mm, dx, static_cast<T*>(nullptr), dP, dr1, sa, x, static_cast<const T*>(nullptr), P,
+               L, s);
+}
 }  // namespace detail
 
 template <class T>
@@ -127,18 +148,9 @@ void encoder_layer_backward(Matmul mm, T* dx, T* dP, const T* dout, const Encode
   // d/dx1 = the residual's d/dr2 plus the FF's, in place (the FF reads all of dr before it adds)
   detail::feed_forward_backward(mm, s.dr.data(), dP, s.dr.data(), c.h, c.x1.data(), P, L.linear1,
                                 L.linear2, R, s.dh);
-  // d/dr1 goes straight to dx when dx is not accumulated into (mha_backward reads its dout
-  // before it writes dx)
-  T* dr1 = dx;
-  if (dx_accumulate) {
-    s.dx.resize(n);
-    dr1 = s.dx.data();
-  }
-  layernorm_backward(dr1, dP, s.dr.data(), c.r1.data(), c.m1.data(), c.s1.data(), P, L.norm1, R,
-                     false);
-  if (dx_accumulate) detail::add_into(dx, dr1, n);
-  mha_backward(mm, dx, static_cast<T*>(nullptr), dP, dr1, c.sa, x, static_cast<const T*>(nullptr),
-               P, L.self_attn, s.attn);
+  detail::self_attention_norm_backward(mm, dx, dx_accumulate, s.dx, dP, s.dr.data(), c.r1.data(),
+                                       c.m1.data(), c.s1.data(), L.norm1, c.sa, x, P, L.self_attn,
+                                       s.attn);
 }
 
 template <class T>
@@ -203,16 +215,9 @@ void decoder_layer_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout,
   // d/dx1 = d/dr2 plus the cross-attention's d/dx1, in place
   mha_backward(mm, s.dx.data(), dmem, dP, s.dx.data(), c.ca, c.x1.data(), mem, P, L.cross_attn,
                s.attn);
-  T* dr1 = dy;
-  if (dy_accumulate) {
-    s.dr.resize(n);
-    dr1 = s.dr.data();
-  }
-  layernorm_backward(dr1, dP, s.dx.data(), c.r1.data(), c.m1.data(), c.s1.data(), P, L.norm1, R,
-                     false);
-  if (dy_accumulate) detail::add_into(dy, dr1, n);
-  mha_backward(mm, dy, static_cast<T*>(nullptr), dP, dr1, c.sa, y, static_cast<const T*>(nullptr),
-               P, L.self_attn, s.attn);
+  detail::self_attention_norm_backward(mm, dy, dy_accumulate, s.dr, dP, s.dx.data(), c.r1.data(),
+                                       c.m1.data(), c.s1.data(), L.norm1, c.sa, y, P, L.self_attn,
+                                       s.attn);
 }
 
 // A stack: layers, then the final LayerNorm (nn.TransformerEncoder/Decoder's `norm`).

@@ -266,10 +266,9 @@ namespace {
 // The entry of (w, out) in a PackedWeights' list, or null; const or not as the list.
 template <class Entries>
 auto* entry_of(Entries& entries, std::size_t w, int out) {
-  decltype(&entries.front().second) found = nullptr;
   for (auto& [key, b] : entries)
-    if (key.first == w && key.second == out) found = &b;
-  return found;
+    if (key.first == w && key.second == out) return &b;
+  return decltype(&entries.front().second){nullptr};
 }
 }  // namespace
 

@@ -20,13 +20,6 @@
 
 namespace anymorph::policy {
 
-// The threads of one parallel region sharing a single pass (a batch too small to slice: one
-// sample). In each row-wise step (products, norms, activations) thread t of nt takes tokens
-// [lo(N), hi(N)) of every sample, and in attention its share of the (sample, head) pairs; sync()
-// waits for the team before a step reads what other threads wrote (attention reads every key
-// and value, the out-projection every head of its rows). A
-// row's result does not depend on which thread computes it, nor on the rows beside it, so a team
-// gives the same bits as one thread. The default Team is one thread: the whole pass.
 // A barrier for a Team's threads that spins (pausing, then yielding) instead of sleeping:
 // libgomp's barrier makes a futex system call at every release, which on this kind of virtual
 // machine costs more than the work between two syncs of a batch-1 forward.
@@ -62,6 +55,13 @@ class SpinBarrier {
   std::atomic<unsigned> gen_{0};
 };
 
+// The threads of one parallel region sharing a single pass (a batch too small to slice: one
+// sample). In each row-wise step (products, norms, activations) thread t of nt takes tokens
+// [lo(N), hi(N)) of every sample, and in attention its share of the (sample, head) pairs; sync()
+// waits for the team before a step reads what other threads wrote (attention reads every key
+// and value, the out-projection every head of its rows). A row's result does not depend on
+// which thread computes it, nor on the rows beside it, so a team gives the same bits as one
+// thread. The default Team is one thread: the whole pass.
 struct Team {
   int t = 0, nt = 1;
   SpinBarrier* barrier = nullptr;  // shared by the team; null for a team of one

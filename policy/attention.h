@@ -4,6 +4,16 @@
 // k|v from the memory. The softmax weights stay in the cache: the backward needs them and
 // callers read them out (attention_mean_over_heads). The forward can be shared by a team of
 // threads (slices.h), with two syncs: every query needs every key, every row every head.
+//
+// Cross-attention of few queries on a long memory (the decoder's N_A motors on the encoder's N_S
+// sensors) is cheaper with the k and v projections folded onto the query side. For head h, with
+// Wk_h, Wv_h its [dh, d] rows of the in-projection and bk_h, bv_h their biases:
+//   scores_h = q_h (mem Wk_h^T + bk_h)^T = (q_h Wk_h) mem^T + (q_h . bk_h) per row, and softmax
+//   ignores a constant added along a row, so p_h = softmax(a_h mem^T / sqrt(dh)), a_h = q_h Wk_h;
+//   ctx_h = p_h (mem Wv_h^T + bv_h) = (p_h mem) Wv_h^T + bv_h, as each row of p_h sums to one.
+// Per sample that is 4 d (Nq d + H Nq Nk) flops against 4 d (Nk d + Nq Nk) for projecting the
+// memory (Nq = 6, Nk = 133, d = 128: 7.6x fewer), and every step is row-wise in the queries, so a
+// team needs no sync. bk_h's gradient is zero (PyTorch's is rounding error).
 #pragma once
 #include <omp.h>
 
@@ -18,14 +28,27 @@
 
 namespace anymorph::policy {
 
+// How a cross-attention computes (the choice changes rounding only).
+enum class CrossAttention {
+  cheaper,         // whichever of the two takes fewer flops for the shapes (fold_is_cheaper)
+  project_memory,  // as PyTorch: k|v = mem W_kv^T + b_kv
+  fold             // k and v folded onto the queries (above)
+};
+
+// Whether folding k and v onto the queries takes fewer flops than projecting the memory.
+inline bool fold_is_cheaper(int d, int H, int Nq, int Nk) {
+  return static_cast<long>(Nq) * (d + static_cast<long>(H - 1) * Nk) < static_cast<long>(Nk) * d;
+}
+
 template <class T>
 struct AttentionCache {
   Buffer<T> q;    // self: q|k|v [B*Nq, 3d]; cross: q [B*Nq, d]
-  Buffer<T> kv;   // cross only: k|v [B*Nk, 2d]
-  Buffer<T> p;    // softmax weights [B, H, Nq, Nk]
+  Buffer<T> kv;   // cross, projected: k|v [B*Nk, 2d]; folded: a_h = q_h Wk_h per head [B*Nq, H*d]
+  Buffer<T> u;    // cross, folded: p_h mem per head [B*Nq, H*d]
+  Buffer<T> p;    // softmax weights [B, H, Nq, Nk]; folded: [B, Nq, H, Nk]
   Buffer<T> ctx;  // heads concatenated [B*Nq, d], the out-projection's input
   int B = 0, Nq = 0, Nk = 0;
-  bool self = true;
+  bool self = true, folded = false;
 };
 
 // Backward scratch, shared by all attention layers of a model.
@@ -33,7 +56,7 @@ template <class T>
 struct AttentionScratch {
   Buffer<T> dctx;  // [B*Nq, d]
   Buffer<T> dq;    // [B*Nq, 3d] (self) or [B*Nq, d] (cross)
-  Buffer<T> dkv;   // [B*Nk, 2d]
+  Buffer<T> dkv;   // [B*Nk, 2d]; folded: d/du, then d/da [B*Nq, H*d]
   Buffer<T> ds;    // [Nq, Nk] per thread
 };
 
@@ -42,6 +65,17 @@ template <class V>
 void zero_resize(V& v, std::size_t n) {
   v.resize(n);
   std::fill(v.begin(), v.end(), typename V::value_type(0));
+}
+// g [R, C] = d/dscores in place, given g = d/dp and the softmax rows p [R, C], times scale (the
+// scores' 1/sqrt(dh), folded in).
+template <class T>
+void softmax_backward_rows(T* g, const T* p, int R, int C, T scale) {
+  for (int i = 0; i < R; ++i) {
+    Eigen::Map<Eigen::Array<T, 1, Eigen::Dynamic>> gi(g + static_cast<std::size_t>(i) * C, C);
+    Eigen::Map<const Eigen::Array<T, 1, Eigen::Dynamic>> pi(p + static_cast<std::size_t>(i) * C, C);
+    const T dot = (gi * pi).sum();
+    gi = pi * (gi - dot) * scale;
+  }
 }
 }  // namespace detail
 
@@ -98,14 +132,7 @@ void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV,
     if (dV)       // dV += p^T dc
       gemm<T>(mm.precision, Nk, dh, Nq, T(1), pm, 1, Nk, dc, d, 1, accumulate, nullptr,
               dV + static_cast<std::size_t>(b) * Nk * lddv + h * dh, lddv);
-    // softmax backward, with the 1/sqrt(dh) of the scores folded in
-    for (int i = 0; i < Nq; ++i) {
-      Eigen::Map<Eigen::Array<T, 1, Eigen::Dynamic>> gi(g + static_cast<std::size_t>(i) * Nk, Nk);
-      Eigen::Map<const Eigen::Array<T, 1, Eigen::Dynamic>> pi(pm + static_cast<std::size_t>(i) * Nk,
-                                                              Nk);
-      const T dot = (gi * pi).sum();
-      gi = pi * (gi - dot) * scale;
-    }
+    detail::softmax_backward_rows(g, pm, Nq, Nk, scale);
     gemm<T>(mm.precision, Nq, dh, Nk, T(1), g, Nk, 1, k, ldk, 1, accumulate, nullptr,
             dQ + static_cast<std::size_t>(b) * Nq * lddq + h * dh, lddq);  // dQ += g k
     if (dK)                                                                // dK += g^T q
@@ -116,18 +143,61 @@ void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV,
 
 // Sizes c for B samples of Nq queries attending to Nk keys (self-attention: Nk = Nq).
 template <class T>
-void mha_size(AttentionCache<T>& c, const AttentionLayout& L, int B, int Nq, int Nk, bool self) {
-  const int d = L.d;
+void mha_size(AttentionCache<T>& c, const AttentionLayout& L, int B, int Nq, int Nk, bool self,
+              CrossAttention how = CrossAttention::cheaper) {
+  const int d = L.d, H = L.heads;
   c.B = B;
   c.Nq = Nq;
   c.self = self;
   c.Nk = self ? Nq : Nk;
+  c.folded = !self && (how == CrossAttention::fold ||
+                       (how == CrossAttention::cheaper && fold_is_cheaper(d, H, Nq, Nk)));
   const std::size_t Rq = static_cast<std::size_t>(B) * Nq, Rk = static_cast<std::size_t>(B) * c.Nk;
-  c.p.resize(static_cast<std::size_t>(B) * L.heads * Nq * c.Nk);
+  c.p.resize(static_cast<std::size_t>(B) * H * Nq * c.Nk);
   c.ctx.resize(Rq * d);
   c.q.resize(Rq * (self ? 3 : 1) * d);
-  if (!self) c.kv.resize(Rk * 2 * d);
+  if (c.folded) {
+    c.kv.resize(Rq * H * d);
+    c.u.resize(Rq * H * d);
+  } else if (!self) {
+    c.kv.resize(Rk * 2 * d);
+  }
 }
+
+namespace detail {
+// The folded cross-attention's forward (see the top of this file) on query rows [r0, r0 + n) of
+// the B*Nq: out = MHA(xq, mem) for those rows. Each row needs only itself and its sample's memory.
+template <class T>
+void folded_cross_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* mem,
+                       const T* P, const AttentionLayout& L, std::size_t r0, int n) {
+  const int d = L.d, H = L.heads, dh = d / H, Hd = H * d, Nq = c.Nq, Nk = c.Nk;
+  const T scale = T(1) / std::sqrt(static_cast<T>(dh));
+  T* q = c.q.data() + r0 * d;    // [n, d]
+  T* a = c.kv.data() + r0 * Hd;  // [n, H*d]
+  T* u = c.u.data() + r0 * Hd;   // [n, H*d]
+  linear_forward(mm, q, xq + r0 * d, P, L.q(), n);
+  for (int h = 0; h < H; ++h)  // a_h [n, d] = q_h [n, dh] Wk_h [dh, d]
+    gemm<T>(mm.precision, n, d, dh, T(1), q + h * dh, d, 1, P + L.k_head(h).w, d, 1, false, nullptr,
+            a + h * d, Hd);
+  // Per sample, rows (query i, head h) of a and u are rows i * H + h of [n, d] blocks, and the
+  // weights p [Nq, H, Nk] are laid out to match: one product per sample serves both heads.
+  for (std::size_t r = r0, end = r0 + n; r < end;) {
+    const std::size_t b = r / Nq, stop = std::min(end, (b + 1) * Nq);
+    const int m = static_cast<int>(stop - r) * H;  // rows (query, head)
+    const T* M = mem + b * Nk * d;                 // [Nk, d]
+    T* pr = c.p.data() + r * H * Nk;               // [m, Nk]
+    gemm<T>(mm.precision, m, Nk, d, scale, c.kv.data() + r * Hd, d, 1, M, 1, d, false, nullptr, pr,
+            Nk);  // a mem^T
+    softmax_rows(pr, m, Nk);
+    gemm<T>(mm.precision, m, d, Nk, T(1), pr, Nk, 1, M, d, 1, false, nullptr, c.u.data() + r * Hd,
+            d);  // p mem
+    r = stop;
+  }
+  for (int h = 0; h < H; ++h)  // ctx_h [n, dh] = u_h Wv_h^T + bv_h
+    linear_forward(mm, c.ctx.data() + r0 * d + h * dh, d, u + h * d, Hd, P, L.v_head(h), n);
+  linear_forward(mm, out + r0 * d, c.ctx.data() + r0 * d, P, L.out(), n);
+}
+}  // namespace detail
 
 // out [B*Nq, d] = MHA(xq [B*Nq, d], xkv [B*Nk, d]) on a cache sized by mha_size (cross-attention:
 // xkv is the memory). In a team each thread projects its rows of queries and memory, attends with
@@ -136,6 +206,12 @@ template <class T>
 void mha_forward_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* xkv,
                       const T* P, const AttentionLayout& L, const Team& team) {
   const int d = L.d, H = L.heads, dh = d / H, B = c.B, Nq = c.Nq, Nk = c.Nk;
+  if (c.folded) {  // row-wise throughout: no sync
+    team.rows(B, Nq, [&](std::size_t r, int n) {
+      detail::folded_cross_rows(mm, out, c, xq, xkv, P, L, r, n);
+    });
+    return;
+  }
   if (c.self) {
     team.rows(B, Nq, [&](std::size_t r, int n) {
       linear_forward(mm, c.q.data() + r * 3 * d, xq + r * d, P, L.qkv(), n);
@@ -165,10 +241,63 @@ void mha_forward_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, cons
 // out [B*Nq, d] = MHA(xq [B*Nq, d], xkv [B*Nk, d]); xkv == nullptr means self-attention (Nk = Nq).
 template <class T>
 void mha_forward(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* xkv, const T* P,
-                 const AttentionLayout& L, int B, int Nq, int Nk) {
-  mha_size(c, L, B, Nq, Nk, xkv == nullptr);
+                 const AttentionLayout& L, int B, int Nq, int Nk,
+                 CrossAttention how = CrossAttention::cheaper) {
+  mha_size(c, L, B, Nq, Nk, xkv == nullptr, how);
   mha_forward_rows(mm, out, c, xq, xkv, P, L, Team{});
 }
+
+namespace detail {
+// The folded cross-attention's backward below its out-projection: given s.dctx, dxq += d/dxq,
+// dmem += d/dmem unless null, dP (nullable) +=.
+template <class T>
+void folded_cross_backward(Matmul mm, T* dxq, T* dmem, T* dP, const AttentionCache<T>& c,
+                           const T* xq, const T* mem, const T* P, const AttentionLayout& L,
+                           AttentionScratch<T>& s) {
+  const int d = L.d, H = L.heads, dh = d / H, Hd = H * d, B = c.B, Nq = c.Nq, Nk = c.Nk;
+  const int Rq = B * Nq, m = Nq * H;  // m: a sample's rows (query, head)
+  const T scale = T(1) / std::sqrt(static_cast<T>(dh));
+  s.dq.resize(static_cast<std::size_t>(Rq) * d);
+  s.dkv.resize(static_cast<std::size_t>(Rq) * Hd);
+  T* dua = s.dkv.data();  // d/du, then d/da in place
+  const T* dctx = s.dctx.data();
+  for (int h = 0; h < H; ++h)  // d/du_h = dctx_h Wv_h; dWv_h += dctx_h^T u_h, dbv_h +=
+    linear_backward(mm, dua + h * d, Hd, dP, dctx + h * dh, d, c.u.data() + h * d, Hd, P,
+                    L.v_head(h), Rq, false);
+  const bool worth_it = static_cast<long>(B) * m * Nk * d > 32768,
+             shared = shares_loop(B, worth_it);
+  const std::size_t block = static_cast<std::size_t>(m) * Nk;
+  s.ds.resize(block * (shared ? omp_get_max_threads() : 1));
+  parallel_for(B, worth_it, [&](int b) {
+    const std::size_t r = static_cast<std::size_t>(b) * Nq;
+    const T* M = mem + static_cast<std::size_t>(b) * Nk * d;  // [Nk, d]
+    const T* pb = c.p.data() + r * H * Nk;                    // [m, Nk]
+    const T* ab = c.kv.data() + r * Hd;                       // [m, d]
+    T* db = dua + r * Hd;                                     // [m, d]
+    T* g = s.ds.data() + block * (shared ? omp_get_thread_num() : 0);
+    gemm<T>(mm.precision, m, Nk, d, T(1), db, d, 1, M, 1, d, false, nullptr, g, Nk);  // du mem^T
+    T* dM = dmem ? dmem + static_cast<std::size_t>(b) * Nk * d : nullptr;
+    if (dM)  // dmem += p^T du
+      gemm<T>(mm.precision, Nk, d, m, T(1), pb, 1, Nk, db, d, 1, true, nullptr, dM, d);
+    softmax_backward_rows(g, pb, m, Nk, scale);
+    gemm<T>(mm.precision, m, d, Nk, T(1), g, Nk, 1, M, d, 1, false, nullptr, db, d);  // da = g mem
+    if (dM)  // dmem += g^T a
+      gemm<T>(mm.precision, Nk, d, m, T(1), g, 1, Nk, ab, d, 1, true, nullptr, dM, d);
+  });
+  T* dq = s.dq.data();
+  const T* q = c.q.data();
+  for (int h = 0; h < H; ++h) {
+    const LinearLayout k = L.k_head(h);
+    // dq_h [Rq, dh] = da_h Wk_h^T; dWk_h [dh, d] += q_h^T da_h (bk_h's gradient is zero)
+    gemm<T>(mm.precision, Rq, dh, d, T(1), dua + h * d, Hd, 1, P + k.w, 1, d, false, nullptr,
+            dq + h * dh, d);
+    if (dP)
+      gemm<T>(mm.precision, dh, d, Rq, T(1), q + h * dh, 1, d, dua + h * d, Hd, 1, true, nullptr,
+              dP + k.w, d);
+  }
+  linear_backward(mm, dxq, dP, dq, xq, P, L.q(), Rq);
+}
+}  // namespace detail
 
 // dxq [B*Nq, d] += d/dxq. Cross-attention: dxkv [B*Nk, d] += d/dxkv unless dxkv is null (the
 // memory's gradient is not wanted). dP (nullable) accumulates the parameter gradients.
@@ -182,6 +311,10 @@ void mha_backward(Matmul mm, T* dxq, T* dxkv, T* dP, const T* dout, const Attent
   s.dctx.resize(Rq * d);
   linear_backward(mm, s.dctx.data(), dP, dout, c.ctx.data(), P, L.out(), static_cast<int>(Rq),
                   false);
+  if (c.folded) {
+    detail::folded_cross_backward(mm, dxq, dxkv, dP, c, xq, xkv, P, L, s);
+    return;
+  }
   if (c.self) {
     s.dq.resize(Rq * 3 * d);
     T* dqkv = s.dq.data();
@@ -207,16 +340,18 @@ void mha_backward(Matmul mm, T* dxq, T* dxkv, T* dP, const T* dout, const Attent
 // out [B, Nq, Nk] = mean over heads of the softmax weights (PyTorch's need_weights=True result).
 template <class T>
 void attention_mean_over_heads(T* out, const AttentionCache<T>& c, int H) {
-  const std::size_t n = static_cast<std::size_t>(c.Nq) * c.Nk;
-  for (int b = 0; b < c.B; ++b) {
-    T* o = out + b * n;
-    for (std::size_t i = 0; i < n; ++i) o[i] = 0;
-    for (int h = 0; h < H; ++h) {
-      const T* ph = c.p.data() + (static_cast<std::size_t>(b) * H + h) * n;
-      for (std::size_t i = 0; i < n; ++i) o[i] += ph[i];
+  const std::size_t Nq = c.Nq, Nk = c.Nk;
+  for (std::size_t b = 0; b < static_cast<std::size_t>(c.B); ++b)
+    for (std::size_t i = 0; i < Nq; ++i) {
+      T* o = out + (b * Nq + i) * Nk;
+      for (std::size_t k = 0; k < Nk; ++k) o[k] = 0;
+      for (int h = 0; h < H; ++h) {  // row (i, h): p [B, H, Nq, Nk], folded p [B, Nq, H, Nk]
+        const std::size_t row = c.folded ? (b * Nq + i) * H + h : (b * H + h) * Nq + i;
+        const T* ph = c.p.data() + row * Nk;
+        for (std::size_t k = 0; k < Nk; ++k) o[k] += ph[k];
+      }
+      for (std::size_t k = 0; k < Nk; ++k) o[k] /= H;
     }
-    for (std::size_t i = 0; i < n; ++i) o[i] /= H;
-  }
 }
 
 }  // namespace anymorph::policy

@@ -23,10 +23,13 @@ double encoder_flops(const ModelConfig& c, int B, int Ns) {
 
 double decoder_flops(const ModelConfig& c, Kind kind, int B, int Ns, int Na) {
   const double Ra = static_cast<double>(B) * Na, Rs = static_cast<double>(B) * Ns, d = c.d_model;
-  const double per_layer = 2 * Ra * d * (3 * d + d) + 4 * Ra * Na * d  // self-attention
-                           + 2 * Ra * d * 2 * d + 2 * Rs * d * 2 * d   // cross: q, out; k|v
-                           + 4 * Ra * Ns * d                           // cross QK^T, PV
-                           + 2 * Ra * d * 2 * c.ff;                    // FF
+  // the cross-attention as computed (attention.h): k and v folded onto the queries, or projected
+  const double cross = fold_is_cheaper(c.d_model, c.heads, Na, Ns)
+                           ? 2 * Ra * d * 2 * d + 4 * c.heads * Ra * Ns * d  // q Wk_h, u Wv_h^T
+                           : 2 * Rs * d * 2 * d + 4 * Ra * Ns * d;           // k|v; QK^T, PV
+  const double per_layer = 2 * Ra * d * (3 * d + d) + 4 * Ra * Na * d        // self-attention
+                           + 2 * Ra * d * 2 * d + cross  // cross: q, out; the rest
+                           + 2 * Ra * d * 2 * c.ff;      // FF
   const double in = c.D + (kind == Kind::Critic ? c.M : 0);
   return 2 * Ra * in * d + c.layers * per_layer + 2 * Ra * (c.D + d);
 }

@@ -45,7 +45,8 @@ double baseline_flops(const PolicyBenchOptions& o, Kind kind, int B,
                       const std::vector<int>& parent);
 
 // FLOPs of one forward of the encoder side (obs_proj + encoder) and of the decoder side
-// (act_proj + decoder + head), counting the GEMMs of projections and attention.
+// (act_proj + decoder + head), counting the GEMMs of projections and attention as computed (the
+// cross-attention folded onto the queries where that is cheaper, attention.h).
 double encoder_flops(const ModelConfig& c, int B, int Ns);
 double decoder_flops(const ModelConfig& c, Kind kind, int B, int Ns, int Na);
 

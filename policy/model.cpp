@@ -248,6 +248,7 @@ Matmul Model<T>::forward_matmul() const {
           add(e.self_attn.out());
           add(e.cross_attn.q());
           add(e.cross_attn.kv());
+          for (int h = 0; h < e.cross_attn.heads; ++h) add(e.cross_attn.v_head(h));  // folded
           add(e.cross_attn.out());
           add(e.linear1);
           add(e.linear2);

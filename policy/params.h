@@ -58,6 +58,17 @@ struct AttentionLayout {
     return {in_w + static_cast<std::size_t>(d) * d, in_b + static_cast<std::size_t>(d), d, 2 * d};
   }
   LinearLayout out() const { return {out_w, out_b, d, d}; }
+  // Head h's rows of the k and of the v projection, W [d / heads, d] with their biases: the
+  // weights a cross-attention folded onto its queries applies per head (attention.h).
+  LinearLayout k_head(int h) const { return head_rows(1, h); }
+  LinearLayout v_head(int h) const { return head_rows(2, h); }
+
+ private:
+  LinearLayout head_rows(int part, int h) const {
+    const int dh = d / heads;
+    const std::size_t row = static_cast<std::size_t>(part) * d + static_cast<std::size_t>(h) * dh;
+    return {in_w + row * d, in_b + row, d, dh};
+  }
 };
 struct EncoderLayerLayout {  // torch.nn.TransformerEncoderLayer, post-norm
   AttentionLayout self_attn;

@@ -6,6 +6,7 @@
 #include "fd.h"
 #include "policy/activation.h"
 #include "policy/attention.h"
+#include "policy/check.h"
 #include "policy/embedding.h"
 #include "policy/features.h"
 #include "policy/layernorm.h"
@@ -173,33 +174,105 @@ TEST_CASE("multi-head attention backward matches finite differences", "[layers]"
     check_gradient("self-attention dx", s.x, dx, loss);
     check_gradient("self-attention dP", s.P, dP, loss);
   }
-  SECTION("cross-attention") {
-    Setup s;
-    const AttentionLayout L = add_attention(s.t, "ca", d, H);
-    s.init(B * Nq * d, B * Nq * d);
-    std::vector<double> mem = randn(B * Nk * d, s.g);
-    AttentionCache<double> c;
-    AttentionScratch<double> sc;
-    std::vector<double> out(B * Nq * d);
-    auto loss = [&] {
-      mha_forward(MatmulPrecision::highest, out.data(), c, s.x.data(), mem.data(), s.P.data(), L, B,
-                  Nq, Nk);
-      return dot(out, s.cot);
-    };
-    loss();
-    std::vector<double> dx(s.x.size(), 0.0), dm(mem.size(), 0.0), dP(s.P.size(), 0.0);
-    mha_backward(MatmulPrecision::highest, dx.data(), dm.data(), dP.data(), s.cot.data(), c,
-                 s.x.data(), mem.data(), s.P.data(), L, sc);
-    check_gradient("cross-attention dq", s.x, dx, loss);
-    check_gradient("cross-attention dmem", mem, dm, loss);
-    check_gradient("cross-attention dP", s.P, dP, loss);
-    // the query-only path (memory gradient not wanted) gives the same dq
-    std::vector<double> dx2(s.x.size(), 0.0);
-    mha_backward(MatmulPrecision::highest, dx2.data(), static_cast<double*>(nullptr),
-                 static_cast<double*>(nullptr), s.cot.data(), c, s.x.data(), mem.data(), s.P.data(),
-                 L, sc);
-    for (std::size_t i = 0; i < dx.size(); ++i) CHECK(dx2[i] == Approx(dx[i]).epsilon(1e-12));
+  // Nq = 3 of Nk = 5 at d = 8: folding is (just) the cheaper; both ways are checked.
+  REQUIRE(fold_is_cheaper(d, H, Nq, Nk));
+  REQUIRE_FALSE(fold_is_cheaper(d, H, Nk, Nq));
+  for (const CrossAttention how : {CrossAttention::project_memory, CrossAttention::fold}) {
+    const bool fold = how == CrossAttention::fold;
+    DYNAMIC_SECTION("cross-attention, "
+                    << (fold ? "k and v folded onto the queries" : "memory projected")) {
+      Setup s;
+      const AttentionLayout L = add_attention(s.t, "ca", d, H);
+      s.init(B * Nq * d, B * Nq * d);
+      std::vector<double> mem = randn(B * Nk * d, s.g);
+      AttentionCache<double> c;
+      AttentionScratch<double> sc;
+      std::vector<double> out(B * Nq * d);
+      auto loss = [&] {
+        mha_forward(MatmulPrecision::highest, out.data(), c, s.x.data(), mem.data(), s.P.data(), L,
+                    B, Nq, Nk, how);
+        return dot(out, s.cot);
+      };
+      loss();
+      CHECK(c.folded == fold);
+      std::vector<double> dx(s.x.size(), 0.0), dm(mem.size(), 0.0), dP(s.P.size(), 0.0);
+      mha_backward(MatmulPrecision::highest, dx.data(), dm.data(), dP.data(), s.cot.data(), c,
+                   s.x.data(), mem.data(), s.P.data(), L, sc);
+      check_gradient("cross-attention dq", s.x, dx, loss);
+      check_gradient("cross-attention dmem", mem, dm, loss);
+      check_gradient("cross-attention dP", s.P, dP, loss);
+      // the query-only path (memory gradient not wanted) gives the same dq
+      std::vector<double> dx2(s.x.size(), 0.0);
+      mha_backward(MatmulPrecision::highest, dx2.data(), static_cast<double*>(nullptr),
+                   static_cast<double*>(nullptr), s.cot.data(), c, s.x.data(), mem.data(),
+                   s.P.data(), L, sc);
+      for (std::size_t i = 0; i < dx.size(); ++i) CHECK(dx2[i] == Approx(dx[i]).epsilon(1e-12));
+      // the other way gives the same outputs, head-averaged weights and gradients
+      AttentionCache<double> c2;
+      std::vector<double> out2(out.size()), w(B * Nq * Nk), w2(w.size());
+      const auto other = fold ? CrossAttention::project_memory : CrossAttention::fold;
+      mha_forward(MatmulPrecision::highest, out2.data(), c2, s.x.data(), mem.data(), s.P.data(), L,
+                  B, Nq, Nk, other);
+      loss();
+      attention_mean_over_heads(w.data(), c, H);
+      attention_mean_over_heads(w2.data(), c2, H);
+      std::vector<double> dx3(dx.size(), 0.0), dm3(dm.size(), 0.0), dP3(dP.size(), 0.0);
+      mha_backward(MatmulPrecision::highest, dx3.data(), dm3.data(), dP3.data(), s.cot.data(), c2,
+                   s.x.data(), mem.data(), s.P.data(), L, sc);
+      CHECK(max_rel_error(out2, out) < 1e-13);
+      CHECK(max_rel_error(w2, w) < 1e-13);
+      CHECK(max_rel_error(dx3, dx) < 1e-12);
+      CHECK(max_rel_error(dm3, dm) < 1e-12);
+      CHECK(max_rel_error(dP3, dP) < 1e-12);
+      for (int r = 0; r < B * Nq; ++r) {  // head-averaged softmax rows sum to one
+        double sum = 0;
+        for (int k = 0; k < Nk; ++k) sum += w[r * Nk + k];
+        CHECK(sum == Approx(1.0).epsilon(1e-12));
+      }
+    }
   }
+}
+
+TEST_CASE("float cross-attention, folded or projected, matches the double computation",
+          "[layers]") {
+  // The float products run the AVX-512 kernels (double runs Eigen): these shapes take their
+  // strided, transposed and multi-block paths (d = 64 is a whole number of vectors, Nk = 70 is
+  // not, 2 heads x 5 queries are 10 rows).
+  const int d = 64, H = 2, B = 3, Nq = 5, Nk = 70;
+  REQUIRE(fold_is_cheaper(d, H, Nq, Nk));
+  Setup s;
+  const AttentionLayout L = add_attention(s.t, "ca", d, H);
+  s.init(B * Nq * d, B * Nq * d, 0.2);
+  const std::vector<double> mem = randn(B * Nk * d, s.g);
+  struct Result {
+    std::vector<double> out, w, dx, dm, dP;
+  };
+  auto run = [&](auto zero, MatmulPrecision mm, CrossAttention how) {
+    using T = decltype(zero);
+    const std::vector<T> P(s.P.begin(), s.P.end()), x(s.x.begin(), s.x.end()),
+        m(mem.begin(), mem.end()), cot(s.cot.begin(), s.cot.end());
+    AttentionCache<T> c;
+    AttentionScratch<T> sc;
+    std::vector<T> out(x.size()), w(B * Nq * Nk), dx(x.size()), dm(m.size()), dP(P.size());
+    mha_forward(mm, out.data(), c, x.data(), m.data(), P.data(), L, B, Nq, Nk, how);
+    attention_mean_over_heads(w.data(), c, H);
+    mha_backward(mm, dx.data(), dm.data(), dP.data(), cot.data(), c, x.data(), m.data(), P.data(),
+                 L, sc);
+    auto d64 = [](const std::vector<T>& v) { return std::vector<double>(v.begin(), v.end()); };
+    return Result{d64(out), d64(w), d64(dx), d64(dm), d64(dP)};
+  };
+  const Result want = run(0.0, MatmulPrecision::highest, CrossAttention::project_memory);
+  for (const MatmulPrecision mm : {MatmulPrecision::highest, MatmulPrecision::medium})
+    for (const CrossAttention how : {CrossAttention::project_memory, CrossAttention::fold}) {
+      const double tol = bf16_products(mm) ? 3e-2 : 1e-5;
+      INFO(matmul_precision_name(mm) << (how == CrossAttention::fold ? ", folded" : ", projected"));
+      const Result got = run(0.f, mm, how);
+      CHECK(max_rel_error(got.out, want.out) < tol);
+      CHECK(max_rel_error(got.w, want.w) < tol);
+      CHECK(max_rel_error(got.dx, want.dx) < tol);
+      CHECK(max_rel_error(got.dm, want.dm) < tol);
+      CHECK(max_rel_error(got.dP, want.dP) < tol);
+    }
 }
 
 TEST_CASE("encoder and decoder stacks backward match finite differences", "[layers]") {

@@ -1,6 +1,7 @@
 // LayerNorm over the last dimension (torch.nn.LayerNorm, eps 1e-5, biased variance).
 #pragma once
 #include <cmath>
+#include <type_traits>
 
 #include "policy/params.h"
 #include "policy/tensor.h"
@@ -9,6 +10,13 @@ namespace anymorph::policy {
 
 inline constexpr double kLayerNormEps = 1e-5;
 
+// Float, where compiled for AVX-512 (layernorm.cpp): x [R, C] += res when res is not null (the
+// residual sum, kept as the norm's input), then out = norm(x). Rows go 4 at a time: one row's
+// mean and variance are two chains of dependent adds, and independent rows fill their latency.
+// Returns false (nothing done) without AVX-512.
+bool layernorm_forward_f32(float* out, float* mean, float* rstd, float* x, const float* res,
+                           const float* g, const float* b, int R, int C);
+
 // out [R, C] = (x - mean) * rstd * g + b; keeps mean [R], rstd [R] for the backward.
 template <class T>
 void layernorm_forward(T* out, T* mean, T* rstd, const T* x, const T* P, const LayerNormLayout& L,
@@ -16,6 +24,10 @@ void layernorm_forward(T* out, T* mean, T* rstd, const T* x, const T* P, const L
   const int C = L.dim;
   const T* g = P + L.g;
   const T* bb = P + L.b;
+  if constexpr (std::is_same_v<T, float>) {
+    // x is only read when no residual is given
+    if (layernorm_forward_f32(out, mean, rstd, const_cast<float*>(x), nullptr, g, bb, R, C)) return;
+  }
   parallel_for(R, static_cast<long>(R) * C >= 65536, [&](int r) {
     const T* xr = x + static_cast<std::size_t>(r) * C;
     T* yr = out + static_cast<std::size_t>(r) * C;
@@ -33,6 +45,18 @@ void layernorm_forward(T* out, T* mean, T* rstd, const T* x, const T* P, const L
     mean[r] = m;
     rstd[r] = s;
   });
+}
+
+// x [R, C] += res (the residual sum, kept as the norm's input), then out = norm(x).
+template <class T>
+void layernorm_forward_residual(T* out, T* mean, T* rstd, T* x, const T* res, const T* P,
+                                const LayerNormLayout& L, int R) {
+  if constexpr (std::is_same_v<T, float>) {
+    if (layernorm_forward_f32(out, mean, rstd, x, res, P + L.g, P + L.b, R, L.dim)) return;
+  }
+  const std::size_t n = static_cast<std::size_t>(R) * L.dim;
+  parallel_for(n, n >= 65536, [&](std::size_t i) { x[i] += res[i]; });
+  layernorm_forward(out, mean, rstd, x, P, L, R);
 }
 
 // dx [R, C] += d/dx (= with accumulate false); when dP is not null, dg += sum_r dout * xhat,

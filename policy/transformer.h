@@ -63,8 +63,7 @@ void feed_forward(Matmul mm, T* out, T* h, const T* x, const T* P, const LinearL
 template <class T>
 void add_norm(T* out, T* mean, T* rstd, T* r, const T* x, const T* P, const LayerNormLayout& L,
               int R) {
-  add_into(r, x, static_cast<std::size_t>(R) * L.dim);
-  layernorm_forward(out, mean, rstd, r, P, L, R);
+  layernorm_forward_residual(out, mean, rstd, r, x, P, L, R);
 }
 // dx += d/dx of FF at x given dout; dh is scratch. dx may be dout: dout is read before dx is
 // written.

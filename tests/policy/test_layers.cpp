@@ -68,6 +68,40 @@ TEST_CASE("layernorm backward matches finite differences", "[layers]") {
   check_gradient("layernorm dP", s.P, dP, loss);
 }
 
+TEST_CASE("float layernorm, with and without the residual sum, matches double", "[layers]") {
+  // R = 7: a block of 4 rows and 3 single rows; widths with and without a partial vector.
+  for (const int C : {6, 16, 128, 133}) {
+    INFO("C = " << C);
+    const int R = 7;
+    TensorList t;
+    const LayerNormLayout L = add_layernorm(t, "ln", C);
+    std::mt19937_64 g(C);
+    const std::vector<double> Pd = randn(t.total(), g), xd = randn(R * C, g, 3.0),
+                              resd = randn(R * C, g);
+    std::vector<double> sumd(xd), outd(R * C), md(R), sd(R);
+    for (std::size_t i = 0; i < sumd.size(); ++i) sumd[i] += resd[i];
+    layernorm_forward(outd.data(), md.data(), sd.data(), sumd.data(), Pd.data(), L, R);
+    const std::vector<float> P(Pd.begin(), Pd.end()), res(resd.begin(), resd.end());
+    for (const bool residual : {false, true}) {
+      INFO((residual ? "residual" : "plain"));
+      std::vector<float> x(residual ? xd.begin() : sumd.begin(), residual ? xd.end() : sumd.end());
+      std::vector<float> out(R * C), m(R), s(R);
+      if (residual)
+        layernorm_forward_residual(out.data(), m.data(), s.data(), x.data(), res.data(), P.data(),
+                                   L, R);
+      else
+        layernorm_forward(out.data(), m.data(), s.data(), x.data(), P.data(), L, R);
+      auto close = [](const auto& a, const std::vector<double>& b, double tol) {
+        return max_rel_error(std::vector<double>(a.begin(), a.end()), b) < tol;
+      };
+      CHECK(close(out, outd, 1e-5));
+      CHECK(close(m, md, 1e-5));
+      CHECK(close(s, sd, 1e-5));
+      CHECK(close(x, sumd, 1e-6));  // the residual sum is kept as the norm's input
+    }
+  }
+}
+
 TEST_CASE("embedding gathers rows and scatters gradients to the rows used", "[layers]") {
   Setup s;
   const EmbeddingLayout L = add_embedding(s.t, "emb", 10, 3);

@@ -40,6 +40,54 @@ inline bool fold_is_cheaper(int d, int H, int Nq, int Nk) {
   return static_cast<long>(Nq) * (d + static_cast<long>(H - 1) * Nk) < static_cast<long>(Nk) * d;
 }
 
+// A cross-attention's memory packed once for every layer and pass that reads it (float): per
+// sample, mem^T as the folded scores' a mem^T takes it, and with bf16 products mem as p mem takes
+// it (float reads mem in place). A product on a panel gives the same bits as on mem itself.
+struct MemoryPanels {
+  std::vector<PackedB> keys, values;  // [B]; values empty when mem is read in place
+};
+
+// Sizes m for B samples (before a team shares the packing: the vectors do not move after).
+inline void memory_panels_size(MemoryPanels& m, MatmulPrecision mm, int B) {
+  m.keys.resize(B);
+  m.values.resize(bf16_products(mm) ? B : 0);
+}
+
+// Packs mem [B*Nk, d]: this thread's share of the tasks (sample b's keys, sample b's values).
+inline void pack_memory_panels(MemoryPanels& m, MatmulPrecision mm, const float* mem, int Nk, int d,
+                               const Team& team) {
+  const int B = static_cast<int>(m.keys.size()), per = m.values.empty() ? 1 : 2;
+  for (int task = team.t; task < B * per; task += team.nt) {
+    const int b = task / per;
+    const float* M = mem + static_cast<std::size_t>(b) * Nk * d;  // [Nk, d]
+    if (task % per == 0)
+      pack_b(mm, m.keys[b], d, Nk, M, 1, d);  // mem^T [d, Nk]
+    else
+      pack_b(mm, m.values[b], Nk, d, M, d, 1);
+  }
+}
+
+namespace detail {
+// C [M, N] = alpha A B (A with strides a_rs, 1) where B is a sample's memory panel when there is
+// one, else the strided view (B, b_rs, b_cs).
+template <class T>
+void gemm_memory(Matmul mm, int M, int N, int K, T alpha, const T* A, long a_rs,
+                 const PackedB* panel, const T* B, long b_rs, long b_cs, T* C, long ldc) {
+  if constexpr (std::is_same_v<T, float>) {
+    if (panel) {
+      gemm_f32_packed(M, alpha, A, a_rs, 1, *panel, false, nullptr, C, ldc);
+      return;
+    }
+  }
+  gemm<T>(mm.precision, M, N, K, alpha, A, a_rs, 1, B, b_rs, b_cs, false, nullptr, C, ldc);
+}
+inline const PackedB* panel_of(const MemoryPanels* m, bool values, std::size_t b) {
+  if (!m) return nullptr;
+  const std::vector<PackedB>& v = values ? m->values : m->keys;
+  return b < v.size() ? &v[b] : nullptr;
+}
+}  // namespace detail
+
 template <class T>
 struct AttentionCache {
   Buffer<T> q;    // self: q|k|v [B*Nq, 3d]; cross: q [B*Nq, d]
@@ -169,7 +217,8 @@ namespace detail {
 // the B*Nq: out = MHA(xq, mem) for those rows. Each row needs only itself and its sample's memory.
 template <class T>
 void folded_cross_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* mem,
-                       const T* P, const AttentionLayout& L, std::size_t r0, int n) {
+                       const T* P, const AttentionLayout& L, std::size_t r0, int n,
+                       const MemoryPanels* panels) {
   const int d = L.d, H = L.heads, dh = d / H, Hd = H * d, Nq = c.Nq, Nk = c.Nk;
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
   T* q = c.q.data() + r0 * d;    // [n, d]
@@ -186,11 +235,11 @@ void folded_cross_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, con
     const int m = static_cast<int>(stop - r) * H;  // rows (query, head)
     const T* M = mem + b * Nk * d;                 // [Nk, d]
     T* pr = c.p.data() + r * H * Nk;               // [m, Nk]
-    gemm<T>(mm.precision, m, Nk, d, scale, c.kv.data() + r * Hd, d, 1, M, 1, d, false, nullptr, pr,
-            Nk);  // a mem^T
+    gemm_memory(mm, m, Nk, d, scale, c.kv.data() + r * Hd, d, panel_of(panels, false, b), M, 1, d,
+                pr, Nk);  // a mem^T
     softmax_rows(pr, m, Nk);
-    gemm<T>(mm.precision, m, d, Nk, T(1), pr, Nk, 1, M, d, 1, false, nullptr, c.u.data() + r * Hd,
-            d);  // p mem
+    gemm_memory(mm, m, d, Nk, T(1), pr, Nk, panel_of(panels, true, b), M, d, 1, c.u.data() + r * Hd,
+                d);  // p mem
     r = stop;
   }
   for (int h = 0; h < H; ++h)  // ctx_h [n, dh] = u_h Wv_h^T + bv_h
@@ -202,13 +251,15 @@ void folded_cross_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, con
 // out [B*Nq, d] = MHA(xq [B*Nq, d], xkv [B*Nk, d]) on a cache sized by mha_size (cross-attention:
 // xkv is the memory). In a team each thread projects its rows of queries and memory, attends with
 // its heads once all keys and values are there, and projects out its rows once all heads are.
+// panels (nullable): xkv already packed, which a folded cross-attention reads instead.
 template <class T>
 void mha_forward_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* xkv,
-                      const T* P, const AttentionLayout& L, const Team& team) {
+                      const T* P, const AttentionLayout& L, const Team& team,
+                      const MemoryPanels* panels = nullptr) {
   const int d = L.d, H = L.heads, dh = d / H, B = c.B, Nq = c.Nq, Nk = c.Nk;
   if (c.folded) {  // row-wise throughout: no sync
     team.rows(B, Nq, [&](std::size_t r, int n) {
-      detail::folded_cross_rows(mm, out, c, xq, xkv, P, L, r, n);
+      detail::folded_cross_rows(mm, out, c, xq, xkv, P, L, r, n, panels);
     });
     return;
   }
@@ -253,7 +304,7 @@ namespace detail {
 template <class T>
 void folded_cross_backward(Matmul mm, T* dxq, T* dmem, T* dP, const AttentionCache<T>& c,
                            const T* xq, const T* mem, const T* P, const AttentionLayout& L,
-                           AttentionScratch<T>& s) {
+                           AttentionScratch<T>& s, const MemoryPanels* panels) {
   const int d = L.d, H = L.heads, dh = d / H, Hd = H * d, B = c.B, Nq = c.Nq, Nk = c.Nk;
   const int Rq = B * Nq, m = Nq * H;  // m: a sample's rows (query, head)
   const T scale = T(1) / std::sqrt(static_cast<T>(dh));
@@ -275,13 +326,14 @@ void folded_cross_backward(Matmul mm, T* dxq, T* dmem, T* dP, const AttentionCac
     const T* ab = c.kv.data() + r * Hd;                       // [m, d]
     T* db = dua + r * Hd;                                     // [m, d]
     T* g = s.ds.data() + block * (shared ? omp_get_thread_num() : 0);
-    gemm<T>(mm.precision, m, Nk, d, T(1), db, d, 1, M, 1, d, false, nullptr, g, Nk);  // du mem^T
+    gemm_memory(mm, m, Nk, d, T(1), db, d, panel_of(panels, false, b), M, 1, d, g, Nk);  // du mem^T
     T* dM = dmem ? dmem + static_cast<std::size_t>(b) * Nk * d : nullptr;
     if (dM)  // dmem += p^T du
       gemm<T>(mm.precision, Nk, d, m, T(1), pb, 1, Nk, db, d, 1, true, nullptr, dM, d);
     softmax_backward_rows(g, pb, m, Nk, scale);
-    gemm<T>(mm.precision, m, d, Nk, T(1), g, Nk, 1, M, d, 1, false, nullptr, db, d);  // da = g mem
-    if (dM)  // dmem += g^T a
+    gemm_memory(mm, m, d, Nk, T(1), g, Nk, panel_of(panels, true, b), M, d, 1, db,
+                d);  // da = g mem
+    if (dM)          // dmem += g^T a
       gemm<T>(mm.precision, Nk, d, m, T(1), g, 1, Nk, ab, d, 1, true, nullptr, dM, d);
   });
   T* dq = s.dq.data();
@@ -300,11 +352,12 @@ void folded_cross_backward(Matmul mm, T* dxq, T* dmem, T* dP, const AttentionCac
 }  // namespace detail
 
 // dxq [B*Nq, d] += d/dxq. Cross-attention: dxkv [B*Nk, d] += d/dxkv unless dxkv is null (the
-// memory's gradient is not wanted). dP (nullable) accumulates the parameter gradients.
+// memory's gradient is not wanted). dP (nullable) accumulates the parameter gradients. panels as
+// in mha_forward_rows.
 template <class T>
 void mha_backward(Matmul mm, T* dxq, T* dxkv, T* dP, const T* dout, const AttentionCache<T>& c,
                   const T* xq, const T* xkv, const T* P, const AttentionLayout& L,
-                  AttentionScratch<T>& s) {
+                  AttentionScratch<T>& s, const MemoryPanels* panels = nullptr) {
   const int d = L.d, H = L.heads, dh = d / H, B = c.B, Nq = c.Nq, Nk = c.Nk;
   const std::size_t Rq = static_cast<std::size_t>(B) * Nq, Rk = static_cast<std::size_t>(B) * Nk;
   // Fresh scratch is overwritten, not zeroed and accumulated into.
@@ -312,7 +365,7 @@ void mha_backward(Matmul mm, T* dxq, T* dxkv, T* dP, const T* dout, const Attent
   linear_backward(mm, s.dctx.data(), dP, dout, c.ctx.data(), P, L.out(), static_cast<int>(Rq),
                   false);
   if (c.folded) {
-    detail::folded_cross_backward(mm, dxq, dxkv, dP, c, xq, xkv, P, L, s);
+    detail::folded_cross_backward(mm, dxq, dxkv, dP, c, xq, xkv, P, L, s, panels);
     return;
   }
   if (c.self) {

@@ -297,7 +297,7 @@ void Model<T>::size_pass(Pass<T>& ws, const Inputs<T>& in) const {
   ws.xa.resize(Ra * L.act_proj.in);
   for (Buffer<T>* b : {&ws.tgt0, &ws.tgt}) b->resize(Ra * d);
   for (Buffer<T>* b : {&ws.tgt_m, &ws.tgt_s, &ws.z, &ws.out}) b->resize(Ra);
-  decoder_size(ws.dec, L.decoder, B, Na, Ns);
+  decoder_size(ws.dec, L.decoder, B, Na, Ns, matmul_);
   ws.hin.resize(Ra * (c.D + d));
 }
 

@@ -8,6 +8,7 @@
 // synchronisations are the attentions'.
 #pragma once
 #include <algorithm>
+#include <type_traits>
 #include <vector>
 
 #include "policy/activation.h"
@@ -167,7 +168,8 @@ void decoder_layer_size(DecoderLayerCache<T>& c, const DecoderLayerLayout& L, in
 // team syncs in the two attentions only.
 template <class T>
 void decoder_layer_rows(Matmul mm, DecoderLayerCache<T>& c, const T* y, const T* mem, const T* P,
-                        const DecoderLayerLayout& L, const Team& team) {
+                        const DecoderLayerLayout& L, const Team& team,
+                        const MemoryPanels* memory = nullptr) {
   const int d = L.norm1.dim, ff = L.linear1.out, B = c.sa.B, Na = c.sa.Nq;
   mha_forward_rows(mm, c.r1.data(), c.sa, y, static_cast<const T*>(nullptr), P, L.self_attn, team);
   team.rows(B, Na, [&](std::size_t r, int n) {
@@ -175,7 +177,7 @@ void decoder_layer_rows(Matmul mm, DecoderLayerCache<T>& c, const T* y, const T*
     detail::add_norm(c.x1.data() + o, c.m1.data() + r, c.s1.data() + r, c.r1.data() + o, y + o, P,
                      L.norm1, n);
   });
-  mha_forward_rows(mm, c.r2.data(), c.ca, c.x1.data(), mem, P, L.cross_attn, team);
+  mha_forward_rows(mm, c.r2.data(), c.ca, c.x1.data(), mem, P, L.cross_attn, team, memory);
   team.rows(B, Na, [&](std::size_t r, int n) {
     const std::size_t o = r * d;
     detail::add_norm(c.x2.data() + o, c.m2.data() + r, c.s2.data() + r, c.r2.data() + o,
@@ -200,7 +202,7 @@ template <class T>
 void decoder_layer_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout,
                             const DecoderLayerCache<T>& c, const T* y, const T* mem, const T* P,
                             const DecoderLayerLayout& L, LayerScratch<T>& s,
-                            bool dy_accumulate = true) {
+                            bool dy_accumulate = true, const MemoryPanels* memory = nullptr) {
   const int R = c.sa.B * c.sa.Nq;
   const std::size_t n = c.r1.size();
   s.dr.resize(n);
@@ -213,7 +215,7 @@ void decoder_layer_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout,
                      L.norm2, R, false);
   // d/dx1 = d/dr2 plus the cross-attention's d/dx1, in place
   mha_backward(mm, s.dx.data(), dmem, dP, s.dx.data(), c.ca, c.x1.data(), mem, P, L.cross_attn,
-               s.attn);
+               s.attn, memory);
   detail::self_attention_norm_backward(mm, dy, dy_accumulate, s.dr, dP, s.dx.data(), c.r1.data(),
                                        c.m1.data(), c.s1.data(), L.norm1, c.sa, y, P, L.self_attn,
                                        s.attn);
@@ -229,6 +231,7 @@ template <class T>
 struct DecoderCache {
   std::vector<DecoderLayerCache<T>> layers;
   Buffer<T> mean, rstd, out;
+  MemoryPanels memory;  // float, folded cross-attention: the memory packed for all layers
 };
 
 namespace detail {
@@ -304,10 +307,12 @@ void encoder_backward(Matmul mm, T* dx, T* dP, const T* dout, const EncoderCache
 
 template <class T>
 void decoder_size(DecoderCache<T>& c, const std::vector<DecoderLayerLayout>& L, int B, int Na,
-                  int Ns) {
+                  int Ns, MatmulPrecision mm) {
   c.layers.resize(L.size());
   for (std::size_t l = 0; l < L.size(); ++l) decoder_layer_size(c.layers[l], L[l], B, Na, Ns);
   detail::final_norm_size(c, static_cast<std::size_t>(B) * Na, L[0].norm1.dim);
+  const bool pack = std::is_same_v<T, float> && c.layers[0].ca.folded;
+  memory_panels_size(c.memory, mm, pack ? B : 0);
 }
 
 // The stack on a cache sized by decoder_size.
@@ -315,9 +320,16 @@ template <class T>
 void decoder_rows(Matmul mm, DecoderCache<T>& c, const T* y, const T* mem, const T* P,
                   const std::vector<DecoderLayerLayout>& L, const LayerNormLayout& norm,
                   const Team& team) {
+  if constexpr (std::is_same_v<T, float>) {
+    if (!c.memory.keys.empty()) {
+      team.sync();  // every row of the memory is written (it is packed whole)
+      pack_memory_panels(c.memory, mm.precision, mem, c.layers[0].ca.Nk, L[0].norm1.dim, team);
+      // layer 0's self-attention syncs before its cross-attention reads the panels
+    }
+  }
   const T* in = y;
   for (std::size_t l = 0; l < L.size(); ++l) {
-    decoder_layer_rows(mm, c.layers[l], in, mem, P, L[l], team);
+    decoder_layer_rows(mm, c.layers[l], in, mem, P, L[l], team, &c.memory);
     in = c.layers[l].out.data();
   }
   detail::final_norm_rows(c, in, P, norm, team);
@@ -327,7 +339,7 @@ template <class T>
 void decoder_forward(Matmul mm, DecoderCache<T>& c, const T* y, const T* mem, const T* P,
                      const std::vector<DecoderLayerLayout>& L, const LayerNormLayout& norm, int B,
                      int Na, int Ns) {
-  decoder_size(c, L, B, Na, Ns);
+  decoder_size(c, L, B, Na, Ns, mm.precision);
   decoder_rows(mm, c, y, mem, P, L, norm, Team{});
 }
 
@@ -350,7 +362,7 @@ void decoder_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout, const Dec
     }
     const T* in = l > 0 ? c.layers[l - 1].out.data() : y;
     decoder_layer_backward(mm, target, dmem, dP, s.g0.data(), c.layers[l], in, mem, P, L[l], s,
-                           l == 0);
+                           l == 0, &c.memory);
     if (l > 0) std::swap(s.g0, s.g1);
   }
 }

@@ -281,31 +281,44 @@ TEST_CASE("float cross-attention, folded or projected, matches the double comput
   struct Result {
     std::vector<double> out, w, dx, dm, dP;
   };
-  auto run = [&](auto zero, MatmulPrecision mm, CrossAttention how) {
+  auto run = [&](auto zero, MatmulPrecision mm, CrossAttention how, bool panels) {
     using T = decltype(zero);
     const std::vector<T> P(s.P.begin(), s.P.end()), x(s.x.begin(), s.x.end()),
         m(mem.begin(), mem.end()), cot(s.cot.begin(), s.cot.end());
     AttentionCache<T> c;
     AttentionScratch<T> sc;
     std::vector<T> out(x.size()), w(B * Nq * Nk), dx(x.size()), dm(m.size()), dP(P.size());
-    mha_forward(mm, out.data(), c, x.data(), m.data(), P.data(), L, B, Nq, Nk, how);
+    MemoryPanels mp;
+    if constexpr (std::is_same_v<T, float>) {
+      memory_panels_size(mp, mm, panels ? B : 0);
+      pack_memory_panels(mp, mm, m.data(), Nk, d, Team{});
+    }
+    mha_size(c, L, B, Nq, Nk, false, how);
+    mha_forward_rows(Matmul{mm}, out.data(), c, x.data(), m.data(), P.data(), L, Team{}, &mp);
     attention_mean_over_heads(w.data(), c, H);
     mha_backward(mm, dx.data(), dm.data(), dP.data(), cot.data(), c, x.data(), m.data(), P.data(),
-                 L, sc);
+                 L, sc, &mp);
     auto d64 = [](const std::vector<T>& v) { return std::vector<double>(v.begin(), v.end()); };
     return Result{d64(out), d64(w), d64(dx), d64(dm), d64(dP)};
   };
-  const Result want = run(0.0, MatmulPrecision::highest, CrossAttention::project_memory);
+  const Result want = run(0.0, MatmulPrecision::highest, CrossAttention::project_memory, false);
   for (const MatmulPrecision mm : {MatmulPrecision::highest, MatmulPrecision::medium})
     for (const CrossAttention how : {CrossAttention::project_memory, CrossAttention::fold}) {
       const double tol = bf16_products(mm) ? 3e-2 : 1e-5;
       INFO(matmul_precision_name(mm) << (how == CrossAttention::fold ? ", folded" : ", projected"));
-      const Result got = run(0.f, mm, how);
+      const Result got = run(0.f, mm, how, false);
       CHECK(max_rel_error(got.out, want.out) < tol);
       CHECK(max_rel_error(got.w, want.w) < tol);
       CHECK(max_rel_error(got.dx, want.dx) < tol);
       CHECK(max_rel_error(got.dm, want.dm) < tol);
       CHECK(max_rel_error(got.dP, want.dP) < tol);
+      if (how == CrossAttention::fold) {  // the memory packed beforehand: the same bits
+        const Result packed = run(0.f, mm, how, true);
+        CHECK(packed.out == got.out);
+        CHECK(packed.dx == got.dx);
+        CHECK(packed.dm == got.dm);
+        CHECK(packed.dP == got.dP);
+      }
     }
 }
 

@@ -1,23 +1,13 @@
-// See the top of softmax.cpp: GCC 12's AVX-512 headers and -Wuninitialized (GCC bug 105593).
-#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ == 12
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#endif
+#include "policy/avx512.h"  // first: see there
+
 #include "policy/layernorm.h"
 
 #include <cstddef>
-
-#ifdef __AVX512F__
-#include <immintrin.h>
-#endif
 
 namespace anymorph::policy {
 
 #ifdef __AVX512F__
 namespace {
-
-inline __mmask16 tail_lanes(int n) {
-  return static_cast<__mmask16>((1u << n) - 1u);
-}
 
 // NR rows of width C: x += res (when res), mean and 1 / std of x, out = (x - mean) * rstd * g + b.
 // Every row takes the same steps whatever NR (a row's bits do not depend on its neighbours).
@@ -25,7 +15,7 @@ template <int NR>
 void layernorm_block(float* out, float* mean, float* rstd, float* x, const float* res,
                      const float* g, const float* b, int C) {
   const int full = C / 16 * 16;
-  const __mmask16 tm = tail_lanes(C - full);
+  const __mmask16 tm = simd::tail_mask(C - full);
   float* xr[NR];
   __m512 sum[NR];
   for (int j = 0; j < NR; ++j) {

@@ -1,22 +1,14 @@
-// GCC 12's AVX-512 headers initialise their "undefined" vectors from themselves, and once inlined
-// into loops over arrays of vectors (softmax_block) that trips -Wuninitialized on the header's own
-// lines (GCC bug 105593, fixed in later releases; Debian 12 has 12.2). The pragma must precede the
-// first include of the headers (Eigen's, below) to cover their lines.
-#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ == 12
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#endif
+#include "policy/avx512.h"  // first: see there
+
 #include "policy/softmax.h"
 
 #include <cmath>
-
-#ifdef __AVX512F__
-#include <immintrin.h>
-#endif
 
 namespace anymorph::policy {
 
 #ifdef __AVX512F__
 namespace {
+using simd::tail_mask;
 
 // e^x for x <= 0 (scores minus their row maximum): x = n ln2 + r with |r| <= ln2 / 2, e^r by a
 // degree-7 polynomial (Cephes expf's coefficients, about 1 ulp), times 2^n by vscalefps, which
@@ -35,10 +27,6 @@ inline __m512 exp_nonpositive(__m512 x) {
   p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
   p = _mm512_fmadd_ps(p, _mm512_mul_ps(r, r), _mm512_add_ps(r, _mm512_set1_ps(1.f)));
   return _mm512_scalef_ps(p, n);
-}
-
-inline __mmask16 tail_mask(int n) {
-  return static_cast<__mmask16>((1u << n) - 1u);
 }
 
 // NR rows together: each row alone is a chain of dependent steps (max, its reduction, the exps'

@@ -248,6 +248,31 @@ void folded_cross_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, con
 }
 }  // namespace detail
 
+namespace detail {
+// Whether a pass on one thread goes sample by sample: a sample's q|k|v (133 x 384 floats at the
+// paper's size) are then still in L2 when its heads read them, its context when the
+// out-projection does, and so on through the layer; a whole batch slice's would go out to
+// memory and back between the steps. A sample's rows must make a good product on their own.
+// Rows do not depend on their neighbours, so the bits are those of one pass over the batch.
+inline bool by_sample(const Team& team, int B, int N) {
+  return team.nt == 1 && B > 1 && N >= 64;
+}
+}  // namespace detail
+
+// Self-attention of sample b alone, on a cache sized by mha_size for the batch: out's rows of b.
+template <class T>
+void mha_self_sample_forward(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, const T* P,
+                             const AttentionLayout& L, int b) {
+  const int d = L.d, H = L.heads, dh = d / H, N = c.Nq;
+  const std::size_t r = static_cast<std::size_t>(b) * N;
+  T* qkv = c.q.data() + r * 3 * d;
+  T* ctx = c.ctx.data() + r * d;
+  linear_forward(mm, qkv, xq + r * d, P, L.qkv(), N);
+  attention_core_forward(mm, ctx, c.p.data() + r * H * N, qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d,
+                         3 * d, 1, N, N, H, dh);
+  linear_forward(mm, out + r * d, ctx, P, L.out(), N);
+}
+
 // out [B*Nq, d] = MHA(xq [B*Nq, d], xkv [B*Nk, d]) on a cache sized by mha_size (cross-attention:
 // xkv is the memory). In a team each thread projects its rows of queries and memory, attends with
 // its heads once all keys and values are there, and projects out its rows once all heads are.
@@ -261,6 +286,10 @@ void mha_forward_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, cons
     team.rows(B, Nq, [&](std::size_t r, int n) {
       detail::folded_cross_rows(mm, out, c, xq, xkv, P, L, r, n, panels);
     });
+    return;
+  }
+  if (c.self && detail::by_sample(team, B, Nq)) {
+    for (int b = 0; b < B; ++b) mha_self_sample_forward(mm, out, c, xq, P, L, b);
     return;
   }
   if (c.self) {

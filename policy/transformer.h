@@ -114,9 +114,8 @@ void encoder_layer_size(EncoderLayerCache<T>& c, const EncoderLayerLayout& L, in
 template <class T>
 void encoder_layer_rows(Matmul mm, EncoderLayerCache<T>& c, const T* x, const T* P,
                         const EncoderLayerLayout& L, const Team& team) {
-  const int d = L.norm1.dim, ff = L.linear1.out;
-  mha_forward_rows(mm, c.r1.data(), c.sa, x, static_cast<const T*>(nullptr), P, L.self_attn, team);
-  team.rows(c.sa.B, c.sa.Nq, [&](std::size_t r, int n) {
+  const int d = L.norm1.dim, ff = L.linear1.out, B = c.sa.B, N = c.sa.Nq;
+  auto above_attention = [&](std::size_t r, int n) {  // rows [r, r + n): norm1, FF, norm2
     const std::size_t o = r * d;
     detail::add_norm(c.x1.data() + o, c.m1.data() + r, c.s1.data() + r, c.r1.data() + o, x + o, P,
                      L.norm1, n);
@@ -124,7 +123,16 @@ void encoder_layer_rows(Matmul mm, EncoderLayerCache<T>& c, const T* x, const T*
                          L.linear2, n);
     detail::add_norm(c.out.data() + o, c.m2.data() + r, c.s2.data() + r, c.r2.data() + o,
                      c.x1.data() + o, P, L.norm2, n);
-  });
+  };
+  if (detail::by_sample(team, B, N)) {  // the whole layer, one sample after another
+    for (int b = 0; b < B; ++b) {
+      mha_self_sample_forward(mm, c.r1.data(), c.sa, x, P, L.self_attn, b);
+      above_attention(static_cast<std::size_t>(b) * N, N);
+    }
+    return;
+  }
+  mha_forward_rows(mm, c.r1.data(), c.sa, x, static_cast<const T*>(nullptr), P, L.self_attn, team);
+  team.rows(B, N, above_attention);
 }
 
 // c.out [B*N, d] = layer(x [B*N, d]).

@@ -322,6 +322,34 @@ TEST_CASE("float cross-attention, folded or projected, matches the double comput
     }
 }
 
+TEST_CASE("an encoder layer run sample by sample gives each sample's bits alone", "[layers]") {
+  // N = 70 >= 64 tokens: a batch on one thread goes sample by sample through the layer (L2
+  // locality); batch 1 takes the batch-wide path. Both must give the same bits, per sample.
+  const int d = 32, H = 2, ff = 48, B = 3, N = 70;
+  auto check = [&](auto zero, MatmulPrecision mm) {
+    using T = decltype(zero);
+    INFO(sizeof(T) << "-byte scalar, " << matmul_precision_name(mm));
+    TensorList t;
+    const EncoderLayerLayout L = add_encoder_layer(t, "e", d, H, ff);
+    std::mt19937_64 g(7);
+    const std::vector<double> Pd = randn(t.total(), g, 0.3), xd = randn(B * N * d, g);
+    const std::vector<T> P(Pd.begin(), Pd.end()), x(xd.begin(), xd.end());
+    EncoderLayerCache<T> all, one;
+    encoder_layer_forward(Matmul{mm}, all, x.data(), P.data(), L, B, N);
+    for (int b = 0; b < B; ++b) {
+      encoder_layer_forward(Matmul{mm}, one, x.data() + b * N * d, P.data(), L, 1, N);
+      const std::size_t o = static_cast<std::size_t>(b) * N * d;
+      CHECK(std::equal(one.out.begin(), one.out.end(), all.out.begin() + o));
+      CHECK(std::equal(one.sa.p.begin(), one.sa.p.end(),
+                       all.sa.p.begin() + static_cast<std::size_t>(b) * H * N * N));
+      CHECK(std::equal(one.h.begin(), one.h.end(), all.h.begin() + b * N * ff));
+    }
+  };
+  check(0.0, MatmulPrecision::highest);
+  check(0.f, MatmulPrecision::highest);
+  check(0.f, MatmulPrecision::medium);
+}
+
 TEST_CASE("encoder and decoder stacks backward match finite differences", "[layers]") {
   const int d = 8, H = 2, ff = 12, B = 2, Ns = 4, Na = 3;
   Setup s;

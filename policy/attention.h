@@ -380,6 +380,38 @@ void folded_cross_backward(Matmul mm, T* dxq, T* dmem, T* dP, const AttentionCac
 }
 }  // namespace detail
 
+namespace detail {
+// A self-attention's backward below its out-projection for samples [b0, b0 + nb): given s.dctx
+// (their rows), dx += d/dx and dP (nullable) += on those rows (dx, x: the whole batch's).
+template <class T>
+void self_attention_core_backward(Matmul mm, T* dx, T* dP, const AttentionCache<T>& c, const T* x,
+                                  const T* P, const AttentionLayout& L, AttentionScratch<T>& s,
+                                  int b0, int nb) {
+  const int d = L.d, H = L.heads, dh = d / H, N = c.Nq;
+  const std::size_t r = static_cast<std::size_t>(b0) * N, R = static_cast<std::size_t>(nb) * N;
+  s.dq.resize(R * 3 * d);
+  T* dqkv = s.dq.data();
+  const T* qkv = c.q.data() + r * 3 * d;
+  attention_core_backward(mm, dqkv, 3 * d, dqkv + d, 3 * d, dqkv + 2 * d, 3 * d, s.ds,
+                          s.dctx.data(), c.p.data() + r * H * N, qkv, 3 * d, qkv + d, 3 * d,
+                          qkv + 2 * d, 3 * d, nb, N, N, H, dh, false);
+  linear_backward(mm, dx + r * d, dP, dqkv, x + r * d, P, L.qkv(), static_cast<int>(R));
+}
+}  // namespace detail
+
+// Self-attention backward of sample b alone (after mha_self_sample_forward or a batch forward):
+// dx's rows of b += d/dx given dout's rows of b; dP (nullable) +=.
+template <class T>
+void mha_self_sample_backward(Matmul mm, T* dx, T* dP, const T* dout, const AttentionCache<T>& c,
+                              const T* x, const T* P, const AttentionLayout& L,
+                              AttentionScratch<T>& s, int b) {
+  const int d = L.d, N = c.Nq;
+  const std::size_t r = static_cast<std::size_t>(b) * N;
+  s.dctx.resize(static_cast<std::size_t>(N) * d);
+  linear_backward(mm, s.dctx.data(), dP, dout + r * d, c.ctx.data() + r * d, P, L.out(), N, false);
+  detail::self_attention_core_backward(mm, dx, dP, c, x, P, L, s, b, 1);
+}
+
 // dxq [B*Nq, d] += d/dxq. Cross-attention: dxkv [B*Nk, d] += d/dxkv unless dxkv is null (the
 // memory's gradient is not wanted). dP (nullable) accumulates the parameter gradients. panels as
 // in mha_forward_rows.
@@ -398,13 +430,7 @@ void mha_backward(Matmul mm, T* dxq, T* dxkv, T* dP, const T* dout, const Attent
     return;
   }
   if (c.self) {
-    s.dq.resize(Rq * 3 * d);
-    T* dqkv = s.dq.data();
-    const T* qkv = c.q.data();
-    attention_core_backward(mm, dqkv, 3 * d, dqkv + d, 3 * d, dqkv + 2 * d, 3 * d, s.ds,
-                            s.dctx.data(), c.p.data(), qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d,
-                            3 * d, B, Nq, Nk, H, dh, false);
-    linear_backward(mm, dxq, dP, dqkv, xq, P, L.qkv(), static_cast<int>(Rq));
+    detail::self_attention_core_backward(mm, dxq, dP, c, xq, P, L, s, 0, B);
   } else {
     const bool need_kv = dxkv != nullptr || dP != nullptr;
     s.dq.resize(Rq * d);

@@ -66,37 +66,62 @@ void add_norm(T* out, T* mean, T* rstd, T* r, const T* x, const T* P, const Laye
               int R) {
   layernorm_forward_residual(out, mean, rstd, r, x, P, L, R);
 }
-// dx += d/dx of FF at x given dout; dh is scratch. dx may be dout: dout is read before dx is
-// written.
+// dx += d/dx of FF at x [R, l1.in] given dout, h [R, l1.out] relu's output; dh is scratch. dx may
+// be dout: dout is read before dx is written.
 template <class T>
-void feed_forward_backward(Matmul mm, T* dx, T* dP, const T* dout, const Buffer<T>& h, const T* x,
+void feed_forward_backward(Matmul mm, T* dx, T* dP, const T* dout, const T* h, const T* x,
                            const T* P, const LinearLayout& l1, const LinearLayout& l2, int R,
                            Buffer<T>& dh) {
-  dh.resize(h.size());
-  linear_backward(mm, dh.data(), dP, dout, h.data(), P, l2, R, false);
-  relu_backward(dh.data(), h.data(), h.size());
+  const std::size_t nh = static_cast<std::size_t>(R) * l1.out;
+  dh.resize(nh);
+  linear_backward(mm, dh.data(), dP, dout, h, P, l2, R, false);
+  relu_backward(dh.data(), h, nh);
   linear_backward(mm, dx, dP, dh.data(), x, P, l1, R);
 }
-// A layer's bottom, x -> self-attention -> + x -> norm1, backward: dx (+)= d/dx given dn1 =
-// d/d(norm1's output). d/dr1 is formed straight in dx when dx is not accumulated into
-// (mha_backward reads its dout before it writes dx), else in scratch.
+// A layer's bottom, x -> self-attention -> + x -> norm1, backward on samples [b0, b0 + nb): dx's
+// rows of them (+)= d/dx given dn1 = d/d(norm1's output) on those rows (r1, m1, s1, x, dx: the
+// whole batch's). d/dr1 is formed straight in dx when dx is not accumulated into (the attention
+// reads its dout before it writes dx), else in scratch.
 template <class T>
 void self_attention_norm_backward(Matmul mm, T* dx, bool dx_accumulate, Buffer<T>& scratch, T* dP,
                                   const T* dn1, const T* r1, const T* m1, const T* s1,
                                   const LayerNormLayout& norm, const AttentionCache<T>& sa,
                                   const T* x, const T* P, const AttentionLayout& L,
-                                  AttentionScratch<T>& s) {
-  const int R = sa.B * sa.Nq;
-  const std::size_t n = static_cast<std::size_t>(R) * norm.dim;
-  T* dr1 = dx;
+                                  AttentionScratch<T>& s, int b0, int nb) {
+  const int N = sa.Nq, R = nb * N, d = norm.dim;
+  const std::size_t r = static_cast<std::size_t>(b0) * N, o = r * d,
+                    n = static_cast<std::size_t>(R) * d;
+  T* dr1 = dx + o;
   if (dx_accumulate) {
     scratch.resize(n);
     dr1 = scratch.data();
   }
-  layernorm_backward(dr1, dP, dn1, r1, m1, s1, P, norm, R, false);
-  if (dx_accumulate) add_into(dx, dr1, n);
-  mha_backward(mm, dx, static_cast<T*>(nullptr), dP, dr1, sa, x, static_cast<const T*>(nullptr), P,
-               L, s);
+  layernorm_backward(dr1, dP, dn1, r1 + o, m1 + r, s1 + r, P, norm, R, false);
+  if (dx_accumulate) add_into(dx + o, dr1, n);
+  s.dctx.resize(n);
+  linear_backward(mm, s.dctx.data(), dP, dr1, sa.ctx.data() + o, P, L.out(), R, false);
+  self_attention_core_backward(mm, dx, dP, sa, x, P, L, s, b0, nb);
+}
+
+// The encoder layer's backward on samples [b0, b0 + nb): dx's rows of them (+)= d/dx given
+// dout's; dP (nullable) +=. Scratch holds those rows only.
+template <class T>
+void encoder_layer_backward_samples(Matmul mm, T* dx, T* dP, const T* dout,
+                                    const EncoderLayerCache<T>& c, const T* x, const T* P,
+                                    const EncoderLayerLayout& L, LayerScratch<T>& s,
+                                    bool dx_accumulate, int b0, int nb) {
+  const int N = c.sa.Nq, R = nb * N, d = L.norm1.dim, ff = L.linear1.out;
+  const std::size_t r = static_cast<std::size_t>(b0) * N, o = r * d,
+                    n = static_cast<std::size_t>(R) * d;
+  s.dr.resize(n);
+  layernorm_backward(s.dr.data(), dP, dout + o, c.r2.data() + o, c.m2.data() + r, c.s2.data() + r,
+                     P, L.norm2, R, false);
+  // d/dx1 = the residual's d/dr2 plus the FF's, in place (the FF reads all of dr before it adds)
+  feed_forward_backward(mm, s.dr.data(), dP, s.dr.data(), c.h.data() + r * ff, c.x1.data() + o, P,
+                        L.linear1, L.linear2, R, s.dh);
+  self_attention_norm_backward(mm, dx, dx_accumulate, s.dx, dP, s.dr.data(), c.r1.data(),
+                               c.m1.data(), c.s1.data(), L.norm1, c.sa, x, P, L.self_attn, s.attn,
+                               b0, nb);
 }
 }  // namespace detail
 
@@ -143,22 +168,19 @@ void encoder_layer_forward(Matmul mm, EncoderLayerCache<T>& c, const T* x, const
   encoder_layer_rows(mm, c, x, P, L, Team{});
 }
 
-// dx [B*N, d] += d/dx given dout [B*N, d]; dP (nullable) accumulates parameter gradients.
+// dx [B*N, d] += d/dx given dout [B*N, d]; dP (nullable) accumulates parameter gradients. Sample
+// by sample as the forward (detail::by_sample), each sample's weight gradients added in turn.
 template <class T>
 void encoder_layer_backward(Matmul mm, T* dx, T* dP, const T* dout, const EncoderLayerCache<T>& c,
                             const T* x, const T* P, const EncoderLayerLayout& L, LayerScratch<T>& s,
                             bool dx_accumulate = true) {
-  const int R = c.sa.B * c.sa.Nq;
-  const std::size_t n = c.r1.size();
-  s.dr.resize(n);
-  layernorm_backward(s.dr.data(), dP, dout, c.r2.data(), c.m2.data(), c.s2.data(), P, L.norm2, R,
-                     false);
-  // d/dx1 = the residual's d/dr2 plus the FF's, in place (the FF reads all of dr before it adds)
-  detail::feed_forward_backward(mm, s.dr.data(), dP, s.dr.data(), c.h, c.x1.data(), P, L.linear1,
-                                L.linear2, R, s.dh);
-  detail::self_attention_norm_backward(mm, dx, dx_accumulate, s.dx, dP, s.dr.data(), c.r1.data(),
-                                       c.m1.data(), c.s1.data(), L.norm1, c.sa, x, P, L.self_attn,
-                                       s.attn);
+  const int B = c.sa.B, N = c.sa.Nq;
+  if (!detail::by_sample(Team{}, B, N)) {
+    detail::encoder_layer_backward_samples(mm, dx, dP, dout, c, x, P, L, s, dx_accumulate, 0, B);
+    return;
+  }
+  for (int b = 0; b < B; ++b)
+    detail::encoder_layer_backward_samples(mm, dx, dP, dout, c, x, P, L, s, dx_accumulate, b, 1);
 }
 
 template <class T>
@@ -216,8 +238,9 @@ void decoder_layer_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout,
   s.dr.resize(n);
   layernorm_backward(s.dr.data(), dP, dout, c.r3.data(), c.m3.data(), c.s3.data(), P, L.norm3, R,
                      false);
-  detail::feed_forward_backward(mm, s.dr.data(), dP, s.dr.data(), c.h, c.x2.data(), P, L.linear1,
-                                L.linear2, R, s.dh);  // d/dx2, in place as in the encoder
+  detail::feed_forward_backward(mm, s.dr.data(), dP, s.dr.data(), c.h.data(), c.x2.data(), P,
+                                L.linear1, L.linear2, R,
+                                s.dh);  // d/dx2, in place as in the encoder
   s.dx.resize(n);
   layernorm_backward(s.dx.data(), dP, s.dr.data(), c.r2.data(), c.m2.data(), c.s2.data(), P,
                      L.norm2, R, false);
@@ -226,7 +249,7 @@ void decoder_layer_backward(Matmul mm, T* dy, T* dmem, T* dP, const T* dout,
                s.attn, memory);
   detail::self_attention_norm_backward(mm, dy, dy_accumulate, s.dr, dP, s.dx.data(), c.r1.data(),
                                        c.m1.data(), c.s1.data(), L.norm1, c.sa, y, P, L.self_attn,
-                                       s.attn);
+                                       s.attn, 0, c.sa.B);
 }
 
 // A stack: layers, then the final LayerNorm (nn.TransformerEncoder/Decoder's `norm`).

@@ -322,7 +322,8 @@ TEST_CASE("float cross-attention, folded or projected, matches the double comput
     }
 }
 
-TEST_CASE("an encoder layer run sample by sample gives each sample's bits alone", "[layers]") {
+TEST_CASE("an encoder layer run sample by sample gives each sample's bits alone, both ways",
+          "[layers]") {
   // N = 70 >= 64 tokens: a batch on one thread goes sample by sample through the layer (L2
   // locality); batch 1 takes the batch-wide path. Both must give the same bits, per sample.
   const int d = 32, H = 2, ff = 48, B = 3, N = 70;
@@ -334,16 +335,32 @@ TEST_CASE("an encoder layer run sample by sample gives each sample's bits alone"
     std::mt19937_64 g(7);
     const std::vector<double> Pd = randn(t.total(), g, 0.3), xd = randn(B * N * d, g);
     const std::vector<T> P(Pd.begin(), Pd.end()), x(xd.begin(), xd.end());
+    const std::vector<double> cotd = randn(B * N * d, g);
+    const std::vector<T> cot(cotd.begin(), cotd.end());
     EncoderLayerCache<T> all, one;
+    LayerScratch<T> s;
     encoder_layer_forward(Matmul{mm}, all, x.data(), P.data(), L, B, N);
+    std::vector<T> dx(x.size(), T(0)), dP(P.size(), T(0)), dx1(N * d), dP1(P.size()),
+        dPsum(P.size(), T(0));
+    encoder_layer_backward(Matmul{mm}, dx.data(), dP.data(), cot.data(), all, x.data(), P.data(), L,
+                           s);
     for (int b = 0; b < B; ++b) {
-      encoder_layer_forward(Matmul{mm}, one, x.data() + b * N * d, P.data(), L, 1, N);
       const std::size_t o = static_cast<std::size_t>(b) * N * d;
+      encoder_layer_forward(Matmul{mm}, one, x.data() + o, P.data(), L, 1, N);
       CHECK(std::equal(one.out.begin(), one.out.end(), all.out.begin() + o));
       CHECK(std::equal(one.sa.p.begin(), one.sa.p.end(),
                        all.sa.p.begin() + static_cast<std::size_t>(b) * H * N * N));
       CHECK(std::equal(one.h.begin(), one.h.end(), all.h.begin() + b * N * ff));
+      std::fill(dx1.begin(), dx1.end(), T(0));
+      std::fill(dP1.begin(), dP1.end(), T(0));
+      encoder_layer_backward(Matmul{mm}, dx1.data(), dP1.data(), cot.data() + o, one, x.data() + o,
+                             P.data(), L, s);
+      CHECK(std::equal(dx1.begin(), dx1.end(), dx.begin() + o));  // rows see only their sample
+      for (std::size_t i = 0; i < dP1.size(); ++i) dPsum[i] += dP1[i];
     }
+    // the weight gradients are the samples' sums (added in another order: rounding only)
+    const std::vector<double> got(dP.begin(), dP.end()), want(dPsum.begin(), dPsum.end());
+    CHECK(max_rel_error(got, want) < (sizeof(T) == 8 ? 1e-13 : 1e-5));
   };
   check(0.0, MatmulPrecision::highest);
   check(0.f, MatmulPrecision::highest);

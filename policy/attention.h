@@ -246,9 +246,7 @@ void folded_cross_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, con
     linear_forward(mm, c.ctx.data() + r0 * d + h * dh, d, u + h * d, Hd, P, L.v_head(h), n);
   linear_forward(mm, out + r0 * d, c.ctx.data() + r0 * d, P, L.out(), n);
 }
-}  // namespace detail
 
-namespace detail {
 // Whether a pass on one thread goes sample by sample: a sample's q|k|v (133 x 384 floats at the
 // paper's size) are then still in L2 when its heads read them, its context when the
 // out-projection does, and so on through the layer; a whole batch slice's would go out to

@@ -286,10 +286,6 @@ void mha_forward_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, cons
     });
     return;
   }
-  if (c.self && detail::by_sample(team, B, Nq)) {
-    for (int b = 0; b < B; ++b) mha_self_sample_forward(mm, out, c, xq, P, L, b);
-    return;
-  }
   if (c.self) {
     team.rows(B, Nq, [&](std::size_t r, int n) {
       linear_forward(mm, c.q.data() + r * 3 * d, xq + r * d, P, L.qkv(), n);
@@ -396,19 +392,6 @@ void self_attention_core_backward(Matmul mm, T* dx, T* dP, const AttentionCache<
   linear_backward(mm, dx + r * d, dP, dqkv, x + r * d, P, L.qkv(), static_cast<int>(R));
 }
 }  // namespace detail
-
-// Self-attention backward of sample b alone (after mha_self_sample_forward or a batch forward):
-// dx's rows of b += d/dx given dout's rows of b; dP (nullable) +=.
-template <class T>
-void mha_self_sample_backward(Matmul mm, T* dx, T* dP, const T* dout, const AttentionCache<T>& c,
-                              const T* x, const T* P, const AttentionLayout& L,
-                              AttentionScratch<T>& s, int b) {
-  const int d = L.d, N = c.Nq;
-  const std::size_t r = static_cast<std::size_t>(b) * N;
-  s.dctx.resize(static_cast<std::size_t>(N) * d);
-  linear_backward(mm, s.dctx.data(), dP, dout + r * d, c.ctx.data() + r * d, P, L.out(), N, false);
-  detail::self_attention_core_backward(mm, dx, dP, c, x, P, L, s, b, 1);
-}
 
 // dxq [B*Nq, d] += d/dxq. Cross-attention: dxkv [B*Nk, d] += d/dxkv unless dxkv is null (the
 // memory's gradient is not wanted). dP (nullable) accumulates the parameter gradients. panels as

@@ -29,43 +29,52 @@ MatmulPrecision parse_matmul_precision(std::string_view name) {
 namespace {
 using namespace gemm_detail;
 
-// B [k0, k0 + kc) x [0, N) into panels of 64 columns, each kc rows of 64 contiguous floats,
-// zero-padded past N (the kernel then needs no column tail in its loop, only in the stores).
-// Panels [p0, p1) only; dst holds them from its start.
+// B [k0, k0 + kc) x [0, N) into panels of 64 columns, each kc rows of 64 contiguous floats.
+// A panel's columns past N are zero up to the next multiple of 16 (the kernel reads whole vectors,
+// only as many as the panel's columns need, and needs no column tail in its loop), and are left
+// as they were beyond. Panels [p0, p1) only; dst holds them from its start.
 void pack_b(float* dst, const float* B, long b_rs, long b_cs, int k0, int kc, int N, int p0,
             int p1) {
   for (int p = p0; p < p1; ++p) {
     float* d = dst + static_cast<std::size_t>(p - p0) * kc * kNR;
-    const int n0 = p * kNR, nw = std::min(kNR, N - n0);
+    const int n0 = p * kNR, nw = std::min(kNR, N - n0), nv = (nw + 15) / 16 * 16;
     if (b_cs == 1) {
       for (int k = 0; k < kc; ++k) {
         const float* src = B + (k0 + k) * b_rs + n0;
-        float* row = d + k * kNR;
-        std::copy(src, src + nw, row);
-        std::fill(row + nw, row + kNR, 0.f);
+        for (int c = 0; c < nv; c += 16)
+          _mm512_store_ps(d + k * kNR + c, _mm512_maskz_loadu_ps(lanes(nw - c), src + c));
       }
       continue;
     }
-    // Transposed operand (x W^T, q k^T): rows of B^T are contiguous along k when b_rs == 1;
-    // whole 16 x 16 blocks go through registers, the tails element by element.
-    int nb = 0, kb = 0;
     if (b_rs == 1) {
-      for (; nb + 16 <= nw; nb += 16) {
-        for (kb = 0; kb + 16 <= kc; kb += 16) {
+      // Transposed operand (x W^T, q k^T): rows of B^T are contiguous along k. 16 x 16 blocks go
+      // through registers, the tails as masked (zero) lanes and zero rows.
+      for (int nb = 0; nb < nv; nb += 16) {
+        const int rows = std::min(16, nw - nb);
+        for (int kb = 0; kb < kc; kb += 16) {
+          const float* src = B + (n0 + nb) * b_cs + k0 + kb;
+          const int kn = std::min(16, kc - kb);
           __m512 r[16];
-          for (int i = 0; i < 16; ++i) r[i] = _mm512_loadu_ps(B + (n0 + nb + i) * b_cs + k0 + kb);
+          if (rows == 16 && kn == 16) {  // unrolled whole, r stays in registers
+            for (int i = 0; i < 16; ++i) r[i] = _mm512_loadu_ps(src + i * b_cs);
+            transpose16(r);
+            for (int j = 0; j < 16; ++j) _mm512_store_ps(d + (kb + j) * kNR + nb, r[j]);
+            continue;
+          }
+          const __mmask16 m = lanes(kn);
+          for (int i = 0; i < 16; ++i)
+            r[i] = i < rows ? _mm512_maskz_loadu_ps(m, src + i * b_cs) : _mm512_setzero_ps();
           transpose16(r);
-          for (int j = 0; j < 16; ++j) _mm512_store_ps(d + (kb + j) * kNR + nb, r[j]);
+          for (int j = 0; j < kn; ++j) _mm512_store_ps(d + (kb + j) * kNR + nb, r[j]);
         }
-        for (int n = nb; n < nb + 16; ++n)
-          for (int k = kb; k < kc; ++k) d[k * kNR + n] = B[(n0 + n) * b_cs + (k0 + k)];
       }
+      continue;
     }
-    for (int n = nb; n < nw; ++n) {
-      const float* src = B + (n0 + n) * b_cs + k0 * b_rs;
-      for (int k = 0; k < kc; ++k) d[k * kNR + n] = src[k * b_rs];
+    for (int k = 0; k < kc; ++k) {  // neither stride is 1 (no layer's operand)
+      float* row = d + k * kNR;
+      for (int n = 0; n < nw; ++n) row[n] = B[(k0 + k) * b_rs + (n0 + n) * b_cs];
+      std::fill(row + nw, row + nv, 0.f);
     }
-    for (int k = 0; k < kc; ++k) std::fill(d + k * kNR + nw, d + (k + 1) * kNR, 0.f);
   }
 }
 
@@ -134,9 +143,12 @@ void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, lo
   // Per-thread scratch for the packed B, grown once: a cache, not state (results do not depend
   // on what it held before).
   thread_local std::vector<float, Eigen::aligned_allocator<float>> packed;
-  // A row-major B whose columns fill whole vectors is read in place (dy W, dy^T x, p v): the
-  // kernel then needs neither padding nor a copy.
-  const bool direct = b_cs == 1 && N % 16 == 0;
+  // A row-major B is read in place only when each panel is one contiguous block (N whole vectors,
+  // at most one panel, rows N apart): the kernel then needs neither padding nor a copy. Panel rows
+  // of a wider or strided B lie 512-1536 bytes apart (a head's v in q|k|v, an activation's
+  // columns), a multiple of 512 that sends them all to a quarter of L1's sets: reading such a B in
+  // place ran 20-25% slower than packing it first.
+  const bool direct = b_cs == 1 && N % 16 == 0 && N <= kNR && b_rs == N;
   const std::size_t need = direct ? 0 : static_cast<std::size_t>(p1 - p0) * std::min(K, kKC) * kNR;
   if (packed.size() < need) packed.resize(need);
   gemm_blocks(M, N, K, alpha, A, a_rs, a_cs, accumulate, bias, C, ldc, p0, p1,
@@ -273,13 +285,23 @@ auto* entry_of(Entries& entries, std::size_t w, int out) {
 }  // namespace
 
 void PackedWeights::pack(MatmulPrecision mm, const float* P, std::size_t w, int in, int out) {
-  PackedB* b = entry_of(entries_, w, out);
-  if (!b) b = &entries_.emplace_back(std::pair{w, out}, PackedB{}).second;
+  PackedB* b = entry_of(transposed_, w, out);
+  if (!b) b = &transposed_.emplace_back(std::pair{w, out}, PackedB{}).second;
   pack_b(mm, *b, in, out, P + w, 1, in);  // B = W^T: (k, n) is W[n, k]
 }
 
+void PackedWeights::pack_w(MatmulPrecision mm, const float* P, std::size_t w, int in, int out) {
+  PackedB* b = entry_of(plain_, w, out);
+  if (!b) b = &plain_.emplace_back(std::pair{w, out}, PackedB{}).second;
+  pack_b(mm, *b, out, in, P + w, in, 1);  // B = W: (k, n) is W[k, n]
+}
+
 const PackedB* PackedWeights::find(std::size_t w, int out) const {
-  return entry_of(entries_, w, out);
+  return entry_of(transposed_, w, out);
+}
+
+const PackedB* PackedWeights::find_w(std::size_t w, int out) const {
+  return entry_of(plain_, w, out);
 }
 
 }  // namespace anymorph::policy

@@ -94,13 +94,17 @@ void gemm_f32_packed(int M, float alpha, const float* A, long a_rs, long a_cs, c
 // rows of W used): the packed in-projection serves as q|k|v, as q alone and as k|v.
 class PackedWeights {
  public:
-  // Packs W [out, in] (row-major, at P + w) as the B = W^T of x W^T, into the storage it had
-  // when packed before (a repack allocates nothing).
+  // Packs W [out, in] (row-major, at P + w) as the B = W^T of x W^T (the forward), into the
+  // storage it had when packed before (a repack allocates nothing).
   void pack(MatmulPrecision mm, const float* P, std::size_t w, int in, int out);
-  const PackedB* find(std::size_t w, int out) const;
+  // Packs W itself as the B [out, in] of dy W (the input gradient), likewise.
+  void pack_w(MatmulPrecision mm, const float* P, std::size_t w, int in, int out);
+  const PackedB* find(std::size_t w, int out) const;    // W^T, or null
+  const PackedB* find_w(std::size_t w, int out) const;  // W, or null
 
  private:
-  std::vector<std::pair<std::pair<std::size_t, int>, PackedB>> entries_;
+  using Entries = std::vector<std::pair<std::pair<std::size_t, int>, PackedB>>;
+  Entries transposed_, plain_;
 };
 
 // What a layer's products need besides their operands: the precision, and the model's weights

@@ -1,5 +1,6 @@
-// Linear layer (torch.nn.Linear): y = x W^T + b. Forward and backward side by side. The forward
-// reads W already packed when mm carries it (Model: packed once per change of the weights).
+// Linear layer (torch.nn.Linear): y = x W^T + b. Forward and backward side by side. Both read W
+// already packed when mm carries it (Model: packed once per change of the weights), the forward
+// as W^T, the input gradient as W.
 #pragma once
 #include <type_traits>
 
@@ -37,9 +38,18 @@ template <class T>
 void linear_backward(Matmul mm, T* din, int lddin, T* dP, const T* dout, int lddout, const T* in,
                      int ldin, const T* P, const LinearLayout& L, int R,
                      bool din_accumulate = true) {
-  if (din)  // din [R, in] (+)= dout [R, out] W [out, in]
-    gemm<T>(mm.precision, R, L.in, L.out, T(1), dout, lddout, 1, P + L.w, L.in, 1, din_accumulate,
-            nullptr, din, lddin);
+  if (din) {  // din [R, in] (+)= dout [R, out] W [out, in]
+    bool done = false;
+    if constexpr (std::is_same_v<T, float>) {
+      if (const PackedB* w = mm.weights ? mm.weights->find_w(L.w, L.out) : nullptr) {
+        gemm_f32_packed(R, 1.f, dout, lddout, 1, *w, din_accumulate, nullptr, din, lddin);
+        done = true;
+      }
+    }
+    if (!done)
+      gemm<T>(mm.precision, R, L.in, L.out, T(1), dout, lddout, 1, P + L.w, L.in, 1, din_accumulate,
+              nullptr, din, lddin);
+  }
   if (dP) {
     // dW [out, in] += dout^T [out, R] x [R, in]
     gemm<T>(mm.precision, L.out, L.in, R, T(1), dout, 1, lddout, in, ldin, 1, true, nullptr,

@@ -179,7 +179,7 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
   // Validate once, outside the parallel region (exceptions must not cross it).
   const Matmul mm{matmul_};
   forward_pass(mm, ws.parts[0], {in.obs_ids, in.act_ids, in.state, in.action, 0}, out);
-  const Matmul packed = forward_matmul();
+  const Matmul packed = packed_matmul(false);
   const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
   if (ws.slices.count() == 1 && threads > 1) {
     // Too few samples to slice: the threads share the one pass by rows (slices.h Team).
@@ -212,51 +212,67 @@ void Model<T>::backward(Workspace<T>& ws, const T* dout, const BackwardRequest<T
   if (req.d_action && kind() != Kind::Critic)
     throw std::invalid_argument("backward: only the critic has d_action");
   T* dP = req.param_grads ? grads_.data() : nullptr;
+  const Matmul packed = packed_matmul(true);
   if (ws.slices.count() == 1) {
     const SerialGuard serial;
-    backward_pass(ws.parts[0], dout, req, dP);
+    backward_pass(packed, ws.parts[0], dout, req, dP);
     return;
   }
   const std::size_t Ns = ws.parts[0].Ns, Na = ws.parts[0].Na;
   ws.slices.run_backward(dP, grads_.size(), [&](int c, int b0, T* dPc) {
-    backward_pass(ws.parts[c], dout + b0 * Na, slice_request(req, b0, Ns, Na), dPc);
+    backward_pass(packed, ws.parts[c], dout + b0 * Na, slice_request(req, b0, Ns, Na), dPc);
   });
 }
 
 template <class T>
-Matmul Model<T>::forward_matmul() const {
+template <class Pack>
+void Model<T>::for_each_linear(Pack&& add) const {
+  const ModelLayout& L = layout_;
+  add(L.obs_proj);
+  add(L.act_proj);
+  for (const EncoderLayerLayout& e : L.encoder) {
+    add(e.self_attn.qkv());
+    add(e.self_attn.out());
+    add(e.linear1);
+    add(e.linear2);
+  }
+  for (const DecoderLayerLayout& e : L.decoder) {
+    add(e.self_attn.qkv());
+    add(e.self_attn.out());
+    add(e.cross_attn.q());
+    add(e.cross_attn.kv());
+    for (int h = 0; h < e.cross_attn.heads; ++h) add(e.cross_attn.v_head(h));  // folded
+    add(e.cross_attn.out());
+    add(e.linear1);
+    add(e.linear2);
+  }
+  add(L.head);
+}
+
+template <class T>
+Matmul Model<T>::packed_matmul(bool backward) const {
   if constexpr (!std::is_same_v<T, float>) {
+    (void)backward;
     return {matmul_};
   } else {
-    if (panels_.version.load(std::memory_order_acquire) != version_) {
+    // The forward's panels (W^T), and for a backward those of W too. Each set is rebuilt once
+    // per change of the weights.
+    auto refresh = [&](std::atomic<uint64_t>& version, bool plain) {
+      if (version.load(std::memory_order_acquire) == version_) return;
       const std::lock_guard<std::mutex> lock(panels_.mu);
-      if (panels_.version.load(std::memory_order_relaxed) != version_) {
-        PackedWeights& w = panels_.panels;
-        const T* P = params_.data();
-        const ModelLayout& L = layout_;
-        auto add = [&](const LinearLayout& l) { w.pack(matmul_, P, l.w, l.in, l.out); };
-        add(L.obs_proj);
-        add(L.act_proj);
-        for (const EncoderLayerLayout& e : L.encoder) {
-          add(e.self_attn.qkv());
-          add(e.self_attn.out());
-          add(e.linear1);
-          add(e.linear2);
-        }
-        for (const DecoderLayerLayout& e : L.decoder) {
-          add(e.self_attn.qkv());
-          add(e.self_attn.out());
-          add(e.cross_attn.q());
-          add(e.cross_attn.kv());
-          for (int h = 0; h < e.cross_attn.heads; ++h) add(e.cross_attn.v_head(h));  // folded
-          add(e.cross_attn.out());
-          add(e.linear1);
-          add(e.linear2);
-        }
-        add(L.head);
-        panels_.version.store(version_, std::memory_order_release);
-      }
-    }
+      if (version.load(std::memory_order_relaxed) == version_) return;
+      PackedWeights& w = panels_.panels;
+      const T* P = params_.data();
+      for_each_linear([&](const LinearLayout& l) {
+        if (plain)
+          w.pack_w(matmul_, P, l.w, l.in, l.out);
+        else
+          w.pack(matmul_, P, l.w, l.in, l.out);
+      });
+      version.store(version_, std::memory_order_release);
+    };
+    refresh(panels_.version, false);
+    if (backward) refresh(panels_.version_w, true);
     return {matmul_, &panels_.panels};
   }
 }
@@ -352,9 +368,8 @@ void Model<T>::rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out,
 }
 
 template <class T>
-void Model<T>::backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T>& req,
+void Model<T>::backward_pass(Matmul mm, Pass<T>& ws, const T* dout, const BackwardRequest<T>& req,
                              T* dP) const {
-  const Matmul mm{matmul_};
   const ModelLayout& L = layout_;
   const ModelConfig& c = L.cfg;
   const bool critic = L.kind == Kind::Critic;

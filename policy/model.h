@@ -131,18 +131,20 @@ struct Workspace {
   std::vector<Pass<T>> parts;  // [slices]
 };
 
-// Model<float>'s weight matrices packed for its forward products (gemm.h PackedWeights), rebuilt
-// by the first forward after the weights change. Forwards may run concurrently (one environment
-// per thread): the rebuild is serialised, and a forward sees only complete panels. A copy of a
-// model packs its own.
+// Model<float>'s weight matrices packed for its products (gemm.h PackedWeights): W^T rebuilt by
+// the first forward after the weights change, W by the first backward. Forwards may run
+// concurrently (one environment per thread): the rebuild is serialised, and a forward sees only
+// complete panels. A copy of a model packs its own.
 struct WeightPanelCache {
   std::mutex mu;
-  std::atomic<uint64_t> version{~uint64_t(0)};  // the Model::version_ they were packed from
+  // the Model::version_ the W^T and the W panels were packed from
+  std::atomic<uint64_t> version{~uint64_t(0)}, version_w{~uint64_t(0)};
   PackedWeights panels;
   WeightPanelCache() = default;
   WeightPanelCache(const WeightPanelCache&) {}
   WeightPanelCache& operator=(const WeightPanelCache&) {
     version = ~uint64_t(0);
+    version_w = ~uint64_t(0);
     return *this;
   }
 };
@@ -197,9 +199,14 @@ class Model {
   void size_pass(Pass<T>& ws, const Inputs<T>& in) const;  // every buffer the forward writes
   // The forward on a sized pass; a team shares it by rows.
   void rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out, const Team& team) const;
-  // The forward's products: the precision and, for float, the packed weights (rebuilt if stale).
-  Matmul forward_matmul() const;
-  void backward_pass(Pass<T>& ws, const T* dout, const BackwardRequest<T>& req, T* dP) const;
+  // f(LinearLayout) for every weight matrix the products read.
+  template <class F>
+  void for_each_linear(F&& f) const;
+  // The products' precision and, for float, the packed weights (rebuilt if stale): W^T for a
+  // forward, W too for a backward (its input gradients).
+  Matmul packed_matmul(bool backward) const;
+  void backward_pass(Matmul mm, Pass<T>& ws, const T* dout, const BackwardRequest<T>& req,
+                     T* dP) const;
 
   ModelLayout layout_;
   Buffer<T> params_, grads_;

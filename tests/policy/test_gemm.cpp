@@ -55,12 +55,14 @@ std::vector<double> reference(const Shape& s, double alpha, const std::vector<T>
 }
 
 // Element (i, j) of an R x C operand at i * rs + j * cs: layout 0 row-major, 1 transposed
-// (column-major), 2 neither (both strides > 1; no layer uses it, the kernel must still be right).
-// Row strides run past the used columns, as one head inside q|k|v does.
+// (column-major), 2 neither (both strides > 1; no layer uses it, the kernel must still be right),
+// 3 row-major and dense (a B the float kernel may read in place). Row strides of 0-2 run past
+// the used columns, as one head inside q|k|v does.
 struct Strides {
   long rs, cs, size;
 };
 Strides strides_for(int layout, int R, int C, int pad) {
+  if (layout == 3) return {C, 1, static_cast<long>(R) * C};
   if (layout == 0) return {C + pad, 1, static_cast<long>(R) * (C + pad)};
   if (layout == 1) return {1, R + pad, static_cast<long>(C) * (R + pad)};
   return {2, 2L * R + pad, static_cast<long>(C) * (2L * R + pad)};
@@ -76,7 +78,7 @@ void check_layouts(double tol, MatmulPrecision mm = MatmulPrecision::highest) {
                           {133, 64, 133}, {40, 16, 513},   {17, 130, 31}, {1, 384, 128}};
   for (const Shape& s : shapes)
     for (int at = 0; at < 3; ++at)
-      for (int bt = 0; bt < 3; ++bt)
+      for (int bt = 0; bt < 4; ++bt)
         for (int mode = 0; mode < 3; ++mode) {  // 0: overwrite, 1: accumulate, 2: bias + alpha
           const Strides sa = strides_for(at, s.M, s.K, 3), sb = strides_for(bt, s.K, s.N, 5);
           const long ldc = s.N + 2;
@@ -227,6 +229,26 @@ TEST_CASE("packed weights repack in place and are found by offset and rows") {
       gemm<float>(mm, 7, 120, 24, 1.f, x.data(), 24, 1, P.data() + 10, 1, 24, false, nullptr,
                   c2.data(), 120);
       CHECK(c1 == c2);
+    }
+    // W itself (dy W, a backward's input gradient) is packed apart from W^T, also in place.
+    w.pack_w(mm, P.data(), 10, 24, 120);
+    const PackedB* plain = w.find_w(10, 120);
+    REQUIRE(plain);
+    CHECK(plain != all);
+    CHECK(w.find_w(10, 40) == nullptr);
+    CHECK(w.find(10, 120) == all);
+    std::vector<float> dy(7 * 120), d1(7 * 24), d2(7 * 24);
+    for (float& v : dy) v = nd(g);
+    for (int round = 0; round < 2; ++round) {
+      if (round == 1) {
+        for (float& v : P) v *= 3.f;
+        w.pack_w(mm, P.data(), 10, 24, 120);
+        CHECK(w.find_w(10, 120) == plain);
+      }
+      gemm_f32_packed(7, 1.f, dy.data(), 120, 1, *plain, false, nullptr, d1.data(), 24);
+      gemm<float>(mm, 7, 24, 120, 1.f, dy.data(), 120, 1, P.data() + 10, 24, 1, false, nullptr,
+                  d2.data(), 24);
+      CHECK(d1 == d2);
     }
   }
 }

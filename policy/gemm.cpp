@@ -143,12 +143,11 @@ void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, lo
   // Per-thread scratch for the packed B, grown once: a cache, not state (results do not depend
   // on what it held before).
   thread_local std::vector<float, Eigen::aligned_allocator<float>> packed;
-  // A row-major B is read in place only when each panel is one contiguous block (N whole vectors,
-  // at most one panel, rows N apart): the kernel then needs neither padding nor a copy. Panel rows
-  // of a wider or strided B lie 512-1536 bytes apart (a head's v in q|k|v, an activation's
-  // columns), a multiple of 512 that sends them all to a quarter of L1's sets: reading such a B in
-  // place ran 20-25% slower than packing it first.
-  const bool direct = b_cs == 1 && N % 16 == 0 && N <= kNR && b_rs == N;
+  // A row-major B whose columns fill whole vectors is read in place (dy^T x, p v): the kernel
+  // then needs neither padding nor a copy. (Packing such a B when its rows are strided, a head's v
+  // inside q|k|v, made the product alone 20% faster but the model's forward+backward no faster:
+  // the copy costs as much in the per-sample products.)
+  const bool direct = b_cs == 1 && N % 16 == 0;
   const std::size_t need = direct ? 0 : static_cast<std::size_t>(p1 - p0) * std::min(K, kKC) * kNR;
   if (packed.size() < need) packed.resize(need);
   gemm_blocks(M, N, K, alpha, A, a_rs, a_cs, accumulate, bias, C, ldc, p0, p1,

@@ -39,11 +39,16 @@ inline double sin_half_pi(double y) {
 }
 }  // namespace detail
 
+// One row of float features, o [2H] = (cos k_0 x, sin k_0 x, ...), as phi_forward's float path
+// computes them, 8 frequencies at a time on AVX-512 (features.cpp; the compiler left the loop
+// below scalar: 5 ns per pair). Returns false (nothing written) without AVX-512.
+bool phi_row_f32(float* o, double x, const double* k, int H);
+
 // out [R, ldout] columns [0, M) = phi(x [R]). The argument k x is formed in double: at k = 1000 a
 // float product would already be off by ~1e-4 rad. For float outputs the sine and cosine are then
-// a reduction to [-pi, pi] and a polynomial (accurate to ~1e-11, far below float's rounding),
-// which vectorises: a scalar libm sincos per feature was a tenth of a TD3 update. Double outputs
-// keep libm, so parity checks in double compare against std::sin/cos exactly.
+// a reduction to [-pi, pi] and a polynomial (accurate to ~1e-11, far below float's rounding):
+// libm's sincos per feature was a tenth of a TD3 update. Double outputs keep libm, so parity
+// checks in double compare against std::sin/cos exactly.
 template <class T>
 void phi_forward(T* out, int ldout, const T* x, int R, int M) {
   double k[kMaxPhiFeatures / 2];
@@ -53,6 +58,7 @@ void phi_forward(T* out, int ldout, const T* x, int R, int M) {
     T* o = out + static_cast<std::size_t>(r) * ldout;
     const double xr = static_cast<double>(x[r]);
     if constexpr (std::is_same_v<T, float>) {
+      if (phi_row_f32(o, xr, k, H)) return;
       constexpr double kPi = 3.141592653589793, kHalfPi = kPi / 2, kInvTwoPi = 0.5 / kPi;
       for (int i = 0; i < H; ++i) {
         double z = xr * k[i];

@@ -163,20 +163,31 @@ TEST_CASE("relu, tanh and phi backward match finite differences", "[layers]") {
 
 TEST_CASE("float phi is double phi rounded for arguments up to 1e5 rad", "[layers]") {
   // The float path reduces k x to [-pi, pi] in double and uses its own polynomial: it must stay
-  // as accurate as rounding libm's double result, including at k = 1000 and |x| up to 100.
-  const int M = 32, R = 2000;
-  std::mt19937_64 g(5);
-  std::vector<double> xd = randn(R, g, 20.0);
-  xd[0] = 100.0, xd[1] = -100.0, xd[2] = 0.0, xd[3] = 3.14159265 / 0.1;
-  std::vector<float> xf(xd.begin(), xd.end()), ff(std::size_t(R) * M);
-  std::vector<double> xr(xf.begin(), xf.end()), fd(std::size_t(R) * M);
-  phi_forward(ff.data(), M, xf.data(), R, M);
-  phi_forward(fd.data(), M, xr.data(), R, M);
-  double worst = 0;
-  for (std::size_t i = 0; i < ff.size(); ++i) worst = std::max(worst, std::abs(ff[i] - fd[i]));
-  CHECK(worst < 1e-7);
-  CHECK(ff[2 * M] == 1.0f);  // x = 0: cos 1, sin 0 exactly
-  CHECK(ff[2 * M + 1] == 0.0f);
+  // as accurate as rounding libm's double result, including at k = 1000 and |x| up to 100. M = 20
+  // and 6 leave a tail of frequencies past the vector path's groups of 8; the column past M must
+  // stay untouched.
+  for (const int M : {32, 96, 20, 6}) {
+    const int R = 2000, ld = M + 1;
+    std::mt19937_64 g(5);
+    std::vector<double> xd = randn(R, g, 20.0);
+    xd[0] = 100.0, xd[1] = -100.0, xd[2] = 0.0, xd[3] = 3.14159265 / 0.1;
+    std::vector<float> xf(xd.begin(), xd.end()), ff(std::size_t(R) * ld, -7.f);
+    std::vector<double> xr(xf.begin(), xf.end()), fd(std::size_t(R) * ld);
+    phi_forward(ff.data(), ld, xf.data(), R, M);
+    phi_forward(fd.data(), ld, xr.data(), R, M);
+    double worst = 0;
+    for (int r = 0; r < R; ++r) {
+      for (int c = 0; c < M; ++c) {
+        const std::size_t i = std::size_t(r) * ld + c;
+        worst = std::max(worst, std::abs(ff[i] - fd[i]));
+      }
+      REQUIRE(ff[std::size_t(r) * ld + M] == -7.f);
+    }
+    INFO("M " << M);
+    CHECK(worst < 1e-7);
+    CHECK(ff[2 * ld] == 1.0f);  // x = 0: cos 1, sin 0 exactly
+    CHECK(ff[2 * ld + 1] == 0.0f);
+  }
 }
 
 TEST_CASE("multi-head attention backward matches finite differences", "[layers]") {

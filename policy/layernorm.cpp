@@ -70,7 +70,103 @@ void layernorm_block(float* out, float* mean, float* rstd, float* x, const float
     for (int j = 0; j < NR; ++j) store(j, full, tm);
 }
 
+// NR rows of the backward: dg += sum dout * xhat and db += sum dout over the rows in order (when
+// dg is not null), then dx (+)= (dout g - mean(dout g) - xhat mean(dout g xhat)) rstd. The
+// reductions run in vector lanes, NR rows side by side to fill their latency.
+template <int NR>
+void layernorm_backward_block(float* dx, float* dg, float* db, const float* dy, const float* x,
+                              const float* mean, const float* rstd, const float* g, int C,
+                              bool accumulate) {
+  const int full = C / 16 * 16;
+  const __mmask16 tm = simd::tail_mask(C - full);
+  __m512 m[NR], s[NR];
+  for (int j = 0; j < NR; ++j) {
+    m[j] = _mm512_set1_ps(mean[j]);
+    s[j] = _mm512_set1_ps(rstd[j]);
+  }
+  auto at = [C](const float* a, int j, int c) { return a + static_cast<std::size_t>(j) * C + c; };
+  auto xhat = [&](int j, int c, __mmask16 k) {
+    return _mm512_mul_ps(_mm512_sub_ps(_mm512_maskz_loadu_ps(k, at(x, j, c)), m[j]), s[j]);
+  };
+  if (dg) {
+    auto sums = [&](int c, __mmask16 k) {
+      __m512 ag = _mm512_maskz_loadu_ps(k, dg + c), ab = _mm512_maskz_loadu_ps(k, db + c);
+      for (int j = 0; j < NR; ++j) {  // rows in order
+        const __m512 d = _mm512_maskz_loadu_ps(k, at(dy, j, c));
+        ag = _mm512_fmadd_ps(d, xhat(j, c, k), ag);
+        ab = _mm512_add_ps(ab, d);
+      }
+      _mm512_mask_storeu_ps(dg + c, k, ag);
+      _mm512_mask_storeu_ps(db + c, k, ab);
+    };
+    for (int c = 0; c < full; c += 16) sums(c, 0xFFFF);
+    if (tm) sums(full, tm);
+  }
+  if (!dx) return;
+  __m512 sum_dn[NR], sum_dnx[NR];
+  for (int j = 0; j < NR; ++j) sum_dn[j] = sum_dnx[j] = _mm512_setzero_ps();
+  auto reduce = [&](int c, __mmask16 k) {  // masked-off lanes give dn = 0: they add nothing
+    const __m512 gv = _mm512_maskz_loadu_ps(k, g + c);
+    for (int j = 0; j < NR; ++j) {
+      const __m512 dn = _mm512_mul_ps(_mm512_maskz_loadu_ps(k, at(dy, j, c)), gv);
+      sum_dn[j] = _mm512_add_ps(sum_dn[j], dn);
+      sum_dnx[j] = _mm512_fmadd_ps(dn, xhat(j, c, k), sum_dnx[j]);
+    }
+  };
+  for (int c = 0; c < full; c += 16) reduce(c, 0xFFFF);
+  if (tm) reduce(full, tm);
+  __m512 dmean[NR], dnorm_mean[NR];
+  for (int j = 0; j < NR; ++j) {
+    dmean[j] = _mm512_set1_ps(_mm512_reduce_add_ps(sum_dn[j]) / static_cast<float>(C));
+    dnorm_mean[j] = _mm512_set1_ps(_mm512_reduce_add_ps(sum_dnx[j]) / static_cast<float>(C));
+  }
+  auto write = [&](int c, __mmask16 k) {
+    const __m512 gv = _mm512_maskz_loadu_ps(k, g + c);
+    for (int j = 0; j < NR; ++j) {
+      const __m512 dn = _mm512_mul_ps(_mm512_maskz_loadu_ps(k, at(dy, j, c)), gv);
+      __m512 v =
+          _mm512_sub_ps(_mm512_sub_ps(dn, dmean[j]), _mm512_mul_ps(xhat(j, c, k), dnorm_mean[j]));
+      v = _mm512_mul_ps(v, s[j]);
+      float* o = dx + static_cast<std::size_t>(j) * C + c;
+      if (accumulate) v = _mm512_add_ps(v, _mm512_maskz_loadu_ps(k, o));
+      _mm512_mask_storeu_ps(o, k, v);
+    }
+  };
+  for (int c = 0; c < full; c += 16) write(c, 0xFFFF);
+  if (tm) write(full, tm);
+}
+
 }  // namespace
+
+bool layernorm_backward_f32(float* dx, float* dg, float* db, const float* dout, const float* x,
+                            const float* mean, const float* rstd, const float* g, int R, int C,
+                            bool accumulate) {
+  constexpr int kRows = 4;
+  const int blocks = (R + kRows - 1) / kRows;
+  auto block = [&](int blk) {
+    const int r0 = blk * kRows;
+    const std::size_t o = static_cast<std::size_t>(r0) * C;
+    float* d = dx ? dx + o : nullptr;
+    if (r0 + kRows <= R) {
+      layernorm_backward_block<kRows>(d, dg, db, dout + o, x + o, mean + r0, rstd + r0, g, C,
+                                      accumulate);
+      return;
+    }
+    for (int r = r0; r < R; ++r) {
+      const std::size_t ro = static_cast<std::size_t>(r) * C;
+      layernorm_backward_block<1>(dx ? dx + ro : nullptr, dg, db, dout + ro, x + ro, mean + r,
+                                  rstd + r, g, C, accumulate);
+    }
+  };
+  if (dg) {
+    // The parameter sums run over the rows in order, on one thread: the result does not depend
+    // on the thread count. (The model's backward already runs one batch slice per thread.)
+    for (int blk = 0; blk < blocks; ++blk) block(blk);
+  } else {
+    parallel_for(blocks, static_cast<long>(R) * C >= 65536, block);
+  }
+  return true;
+}
 
 bool layernorm_forward_f32(float* out, float* mean, float* rstd, float* x, const float* res,
                            const float* g, const float* b, int R, int C) {
@@ -96,6 +192,11 @@ bool layernorm_forward_f32(float* out, float* mean, float* rstd, float* x, const
 
 bool layernorm_forward_f32(float*, float*, float*, float*, const float*, const float*, const float*,
                            int, int) {
+  return false;
+}
+
+bool layernorm_backward_f32(float*, float*, float*, const float*, const float*, const float*,
+                            const float*, const float*, int, int, bool) {
   return false;
 }
 

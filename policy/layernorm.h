@@ -17,6 +17,12 @@ inline constexpr double kLayerNormEps = 1e-5;
 bool layernorm_forward_f32(float* out, float* mean, float* rstd, float* x, const float* res,
                            const float* g, const float* b, int R, int C);
 
+// The backward below in float on AVX-512 (layernorm.cpp), 4 rows at a time; dg and db (both null,
+// or both not) summed over the rows in order. Returns false (nothing done) without AVX-512.
+bool layernorm_backward_f32(float* dx, float* dg, float* db, const float* dout, const float* x,
+                            const float* mean, const float* rstd, const float* g, int R, int C,
+                            bool accumulate);
+
 // out [R, C] = (x - mean) * rstd * g + b; keeps mean [R], rstd [R] for the backward.
 template <class T>
 void layernorm_forward(T* out, T* mean, T* rstd, const T* x, const T* P, const LayerNormLayout& L,
@@ -68,6 +74,9 @@ void layernorm_backward(T* dx, T* dP, const T* dout, const T* x, const T* mean, 
   const T* g = P + L.g;
   T* dg = dP ? dP + L.g : nullptr;
   T* db = dP ? dP + L.b : nullptr;
+  if constexpr (std::is_same_v<T, float>) {
+    if (layernorm_backward_f32(dx, dg, db, dout, x, mean, rstd, g, R, C, accumulate)) return;
+  }
   // Row r's dx and, with sums, its terms of dg and db: one pass over dout and x (they come from
   // memory: a slice's rows outgrow the caches).
   auto row = [&](int r, bool sums) {

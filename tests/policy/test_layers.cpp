@@ -102,6 +102,38 @@ TEST_CASE("float layernorm, with and without the residual sum, matches double", 
   }
 }
 
+TEST_CASE("float layernorm backward matches double, with and without parameter sums", "[layers]") {
+  // R = 7: a block of 4 rows and 3 single rows; widths with and without a partial vector. dx is
+  // accumulated into (or overwritten), dg and db added to what they held, and the columns of dx
+  // past each row's end belong to the next row (the test checks them all).
+  for (const int C : {6, 16, 32, 128, 133}) {
+    INFO("C = " << C);
+    const int R = 7;
+    TensorList t;
+    const LayerNormLayout L = add_layernorm(t, "ln", C);
+    std::mt19937_64 g(C + 1);
+    const std::vector<double> Pd = randn(t.total(), g), xd = randn(R * C, g, 3.0),
+                              dyd = randn(R * C, g), dx0d = randn(R * C, g),
+                              dP0d = randn(t.total(), g);
+    std::vector<double> outd(R * C), md(R), sd(R);
+    layernorm_forward(outd.data(), md.data(), sd.data(), xd.data(), Pd.data(), L, R);
+    const std::vector<float> P(Pd.begin(), Pd.end()), x(xd.begin(), xd.end()),
+        dy(dyd.begin(), dyd.end()), m(md.begin(), md.end()), s(sd.begin(), sd.end());
+    for (const bool sums : {false, true})
+      for (const bool accumulate : {false, true}) {
+        INFO((sums ? "sums" : "no sums") << ", " << (accumulate ? "accumulate" : "overwrite"));
+        std::vector<double> dxd(dx0d), dPd(dP0d);
+        layernorm_backward(dxd.data(), sums ? dPd.data() : nullptr, dyd.data(), xd.data(),
+                           md.data(), sd.data(), Pd.data(), L, R, accumulate);
+        std::vector<float> dx(dx0d.begin(), dx0d.end()), dP(dP0d.begin(), dP0d.end());
+        layernorm_backward(dx.data(), sums ? dP.data() : nullptr, dy.data(), x.data(), m.data(),
+                           s.data(), P.data(), L, R, accumulate);
+        CHECK(max_rel_error(std::vector<double>(dx.begin(), dx.end()), dxd) < 1e-5);
+        CHECK(max_rel_error(std::vector<double>(dP.begin(), dP.end()), dPd) < 1e-5);
+      }
+  }
+}
+
 TEST_CASE("embedding gathers rows and scatters gradients to the rows used", "[layers]") {
   Setup s;
   const EmbeddingLayout L = add_embedding(s.t, "emb", 10, 3);

@@ -62,6 +62,15 @@ constexpr bool bf16_matmul_available() {
   return false;
 #endif
 }
+// Whether float products run on our AVX-512 kernel here (else on Eigen, whose blocking, and so
+// rounding, can depend on the number of rows a thread takes).
+constexpr bool float_kernel_available() {
+#ifdef __AVX512F__
+  return true;
+#else
+  return false;
+#endif
+}
 // Whether float products at p really run on bfloat16 operands here.
 constexpr bool bf16_products(MatmulPrecision p) {
   return p == MatmulPrecision::medium && bf16_matmul_available();

@@ -548,7 +548,9 @@ TEST_CASE("a float forward is bit-identical on 1 and 2 threads, at both matmul p
           "[model]") {
   // At batches 1 to 3 the threads share the pass by rows and heads (Team); at batch 4 they take
   // two samples each. Either way every output element is computed by the same instructions (a
-  // row's products do not depend on the rows around it).
+  // row's products do not depend on the rows around it). Builds without the AVX-512 kernel
+  // multiply with Eigen, whose blocking depends on a product's row count: there the two thread
+  // counts agree to rounding, and each alone repeats its own bits.
   const Kind kind = GENERATE(Kind::Actor, Kind::Critic);
   INFO(kind_name(kind));
   Model<float> m(ModelConfig::paper(), kind);
@@ -576,9 +578,15 @@ TEST_CASE("a float forward is bit-identical on 1 and 2 threads, at both matmul p
       m.set_matmul_precision(mm);
       INFO("matmul precision " << matmul_precision_name(mm) << ", batch " << B);
       const std::vector<float> one = run(1, B), two = run(2, B);
-      CHECK(one == two);
-      // the first sample of the batch is the batch-1 result
-      if (B > 1) CHECK(std::equal(one.begin(), one.begin() + 6, run(1, 1).begin()));
+      if constexpr (float_kernel_available()) {
+        CHECK(one == two);
+        // the first sample of the batch is the batch-1 result
+        if (B > 1) CHECK(std::equal(one.begin(), one.begin() + 6, run(1, 1).begin()));
+      } else {
+        CHECK(max_rel_error(std::vector<double>(one.begin(), one.end()),
+                            std::vector<double>(two.begin(), two.end())) < 1e-5);
+        CHECK(run(2, B) == two);
+      }
     }
   omp_set_num_threads(saved);
 }

@@ -3,6 +3,7 @@
 #include "policy/layernorm.h"
 
 #include <cstddef>
+#include <type_traits>
 
 namespace anymorph::policy {
 
@@ -136,54 +137,48 @@ void layernorm_backward_block(float* dx, float* dg, float* db, const float* dy, 
   if (tm) write(full, tm);
 }
 
+// f(NR, r0) over rows [0, R): blocks of 4 rows (NR a std::integral_constant), then the last
+// R % 4 rows one at a time; the blocks shared among the threads when parallel and worth it.
+template <class F>
+void row_blocks(int R, int C, bool parallel, F&& f) {
+  constexpr int kRows = 4;
+  const int blocks = (R + kRows - 1) / kRows;
+  auto block = [&](int blk) {
+    const int r0 = blk * kRows;
+    if (r0 + kRows <= R) {
+      f(std::integral_constant<int, kRows>{}, r0);
+      return;
+    }
+    for (int r = r0; r < R; ++r) f(std::integral_constant<int, 1>{}, r);
+  };
+  if (parallel) {
+    parallel_for(blocks, static_cast<long>(R) * C >= 65536, block);
+  } else {
+    for (int blk = 0; blk < blocks; ++blk) block(blk);
+  }
+}
+
 }  // namespace
 
 bool layernorm_backward_f32(float* dx, float* dg, float* db, const float* dout, const float* x,
                             const float* mean, const float* rstd, const float* g, int R, int C,
                             bool accumulate) {
-  constexpr int kRows = 4;
-  const int blocks = (R + kRows - 1) / kRows;
-  auto block = [&](int blk) {
-    const int r0 = blk * kRows;
+  // The parameter sums run over the rows in order, on one thread: the result does not depend on
+  // the thread count. (The model's backward already runs one batch slice per thread.)
+  row_blocks(R, C, !dg, [&](auto nr, int r0) {
     const std::size_t o = static_cast<std::size_t>(r0) * C;
-    float* d = dx ? dx + o : nullptr;
-    if (r0 + kRows <= R) {
-      layernorm_backward_block<kRows>(d, dg, db, dout + o, x + o, mean + r0, rstd + r0, g, C,
-                                      accumulate);
-      return;
-    }
-    for (int r = r0; r < R; ++r) {
-      const std::size_t ro = static_cast<std::size_t>(r) * C;
-      layernorm_backward_block<1>(dx ? dx + ro : nullptr, dg, db, dout + ro, x + ro, mean + r,
-                                  rstd + r, g, C, accumulate);
-    }
-  };
-  if (dg) {
-    // The parameter sums run over the rows in order, on one thread: the result does not depend
-    // on the thread count. (The model's backward already runs one batch slice per thread.)
-    for (int blk = 0; blk < blocks; ++blk) block(blk);
-  } else {
-    parallel_for(blocks, static_cast<long>(R) * C >= 65536, block);
-  }
+    layernorm_backward_block<decltype(nr)::value>(dx ? dx + o : nullptr, dg, db, dout + o, x + o,
+                                                  mean + r0, rstd + r0, g, C, accumulate);
+  });
   return true;
 }
 
 bool layernorm_forward_f32(float* out, float* mean, float* rstd, float* x, const float* res,
                            const float* g, const float* b, int R, int C) {
-  constexpr int kRows = 4;
-  const int blocks = (R + kRows - 1) / kRows;
-  parallel_for(blocks, static_cast<long>(R) * C >= 65536, [&](int blk) {
-    const int r0 = blk * kRows;
+  row_blocks(R, C, true, [&](auto nr, int r0) {
     const std::size_t o = static_cast<std::size_t>(r0) * C;
-    const float* rs = res ? res + o : nullptr;
-    if (r0 + kRows <= R) {
-      layernorm_block<kRows>(out + o, mean + r0, rstd + r0, x + o, rs, g, b, C);
-      return;
-    }
-    for (int r = r0; r < R; ++r) {
-      const std::size_t ro = static_cast<std::size_t>(r) * C;
-      layernorm_block<1>(out + ro, mean + r, rstd + r, x + ro, res ? res + ro : nullptr, g, b, C);
-    }
+    layernorm_block<decltype(nr)::value>(out + o, mean + r0, rstd + r0, x + o,
+                                         res ? res + o : nullptr, g, b, C);
   });
   return true;
 }

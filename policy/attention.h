@@ -3,7 +3,9 @@
 // Self-attention projects q, k, v in one GEMM; cross-attention projects q from the queries and
 // k|v from the memory. The softmax weights stay in the cache: the backward needs them and
 // callers read them out (attention_mean_over_heads). The forward can be shared by a team of
-// threads (slices.h), with two syncs: every query needs every key, every row every head.
+// threads (slices.h): a self-attention syncs once (every query needs every key), then each thread
+// attends with its own query rows over every head; a projected cross-attention shares the heads
+// and syncs twice.
 //
 // Cross-attention of few queries on a long memory (the decoder's N_A motors on the encoder's N_S
 // sensors) is cheaper with the k and v projections folded onto the query side. For head h, with
@@ -292,6 +294,26 @@ void mha_forward_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, cons
     });
     team.sync();
     const T* qkv = c.q.data();
+    if (team.nt > 1) {
+      // Each thread attends with its own query rows over every head and projects them out: no
+      // second sync, and rows, not heads, are what a team shares (slices.h TeamSplit). Each
+      // thread packs every head's keys for itself (~2 us a head at the paper's size).
+      team.rows(B, Nq, [&](std::size_t r, int n) {
+        const std::size_t b = r / Nq, i = r % Nq;
+        const T* qb = qkv + b * Nq * 3 * d;
+        for (int h = 0; h < H; ++h) {
+          T* s = c.p.data() + ((b * H + h) * Nq + i) * Nk;  // [n, Nk]
+          gemm<T>(mm.precision, n, Nk, dh, T(1) / std::sqrt(static_cast<T>(dh)),
+                  qb + i * 3 * d + h * dh, 3 * d, 1, qb + d + h * dh, 1, 3 * d, false, nullptr, s,
+                  Nk);  // q k^T
+          softmax_rows(s, n, Nk);
+          gemm<T>(mm.precision, n, dh, Nk, T(1), s, Nk, 1, qb + 2 * d + h * dh, 3 * d, 1, false,
+                  nullptr, c.ctx.data() + r * d + h * dh, d);  // p v
+        }
+        linear_forward(mm, out + r * d, c.ctx.data() + r * d, P, L.out(), n);
+      });
+      return;
+    }
     attention_core_forward(mm, c.ctx.data(), c.p.data(), qkv, 3 * d, qkv + d, 3 * d, qkv + 2 * d,
                            3 * d, B, Nq, Nk, H, dh, team);
   } else {

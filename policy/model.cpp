@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -186,12 +187,21 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
     Pass<T>& pass = ws.parts[0];
     size_pass(pass, in);
     SpinBarrier barrier;
+    const double* cuts = nullptr;
+    const auto start = std::chrono::steady_clock::now();
 #pragma omp parallel num_threads(threads)
     {
 #pragma omp single
-      barrier.init(omp_get_num_threads());
-      rows_pass(packed, pass, in, out, Team{omp_get_thread_num(), omp_get_num_threads(), &barrier});
+      {
+        cuts = ws.split.cuts(omp_get_num_threads());
+        barrier.init(omp_get_num_threads(), ws.split.waits());
+      }
+      rows_pass(packed, pass, in, out,
+                Team{omp_get_thread_num(), omp_get_num_threads(), &barrier, cuts});
     }
+    ws.split.update(
+        ws.split.waited(),
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
     ws.B = B;
     return;
   }

@@ -128,6 +128,7 @@ template <class T>
 struct Workspace {
   int B = 0;
   BatchSlices<T> slices;
+  TeamSplit split;             // a team's rows (batches too small to slice), adapted pass to pass
   std::vector<Pass<T>> parts;  // [slices]
 };
 

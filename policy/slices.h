@@ -12,8 +12,12 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
+#include <cmath>
 #include <cstddef>
+#include <span>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "policy/tensor.h"
@@ -31,42 +35,56 @@ class SpinBarrier {
   }
 
  public:
-  void init(int n) {
+  // n threads; waited (nullable, [n]) accumulates the seconds each thread waits.
+  void init(int n, double* waited = nullptr) {
     n_ = n;
+    waited_ = waited;
   }
-  void wait() {
+  // Thread t of the team waits for the others.
+  void wait(int t) {
     const unsigned gen = gen_.load(std::memory_order_acquire);
     if (count_.fetch_add(1, std::memory_order_acq_rel) == n_ - 1) {
       count_.store(0, std::memory_order_relaxed);
       gen_.store(gen + 1, std::memory_order_release);
       return;
     }
+    const auto start = std::chrono::steady_clock::now();
     for (int spins = 0; gen_.load(std::memory_order_acquire) == gen; ++spins) {
       if (spins < 8192)
         cpu_relax();
       else
         std::this_thread::yield();  // more threads than cores: let the others run
     }
+    if (waited_)
+      waited_[t] += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
 
  private:
   int n_ = 1;
+  double* waited_ = nullptr;  // [n] each written by its own thread
   std::atomic<int> count_{0};
   std::atomic<unsigned> gen_{0};
 };
 
 // The threads of one parallel region sharing a single pass (a batch too small to slice: one
-// sample). In each row-wise step (products, norms, activations) thread t of nt takes tokens
-// [lo(N), hi(N)) of every sample, and in attention its share of the (sample, head) pairs; sync()
-// waits for the team before a step reads what other threads wrote (attention reads every key
-// and value, the out-projection every head of its rows). A row's result does not depend on
-// which thread computes it, nor on the rows beside it, so a team gives the same bits as one
-// thread. The default Team is one thread: the whole pass.
+// sample). In each row-wise step (products, norms, activations, a self-attention's queries)
+// thread t of nt takes tokens [row_lo(N), row_hi(N)) of every sample, and in a projected
+// cross-attention its share of the (sample, head) pairs; sync() waits for the team before a step
+// reads what other threads wrote (every query reads every key and value). A row's result does
+// not depend on which thread computes it, nor on the rows beside it, so a team gives the same
+// bits as one thread, whatever the cuts. The default Team is one thread: the whole pass.
 struct Team {
   int t = 0, nt = 1;
   SpinBarrier* barrier = nullptr;  // shared by the team; null for a team of one
-  int lo(int N) const { return static_cast<int>(static_cast<long>(N) * t / nt); }
-  int hi(int N) const { return static_cast<int>(static_cast<long>(N) * (t + 1) / nt); }
+  // [nt + 1] where each thread's rows begin, as fractions of N from 0 to 1 (null: equal shares).
+  // Fixed for a pass: every row-wise step must give a thread the same rows.
+  const double* cuts = nullptr;
+  // An equal share of n tasks (attention's (sample, head) pairs).
+  int lo(int n) const { return static_cast<int>(static_cast<long>(n) * t / nt); }
+  int hi(int n) const { return static_cast<int>(static_cast<long>(n) * (t + 1) / nt); }
+  // This thread's tokens [row_lo(N), row_hi(N)) of each sample.
+  int row_lo(int N) const { return cuts ? cut(N, t) : lo(N); }
+  int row_hi(int N) const { return cuts ? cut(N, t + 1) : hi(N); }
   // f(first row, rows) over this thread's rows of B samples of N tokens (one call for a team of
   // one).
   template <class F>
@@ -75,13 +93,62 @@ struct Team {
       f(std::size_t{0}, B * N);
       return;
     }
-    const int a = lo(N), n = hi(N) - a;
+    const int a = row_lo(N), n = row_hi(N) - a;
     if (n > 0)
       for (int b = 0; b < B; ++b) f(static_cast<std::size_t>(b) * N + a, n);
   }
   void sync() const {
-    if (nt > 1) barrier->wait();
+    if (nt > 1) barrier->wait(t);
   }
+
+ private:
+  int cut(int N, int i) const { return i == nt ? N : static_cast<int>(std::lround(cuts[i] * N)); }
+};
+
+// Where a team's threads split the rows of a pass, adapted from pass to pass: on a shared
+// machine one core can run a third slower than the other for seconds at a time, and with equal
+// shares the faster one waits at every sync. After each pass the shares move towards the
+// threads' measured rates (rows per second of work, waits excluded). Any split gives the same
+// bits: a row's result does not depend on which thread computes it.
+class TeamSplit {
+ public:
+  // The cuts for a team of nt (equal shares at first, or when nt changes); zeroes waits().
+  const double* cuts(int nt) {
+    if (static_cast<int>(share_.size()) != nt) share_.assign(nt, 1.0 / nt);
+    waits_.assign(nt, 0.0);
+    cuts_.resize(nt + 1);
+    cuts_[0] = 0.0;
+    for (int i = 0; i < nt; ++i) cuts_[i + 1] = cuts_[i] + share_[i];
+    return cuts_.data();
+  }
+  // [nt] of the latest cuts(nt): for the pass's SpinBarrier to add each thread's waits to.
+  double* waits() { return waits_.data(); }
+  std::span<const double> waited() const { return waits_; }
+  // Each thread's share of the rows (summing to 1); set_shares fixes them until the next pass.
+  std::span<const double> shares() const { return share_; }
+  void set_shares(std::vector<double> s) { share_ = std::move(s); }
+  // After a pass of `seconds` on the cuts of cuts(nt), in which thread i waited waited[i] seconds
+  // (waited()). Allocates nothing.
+  void update(std::span<const double> waited, double seconds) {
+    const int nt = static_cast<int>(share_.size());
+    if (nt < 2 || static_cast<int>(waited.size()) != nt || !(seconds > 0)) return;
+    // thread i's rate: its rows per second of work
+    auto rate = [&](int i) { return share_[i] / std::max(seconds - waited[i], 0.05 * seconds); };
+    double total = 0;
+    for (int i = 0; i < nt; ++i) total += rate(i);
+    // Halfway to the balance point, within [0.5, 1.5] / nt. The rates read the old shares, so
+    // the new ones go to cuts_ first (the next cuts() rebuilds it).
+    cuts_.resize(nt + 1);
+    for (int i = 0; i < nt; ++i)
+      cuts_[i] = 0.5 * share_[i] + 0.5 * std::clamp(rate(i) / total, 0.5 / nt, 1.5 / nt);
+    std::copy(cuts_.begin(), cuts_.begin() + nt, share_.begin());
+    double sum = 0;
+    for (double s : share_) sum += s;
+    for (double& s : share_) s /= sum;
+  }
+
+ private:
+  std::vector<double> share_, cuts_, waits_;
 };
 
 template <class T>

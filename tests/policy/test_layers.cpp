@@ -591,6 +591,89 @@ TEST_CASE("a float forward is bit-identical on 1 and 2 threads, at both matmul p
   omp_set_num_threads(saved);
 }
 
+TEST_CASE("a team's forward gives the same bits however its rows are split", "[model]") {
+  // Batch 1-3 on 2 threads: the rows are cut where TeamSplit says (adapted to the threads' speeds
+  // from pass to pass). Fixed uneven cuts, down to a thread with no decoder row, must give the
+  // one-thread result; so must a run of passes that adapts them.
+  const Kind kind = GENERATE(Kind::Actor, Kind::Critic);
+  INFO(kind_name(kind));
+  Model<float> m(ModelConfig::paper(), kind);
+  m.init(5);
+  std::vector<int64_t> obs(133), act = {0, 1, 2, 3, 4, 5};
+  for (int i = 0; i < 133; ++i) obs[i] = i;
+  std::mt19937_64 g(3);
+  std::normal_distribution<float> nd;
+  std::vector<float> state(2 * 133), action(2 * 6);
+  for (float& x : state) x = nd(g);
+  for (float& x : action) x = std::tanh(nd(g));
+  const int B = 2;
+  auto run = [&](Workspace<float>& ws) {
+    std::vector<float> out(B * 6), attn(B * 6 * 133);
+    m.forward(ws, {obs, act, state.data(), kind == Kind::Critic ? action.data() : nullptr, B},
+              out.data());
+    m.cross_attention_last(ws, attn.data());
+    out.insert(out.end(), attn.begin(), attn.end());
+    return out;
+  };
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  Workspace<float> ws1;
+  const std::vector<float> one = run(ws1);
+  omp_set_num_threads(2);
+  Workspace<float> ws;
+  for (double s0 : {0.5, 0.1, 0.9, 0.37, 0.75}) {
+    INFO("thread 0's share " << s0);
+    ws.split.set_shares({s0, 1 - s0});
+    const std::vector<float> two = run(ws);
+    if constexpr (float_kernel_available()) {
+      CHECK(two == one);
+    } else {
+      CHECK(max_rel_error(std::vector<double>(one.begin(), one.end()),
+                          std::vector<double>(two.begin(), two.end())) < 1e-5);
+    }
+  }
+  for (int pass = 0; pass < 20; ++pass) {  // the shares adapt; the outputs do not change
+    const std::vector<float> two = run(ws);
+    if constexpr (float_kernel_available()) REQUIRE(two == one);
+  }
+  const auto shares = ws.split.shares();
+  REQUIRE(shares.size() == 2);
+  CHECK(shares[0] + shares[1] == Approx(1.0));
+  CHECK(shares[0] >= 0.25 - 1e-12);
+  CHECK(shares[0] <= 0.75 + 1e-12);
+  omp_set_num_threads(saved);
+}
+
+TEST_CASE("TeamSplit moves rows towards the thread that waits", "[model]") {
+  TeamSplit split;
+  const double* cuts = split.cuts(2);
+  CHECK(cuts[0] == 0.0);
+  CHECK(cuts[1] == Approx(0.5));
+  CHECK(cuts[2] == Approx(1.0));
+  // Thread 0 waited 30% of a 1 s pass at half the rows: it is 1/0.7 times as fast, so the balance
+  // point gives it 0.5/0.7 / (0.5/0.7 + 0.5/1.0) = 0.588 of the rows; each update goes halfway.
+  const std::vector<double> waited = {0.3, 0.0};
+  split.update(waited, 1.0);
+  const double balance = (0.5 / 0.7) / (0.5 / 0.7 + 0.5);
+  CHECK(split.shares()[0] == Approx(0.5 + 0.5 * (balance - 0.5)));
+  CHECK(split.shares()[0] + split.shares()[1] == Approx(1.0));
+  cuts = split.cuts(2);
+  CHECK(cuts[1] == Approx(split.shares()[0]));
+  // A thread that does nothing but wait cannot take more than 1.5 / nt of the rows.
+  for (int i = 0; i < 50; ++i) split.update(std::vector<double>{0.999, 0.0}, 1.0);
+  CHECK(split.shares()[0] <= 0.75 + 1e-9);
+  CHECK(split.shares()[0] > 0.7);
+  // Waits that do not match the team, or a pass of no time, change nothing.
+  const double before = split.shares()[0];
+  split.update(std::vector<double>{0.1}, 1.0);
+  split.update(waited, 0.0);
+  CHECK(split.shares()[0] == before);
+  // A team of another size starts from equal shares.
+  cuts = split.cuts(3);
+  CHECK(cuts[1] == Approx(1.0 / 3));
+  CHECK(cuts[2] == Approx(2.0 / 3));
+}
+
 TEST_CASE("a float forward sees every change of the weights through its packed panels", "[model]") {
   // The forward multiplies by weight panels packed once per change of the weights; a stale
   // panel would give the old model's outputs. Each change is checked against a fresh model

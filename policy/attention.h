@@ -129,6 +129,19 @@ void softmax_backward_rows(T* g, const T* p, int R, int C, T scale) {
 }
 }  // namespace detail
 
+namespace detail {
+// One head for n query rows: s [n, Nk] = softmax(q [n, dh] k^T * scale), ctx [n, dh] (row stride
+// ldc) = s v, for k, v [Nk, dh] (row strides ldq, ldk, ldv).
+template <class T>
+void attend(Matmul mm, T* ctx, long ldc, T* s, const T* q, int ldq, const T* k, int ldk, const T* v,
+            int ldv, int n, int Nk, int dh) {
+  const T scale = T(1) / std::sqrt(static_cast<T>(dh));
+  gemm<T>(mm.precision, n, Nk, dh, scale, q, ldq, 1, k, 1, ldk, false, nullptr, s, Nk);  // q k^T
+  softmax_rows(s, n, Nk);
+  gemm<T>(mm.precision, n, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr, ctx, ldc);  // p v
+}
+}  // namespace detail
+
 // ctx [B*Nq, d] = concat_h softmax(Q_h K_h^T * scale) V_h; p [B, H, Nq, Nk] keeps the weights.
 // Q rows have stride ldq, K stride ldk, V stride ldv; head h reads columns [h*dh, (h+1)*dh).
 // In a team, each thread takes its share of the (sample, head) pairs: each head's keys and values
@@ -137,7 +150,6 @@ template <class T>
 void attention_core_forward(Matmul mm, T* ctx, T* p, const T* Q, int ldq, const T* K, int ldk,
                             const T* V, int ldv, int B, int Nq, int Nk, int H, int dh,
                             const Team& team = {}) {
-  const T scale = T(1) / std::sqrt(static_cast<T>(dh));
   const int d = H * dh, bh0 = team.lo(B * H), bh1 = team.hi(B * H);
   parallel_for(bh1 - bh0, static_cast<long>(bh1 - bh0) * Nq * Nk * dh > 32768, [&](int i) {
     const int bh = bh0 + i;
@@ -146,10 +158,8 @@ void attention_core_forward(Matmul mm, T* ctx, T* p, const T* Q, int ldq, const 
     const T* k = K + static_cast<std::size_t>(b) * Nk * ldk + h * dh;  // [Nk, dh]
     const T* v = V + static_cast<std::size_t>(b) * Nk * ldv + h * dh;  // [Nk, dh]
     T* s = p + static_cast<std::size_t>(bh) * Nq * Nk;                 // [Nq, Nk]
-    gemm<T>(mm.precision, Nq, Nk, dh, scale, q, ldq, 1, k, 1, ldk, false, nullptr, s, Nk);  // q k^T
-    softmax_rows(s, Nq, Nk);
-    gemm<T>(mm.precision, Nq, dh, Nk, T(1), s, Nk, 1, v, ldv, 1, false, nullptr,
-            ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, d);  // p v
+    detail::attend(mm, ctx + static_cast<std::size_t>(b) * Nq * d + h * dh, d, s, q, ldq, k, ldk, v,
+                   ldv, Nq, Nk, dh);
   });
 }
 
@@ -301,15 +311,10 @@ void mha_forward_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, cons
       team.rows(B, Nq, [&](std::size_t r, int n) {
         const std::size_t b = r / Nq, i = r % Nq;
         const T* qb = qkv + b * Nq * 3 * d;
-        for (int h = 0; h < H; ++h) {
-          T* s = c.p.data() + ((b * H + h) * Nq + i) * Nk;  // [n, Nk]
-          gemm<T>(mm.precision, n, Nk, dh, T(1) / std::sqrt(static_cast<T>(dh)),
-                  qb + i * 3 * d + h * dh, 3 * d, 1, qb + d + h * dh, 1, 3 * d, false, nullptr, s,
-                  Nk);  // q k^T
-          softmax_rows(s, n, Nk);
-          gemm<T>(mm.precision, n, dh, Nk, T(1), s, Nk, 1, qb + 2 * d + h * dh, 3 * d, 1, false,
-                  nullptr, c.ctx.data() + r * d + h * dh, d);  // p v
-        }
+        for (int h = 0; h < H; ++h)
+          detail::attend(mm, c.ctx.data() + r * d + h * dh, d,
+                         c.p.data() + ((b * H + h) * Nq + i) * Nk, qb + i * 3 * d + h * dh, 3 * d,
+                         qb + d + h * dh, 3 * d, qb + 2 * d + h * dh, 3 * d, n, Nk, dh);
         linear_forward(mm, out + r * d, c.ctx.data() + r * d, P, L.out(), n);
       });
       return;

@@ -544,6 +544,34 @@ TEST_CASE("batch slicing over threads is exact and deterministic", "[model]") {
   });
 }
 
+namespace {
+// A paper-size float model of either kind on 133 sensors and 6 motors, with random inputs for up
+// to max_batch samples; run() gives a forward's outputs followed by its last cross-attention.
+struct PaperForward {
+  Kind kind;
+  Model<float> m;
+  std::vector<int64_t> obs = std::vector<int64_t>(133), act = {0, 1, 2, 3, 4, 5};
+  std::vector<float> state, action;
+  PaperForward(Kind k, uint64_t init_seed, uint64_t input_seed, int max_batch)
+      : kind(k), m(ModelConfig::paper(), k), state(max_batch * 133), action(max_batch * 6) {
+    m.init(init_seed);
+    for (int i = 0; i < 133; ++i) obs[i] = i;
+    std::mt19937_64 g(input_seed);
+    std::normal_distribution<float> nd;
+    for (float& x : state) x = nd(g);
+    for (float& x : action) x = std::tanh(nd(g));
+  }
+  std::vector<float> run(Workspace<float>& ws, int B) {
+    std::vector<float> out(B * 6), attn(B * 6 * 133);
+    m.forward(ws, {obs, act, state.data(), kind == Kind::Critic ? action.data() : nullptr, B},
+              out.data());
+    m.cross_attention_last(ws, attn.data());
+    out.insert(out.end(), attn.begin(), attn.end());
+    return out;
+  }
+};
+}  // namespace
+
 TEST_CASE("a float forward is bit-identical on 1 and 2 threads, at both matmul precisions",
           "[model]") {
   // At batches 1 to 3 the threads share the pass by rows and heads (Team); at batch 4 they take
@@ -553,24 +581,12 @@ TEST_CASE("a float forward is bit-identical on 1 and 2 threads, at both matmul p
   // counts agree to rounding, and each alone repeats its own bits.
   const Kind kind = GENERATE(Kind::Actor, Kind::Critic);
   INFO(kind_name(kind));
-  Model<float> m(ModelConfig::paper(), kind);
-  m.init(4);
-  std::vector<int64_t> obs(133), act = {0, 1, 2, 3, 4, 5};
-  for (int i = 0; i < 133; ++i) obs[i] = i;
-  std::mt19937_64 g(2);
-  std::normal_distribution<float> nd;
-  std::vector<float> state(4 * 133), action(4 * 6);
-  for (float& x : state) x = nd(g);
-  for (float& x : action) x = std::tanh(nd(g));
+  PaperForward f(kind, 4, 2, 4);
+  Model<float>& m = f.m;
   auto run = [&](int threads, int B) {
     omp_set_num_threads(threads);
     Workspace<float> ws;
-    std::vector<float> out(B * 6), attn(B * 6 * 133);
-    m.forward(ws, {obs, act, state.data(), kind == Kind::Critic ? action.data() : nullptr, B},
-              out.data());
-    m.cross_attention_last(ws, attn.data());
-    out.insert(out.end(), attn.begin(), attn.end());
-    return out;
+    return f.run(ws, B);
   };
   const int saved = omp_get_max_threads();
   for (MatmulPrecision mm : {MatmulPrecision::highest, MatmulPrecision::medium})
@@ -597,24 +613,9 @@ TEST_CASE("a team's forward gives the same bits however its rows are split", "[m
   // one-thread result; so must a run of passes that adapts them.
   const Kind kind = GENERATE(Kind::Actor, Kind::Critic);
   INFO(kind_name(kind));
-  Model<float> m(ModelConfig::paper(), kind);
-  m.init(5);
-  std::vector<int64_t> obs(133), act = {0, 1, 2, 3, 4, 5};
-  for (int i = 0; i < 133; ++i) obs[i] = i;
-  std::mt19937_64 g(3);
-  std::normal_distribution<float> nd;
-  std::vector<float> state(2 * 133), action(2 * 6);
-  for (float& x : state) x = nd(g);
-  for (float& x : action) x = std::tanh(nd(g));
+  PaperForward f(kind, 5, 3, 2);
   const int B = 2;
-  auto run = [&](Workspace<float>& ws) {
-    std::vector<float> out(B * 6), attn(B * 6 * 133);
-    m.forward(ws, {obs, act, state.data(), kind == Kind::Critic ? action.data() : nullptr, B},
-              out.data());
-    m.cross_attention_last(ws, attn.data());
-    out.insert(out.end(), attn.begin(), attn.end());
-    return out;
-  };
+  auto run = [&](Workspace<float>& ws) { return f.run(ws, B); };
   const int saved = omp_get_max_threads();
   omp_set_num_threads(1);
   Workspace<float> ws1;

@@ -187,21 +187,27 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
     Pass<T>& pass = ws.parts[0];
     size_pass(pass, in);
     SpinBarrier barrier;
+    // The cuts adapt only where a product's bits do not depend on its row count (our kernels;
+    // Eigen's blocking does), so that results never depend on timing.
+    constexpr bool adapt = std::is_same_v<T, float> && float_kernel_available();
     const double* cuts = nullptr;
     const auto start = std::chrono::steady_clock::now();
 #pragma omp parallel num_threads(threads)
     {
 #pragma omp single
-      {
+      if constexpr (adapt) {
         cuts = ws.split.cuts(omp_get_num_threads());
         barrier.init(omp_get_num_threads(), ws.split.waits());
+      } else {
+        barrier.init(omp_get_num_threads());
       }
       rows_pass(packed, pass, in, out,
                 Team{omp_get_thread_num(), omp_get_num_threads(), &barrier, cuts});
     }
-    ws.split.update(
-        ws.split.waited(),
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    if constexpr (adapt)
+      ws.split.update(
+          ws.split.waited(),
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
     ws.B = B;
     return;
   }

@@ -128,7 +128,9 @@ template <class T>
 struct Workspace {
   int B = 0;
   BatchSlices<T> slices;
-  TeamSplit split;             // a team's rows (batches too small to slice), adapted pass to pass
+  // A team's rows (batches too small to slice), adapted pass to pass (float with our AVX-512
+  // kernels; elsewhere equal shares).
+  TeamSplit split;
   std::vector<Pass<T>> parts;  // [slices]
 };
 

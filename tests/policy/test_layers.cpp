@@ -610,7 +610,8 @@ TEST_CASE("a float forward is bit-identical on 1 and 2 threads, at both matmul p
 TEST_CASE("a team's forward gives the same bits however its rows are split", "[model]") {
   // Batch 1-3 on 2 threads: the rows are cut where TeamSplit says (adapted to the threads' speeds
   // from pass to pass). Fixed uneven cuts, down to a thread with no decoder row, must give the
-  // one-thread result; so must a run of passes that adapts them.
+  // one-thread result; so must a run of passes that adapts them. (Without the AVX-512 kernel the
+  // cuts stay equal, Eigen's rounding depending on the rows a thread takes: agreement to 1e-5.)
   const Kind kind = GENERATE(Kind::Actor, Kind::Critic);
   INFO(kind_name(kind));
   PaperForward f(kind, 5, 3, 2);

@@ -108,8 +108,9 @@ struct Team {
 // Where a team's threads split the rows of a pass, adapted from pass to pass: on a shared
 // machine one core can run a third slower than the other for seconds at a time, and with equal
 // shares the faster one waits at every sync. After each pass the shares move towards the
-// threads' measured rates (rows per second of work, waits excluded). Any split gives the same
-// bits: a row's result does not depend on which thread computes it.
+// threads' measured rates (rows per second of work, waits excluded). On our kernels any split
+// gives the same bits (a row's result does not depend on which thread computes it), so Model
+// adapts the cuts only there.
 class TeamSplit {
  public:
   // The cuts for a team of nt (equal shares at first, or when nt changes); zeroes waits().
@@ -136,12 +137,10 @@ class TeamSplit {
     auto rate = [&](int i) { return share_[i] / std::max(seconds - waited[i], 0.05 * seconds); };
     double total = 0;
     for (int i = 0; i < nt; ++i) total += rate(i);
-    // Halfway to the balance point, within [0.5, 1.5] / nt. The rates read the old shares, so
-    // the new ones go to cuts_ first (the next cuts() rebuilds it).
-    cuts_.resize(nt + 1);
+    // halfway to the balance point, within [0.5, 1.5] / nt (share i's new value needs only its
+    // old one and the total)
     for (int i = 0; i < nt; ++i)
-      cuts_[i] = 0.5 * share_[i] + 0.5 * std::clamp(rate(i) / total, 0.5 / nt, 1.5 / nt);
-    std::copy(cuts_.begin(), cuts_.begin() + nt, share_.begin());
+      share_[i] = 0.5 * share_[i] + 0.5 * std::clamp(rate(i) / total, 0.5 / nt, 1.5 / nt);
     double sum = 0;
     for (double s : share_) sum += s;
     for (double& s : share_) s /= sum;

@@ -54,6 +54,15 @@ bool operator==(const BufferAllocator<T>&, const BufferAllocator<U>&) noexcept {
 template <class T>
 using Buffer = std::vector<T, BufferAllocator<T>>;
 
+// Asks for the n elements at p to be brought into L2 (no wait): for a stored activation that a
+// product will read across its rows (a transposed operand, one line per element of a column),
+// which on a cold operand waits on memory at every line.
+template <class T>
+void prefetch_to_l2(const T* p, std::size_t n) {
+  const char* c = reinterpret_cast<const char*>(p);
+  for (std::size_t i = 0; i < n * sizeof(T); i += 64) __builtin_prefetch(c + i, 0, 2);
+}
+
 // f(i) for i in [0, n), shared by the threads (static schedule) when worth_it and the caller is
 // not already in a parallel region (where a nested region would run on one thread anyway), else a
 // plain loop. Not `#pragma omp parallel for if (...)`: libgomp opens a region even when the

@@ -187,8 +187,9 @@ void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV,
     const T* pm = p + po;                                                // [Nq, Nk]
     T* g = ds.data() + block * (shared ? omp_get_thread_num() : 0);      // d p, then d scores
     const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;  // [Nq, dh]
-    // p, stored by the forward and long out of the caches, is read next by columns (p^T dc):
-    // fetched during dc v^T, that product runs at the hot rate (23 -> 14 us a head, paper size).
+    // p, stored by the forward and long out of the caches, is read next by columns (p^T dc).
+    // Asked for before dc v^T, it arrives while that product runs: p^T dc then takes 14 us a
+    // head at the paper's size instead of 23 (11 on p already in cache).
     prefetch_to_l2(pm, block);
     gemm<T>(mm.precision, Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g,
             Nk);  // dc v^T

@@ -1,5 +1,6 @@
-// Flat, aligned storage for every activation and parameter in policy/, and the one reduction
-// the layers share. Products over these buffers go through gemm.h.
+// Flat, aligned storage for every activation and parameter in policy/, the one reduction the
+// layers share, and a prefetch of a stored buffer into L2. Products over these buffers go
+// through gemm.h (whose packing prefetches a few rows ahead into L1 on its own).
 #pragma once
 #include <omp.h>
 

@@ -2,6 +2,7 @@
 
 #include "policy/layernorm.h"
 
+#include <algorithm>
 #include <cstddef>
 #include <type_traits>
 
@@ -137,6 +138,19 @@ void layernorm_backward_block(float* dx, float* dg, float* db, const float* dy, 
   if (tm) write(full, tm);
 }
 
+// Requests rows [r0, min(r1, R)) of a [R, C] array (for writing when Write). What a layer norm
+// reads and writes is mostly cold: its output and the stored input its backward reads are
+// activations last touched a whole pass earlier, and the loads and stores of a block of 4 rows
+// waited on memory (in a 1-thread forward at batch 100 the norms took 6.4-6.8% of the samples,
+// 4.4-4.5% with these requests; the backward's 3.1%, 2.4%). kAhead rows ahead is two blocks.
+constexpr int kAhead = 8;
+template <bool Write>
+inline void prefetch_rows(const float* p, int r0, int r1, int R, int C) {
+  for (int r = r0; r < std::min(r1, R); ++r)
+    for (int c = 0; c < C; c += 16)
+      __builtin_prefetch(p + static_cast<std::size_t>(r) * C + c, Write ? 1 : 0, 3);
+}
+
 // f(NR, r0) over rows [0, R): blocks of 4 rows (NR a std::integral_constant), then the last
 // R % 4 rows one at a time; the blocks shared among the threads when parallel and worth it.
 template <class F>
@@ -165,8 +179,10 @@ bool layernorm_backward_f32(float* dx, float* dg, float* db, const float* dout, 
                             bool accumulate) {
   // The parameter sums run over the rows in order, on one thread: the result does not depend on
   // the thread count. (The model's backward already runs one batch slice per thread.)
+  prefetch_rows<false>(x, 0, kAhead, R, C);
   row_blocks(R, C, !dg, [&](auto nr, int r0) {
     const std::size_t o = static_cast<std::size_t>(r0) * C;
+    prefetch_rows<false>(x, r0 + kAhead, r0 + kAhead + decltype(nr)::value, R, C);
     layernorm_backward_block<decltype(nr)::value>(dx ? dx + o : nullptr, dg, db, dout + o, x + o,
                                                   mean + r0, rstd + r0, g, C, accumulate);
   });
@@ -175,8 +191,19 @@ bool layernorm_backward_f32(float* dx, float* dg, float* db, const float* dout, 
 
 bool layernorm_forward_f32(float* out, float* mean, float* rstd, float* x, const float* res,
                            const float* g, const float* b, int R, int C) {
+  auto ahead = [&](int r0, int r1) {
+    prefetch_rows<true>(out, r0, r1, R, C);
+    if (res) {  // x += res in place
+      prefetch_rows<true>(x, r0, r1, R, C);
+      prefetch_rows<false>(res, r0, r1, R, C);
+    } else {
+      prefetch_rows<false>(x, r0, r1, R, C);
+    }
+  };
+  ahead(0, kAhead);
   row_blocks(R, C, true, [&](auto nr, int r0) {
     const std::size_t o = static_cast<std::size_t>(r0) * C;
+    ahead(r0 + kAhead, r0 + kAhead + decltype(nr)::value);
     layernorm_block<decltype(nr)::value>(out + o, mean + r0, rstd + r0, x + o,
                                          res ? res + o : nullptr, g, b, C);
   });

@@ -209,16 +209,19 @@ void pack_b(MatmulPrecision mm, PackedB& out, int K, int N, const float* B, long
   out.K = K;
   out.N = N;
   out.precision = mm;
-  out.f32.clear();
-  out.bf16.clear();
   const int panels = (N + kNR - 1) / kNR;
+  // Repacked into the same sizes every pass (a sample's memory panels): the packing writes every
+  // element a product reads, so the buffers are resized, not cleared and zero-filled anew (98 KB
+  // of memset a sample and pass at the paper's size).
 #ifdef __AVX512BF16__
   if (mm == MatmulPrecision::medium) {
+    out.f32.clear();
     out.bf16.resize(packed_b_bf16_size(K, N));
     pack_b_bf16_blocks(out.bf16.data(), B, b_rs, b_cs, K, N);
     return;
   }
 #endif
+  out.bf16.clear();
   // Block k0 / kKC at k0 * panels * kNR, its panels kc * kNR apart (gemm_f32_packed).
   out.f32.resize(static_cast<std::size_t>(K) * panels * kNR);
   for (int k0 = 0; k0 < K; k0 += kKC)

@@ -159,10 +159,11 @@ void add_policy_commands(CLI::App& app, CLI::App& bench) {
   auto bench_args = std::make_shared<BenchArgs>();
   CLI::App* b = bench.add_subcommand(
       "policy", "Time the actor (batch 100 and 1) and one TD3 unit at N_S=133, N_A=6, float");
-  b->add_option("--threads", bench_args->threads, "OpenMP threads (default: all cores)")
-      ->check(CLI::NonNegativeNumber);
+  // Ranges, not CLI11's PositiveNumber: its message spells out DBL_MAX as the upper bound.
+  b->add_option("--threads", bench_args->threads, "OpenMP threads (default, or 0: all cores)")
+      ->check(CLI::Range(0, 1024));
   b->add_option("--reps", bench_args->reps, "timed repetitions (median reported)")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(1, 1000000));
   b->add_flag("--json", bench_args->json, "print one JSON line");
   b->add_flag("--no-td3", bench_args->no_td3, "skip the TD3 unit");
   b->add_option("--only", bench_args->only,
@@ -185,10 +186,10 @@ void add_policy_commands(CLI::App& app, CLI::App& bench) {
   CLI::App* gb = bench.add_subcommand(
       "gemm", "Time the policy's product shapes at both matmul precisions (highest, medium)");
   gb->add_option("--reps", *gemm_reps, "timed repetitions per round (median of 3 rounds' medians)")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(1, 1000000));
   gb->add_option("--threads", *gemm_threads,
                  "OpenMP threads (default 1: a batch slice's products run on one thread)")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(1, 1024));
   gb->callback([gemm_reps, gemm_threads] { run_gemm_bench_cmd(*gemm_reps, *gemm_threads); });
 }
 

@@ -149,3 +149,17 @@ TEST_CASE("bench policy and bench gemm report the matmul precision they ran", "[
   }
   CHECK(rows == 8);
 }
+
+TEST_CASE("bench policy and bench gemm reject counts out of range with the range", "[cli]") {
+  for (const char* args : {"bench policy --reps 0", "bench policy --threads -1",
+                           "bench gemm --threads 0", "bench gemm --reps -3"}) {
+    const Run r = run(args);
+    INFO(args << "\n" << r.out);
+    CHECK(r.code != 0);
+    CHECK_THAT(r.out, Catch::Contains("not in range"));
+    // the bounds are the option's own, not a double's largest value spelled out
+    CHECK_THAT(r.out, !Catch::Contains("179769313486231570"));
+  }
+  const Run r = run("bench policy --reps 0");
+  CHECK_THAT(r.out, Catch::Contains("--reps: Value 0 not in range 1 to 1000000"));
+}

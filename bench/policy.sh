@@ -34,7 +34,7 @@ done
 python3 - "$log" <<'PY'
 import json, re, statistics, sys
 torch = {"fwd": [], "fwdbwd": [], "fwd1": [], "td3": []}
-ours, bf16 = {}, {}
+ours, bf16, sync = {}, {}, []
 for line in open(sys.argv[1]):
     if line.startswith("{"):
         j = json.loads(line)
@@ -44,6 +44,7 @@ for line in open(sys.argv[1]):
         for k, key in (("fwd", "actor_fwd_b100_ms"), ("fwdbwd", "actor_fwdbwd_b100_ms"),
                        ("fwd1", "actor_fwd_b1_ms"), ("td3", "td3_unit_ms")):
             if j[key] is not None: o[k].append(j[key])
+        if j.get("team_sync_us") is not None: sync.append(j["team_sync_us"])
         continue
     m = re.search(r"median_ms=([0-9.]+)", line)
     if not m: continue
@@ -68,4 +69,6 @@ for k in ("fwd", "fwdbwd", "fwd1", "td3"):
         a = med(ours[t][k])
         row += f" {a:.2f} | {med(torch[k]) / a:.1f}x |"
     print(row)
+if sync:  # the batch-1 team's syncs follow where the VM's vCPUs sit (bench/README.md, session 14)
+    print(f"\nOne sync of the batch-1 team: {min(sync):.3f}-{max(sync):.3f} us over {len(sync)} runs")
 PY

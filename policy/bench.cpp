@@ -11,6 +11,7 @@
 
 #include "policy/optim.h"
 #include "policy/rng.h"
+#include "policy/slices.h"
 
 namespace anymorph::policy {
 
@@ -196,6 +197,29 @@ struct Td3Unit {
 
 }  // namespace
 
+double team_sync_us(int threads, int waits) {
+  if (threads < 2 || waits < 1) return 0;
+  std::vector<double> runs;
+  for (int run = 0; run < 5; ++run) {
+    SpinBarrier barrier;
+    double seconds = 0;
+#pragma omp parallel num_threads(threads)
+    {
+#pragma omp single
+      barrier.init(omp_get_num_threads());  // the single's own barrier publishes it
+      const int t = omp_get_thread_num();
+      barrier.wait(t);  // every thread is in before the clock starts
+      const auto t0 = std::chrono::steady_clock::now();
+      for (int i = 0; i < waits; ++i) barrier.wait(t);
+      if (t == 0)
+        seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    }
+    runs.push_back(seconds * 1e6 / waits);
+  }
+  std::sort(runs.begin(), runs.end());
+  return runs[runs.size() / 2];
+}
+
 PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
   PolicyBenchResult res;
   res.threads = o.threads > 0 ? o.threads : omp_get_num_procs();
@@ -258,10 +282,12 @@ PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
       actor.zero_grad();
       actor.backward(ws, ones.data(), {});
     });
-  if (o.fwd_b1)
+  if (o.fwd_b1) {
+    res.team_sync_us = team_sync_us(res.threads);  // the moment's cost of the team's syncs
     res.actor_fwd_b1_ms = median_ms(20 * o.reps, [&] {
       actor.forward(ws1, {obs, act, limbs, state.data(), nullptr, 1}, out.data());
     });
+  }
   if (o.td3) {
     Td3Unit td3(spec, B, Ns, Na, parent, motor_body, o.matmul);
     res.td3_unit_ms = median_ms(std::max(3, o.reps / 2), [&] {

@@ -92,7 +92,8 @@ void run_bench(const BenchArgs& a) {
         "%d, \"n_act\": %d, \"batch\": %d, \"actor_fwd_b100_ms\": %s, \"actor_fwdbwd_b100_ms\": "
         "%s, "
         "\"actor_fwd_b1_ms\": %s, \"td3_unit_ms\": %s, \"actor_fwd_b100_gflops\": %s, "
-        "\"actor_fwdbwd_b100_gflops\": %s, \"actor_fwd_b1_gflops\": %s, \"td3_unit_gflops\": %s}\n",
+        "\"actor_fwdbwd_b100_gflops\": %s, \"actor_fwd_b1_gflops\": %s, \"td3_unit_gflops\": %s, "
+        "\"team_sync_us\": %s}\n",
         a.model.c_str(), a.size.c_str(), r.threads, a.matmul.c_str(), r.bf16 ? "true" : "false",
         o.n_obs, o.n_act, o.batch, num(o.fwd, r.actor_fwd_b100_ms).c_str(),
         num(o.fwdbwd, r.actor_fwdbwd_b100_ms).c_str(), num(o.fwd_b1, r.actor_fwd_b1_ms).c_str(),
@@ -100,7 +101,8 @@ void run_bench(const BenchArgs& a) {
         num(o.fwd, gflops(r.actor_fwd_flops, r.actor_fwd_b100_ms)).c_str(),
         num(o.fwdbwd, gflops(r.actor_fwdbwd_flops, r.actor_fwdbwd_b100_ms)).c_str(),
         num(o.fwd_b1, gflops(r.actor_fwd_b1_flops, r.actor_fwd_b1_ms)).c_str(),
-        num(o.td3, gflops(r.td3_unit_flops, r.td3_unit_ms)).c_str());
+        num(o.td3, gflops(r.td3_unit_flops, r.td3_unit_ms)).c_str(),
+        num(o.fwd_b1 && r.threads > 1, r.team_sync_us).c_str());
     return;
   }
   std::printf("policy bench: %s, %s size, float%s, N_S=%d N_A=%d, threads=%d (medians)\n",
@@ -113,6 +115,9 @@ void run_bench(const BenchArgs& a) {
   if (o.fwdbwd)
     row("actor forward+backward, batch 100", r.actor_fwdbwd_b100_ms, r.actor_fwdbwd_flops);
   if (o.fwd_b1) row("actor forward, batch 1", r.actor_fwd_b1_ms, r.actor_fwd_b1_flops);
+  if (o.fwd_b1 && r.threads > 1)
+    std::printf("  %-48s %10.3f us  (batch 1 syncs its threads every layer)\n",
+                "one sync of the batch-1 team", r.team_sync_us);
   if (o.td3)
     row("TD3 unit (2 critic + 1 actor update), batch 100", r.td3_unit_ms, r.td3_unit_flops);
 }

@@ -97,6 +97,12 @@ TEST_CASE("bench policy --only runs the named measurements and reports the other
   CHECK_THAT(r.out, Catch::Contains("\"actor_fwd_b100_ms\": null"));
   CHECK_THAT(r.out, Catch::Contains("\"td3_unit_ms\": null"));
   CHECK_THAT(r.out, !Catch::Contains("\"actor_fwd_b1_ms\": null"));
+  CHECK_THAT(r.out, Catch::Contains("\"team_sync_us\": null"));  // one thread: no team
+  const Run two = run("bench policy --size small --reps 1 --threads 2 --json --only b1");
+  INFO(two.out);
+  CHECK(two.code == 0);
+  CHECK_THAT(two.out, Catch::Contains("\"team_sync_us\": "));
+  CHECK_THAT(two.out, !Catch::Contains("\"team_sync_us\": null"));
   const Run bad = run("bench policy --only b2");
   CHECK(bad.code != 0);
   CHECK_THAT(bad.out, Catch::Contains("b2"));

@@ -90,3 +90,23 @@ TEST_CASE("the benchmark's TD3 unit runs end to end on a tiny model", "[bench]")
   CHECK(r.actor_fwd_b1_ms > 0);
   CHECK(r.td3_unit_flops > r.actor_fwdbwd_flops);
 }
+
+TEST_CASE("the benchmark measures what one sync of the batch-1 team costs", "[bench]") {
+  CHECK(team_sync_us(1) == 0);
+  // Two threads, even where they must share one cpu (the barrier yields then): a wait takes a
+  // cache-line handoff at least, and far less than a millisecond.
+  const double us = team_sync_us(2, 2000);
+  CHECK(us > 0.005);
+  CHECK(us < 1000);
+  PolicyBenchOptions o;
+  o.config = ModelConfig{40, 8, 4, 8, 8, 2, 12, 1};
+  o.n_obs = 10;
+  o.n_act = 3;
+  o.batch = 4;
+  o.reps = 1;
+  o.td3 = o.fwd = o.fwdbwd = false;
+  o.threads = 2;
+  CHECK(run_policy_bench(o).team_sync_us > 0);
+  o.threads = 1;
+  CHECK(run_policy_bench(o).team_sync_us == 0);
+}

@@ -77,14 +77,22 @@ TEST_CASE("parity detects a wrong weight", "[parity]") {
   CHECK(r.entries.front().rel_error > 1e-6);
 }
 
-TEST_CASE("the benchmark's TD3 unit runs end to end on a tiny model", "[bench]") {
+namespace {
+// The bench on a tiny model, one repetition each.
+PolicyBenchOptions tiny_bench_options(int threads) {
   PolicyBenchOptions o;
   o.config = ModelConfig{40, 8, 4, 8, 8, 2, 12, 1};
   o.n_obs = 10;
   o.n_act = 3;
   o.batch = 4;
   o.reps = 1;
-  o.threads = 1;
+  o.threads = threads;
+  return o;
+}
+}  // namespace
+
+TEST_CASE("the benchmark's TD3 unit runs end to end on a tiny model", "[bench]") {
+  const PolicyBenchOptions o = tiny_bench_options(1);
   const PolicyBenchResult r = run_policy_bench(o);
   CHECK(r.td3_unit_ms > 0);
   CHECK(r.actor_fwd_b1_ms > 0);
@@ -98,14 +106,8 @@ TEST_CASE("the benchmark measures what one sync of the batch-1 team costs", "[be
   const double us = team_sync_us(2, 2000);
   CHECK(us > 0.005);
   CHECK(us < 1000);
-  PolicyBenchOptions o;
-  o.config = ModelConfig{40, 8, 4, 8, 8, 2, 12, 1};
-  o.n_obs = 10;
-  o.n_act = 3;
-  o.batch = 4;
-  o.reps = 1;
+  PolicyBenchOptions o = tiny_bench_options(2);
   o.td3 = o.fwd = o.fwdbwd = false;
-  o.threads = 2;
   CHECK(run_policy_bench(o).team_sync_us > 0);
   o.threads = 1;
   CHECK(run_policy_bench(o).team_sync_us == 0);

@@ -199,25 +199,17 @@ struct Td3Unit {
 
 double team_sync_us(int threads, int waits) {
   if (threads < 2 || waits < 1) return 0;
-  std::vector<double> runs;
-  for (int run = 0; run < 5; ++run) {
+  const double ms = median_ms(5, [&] {
     SpinBarrier barrier;
-    double seconds = 0;
 #pragma omp parallel num_threads(threads)
     {
 #pragma omp single
       barrier.init(omp_get_num_threads());  // the single's own barrier publishes it
       const int t = omp_get_thread_num();
-      barrier.wait(t);  // every thread is in before the clock starts
-      const auto t0 = std::chrono::steady_clock::now();
       for (int i = 0; i < waits; ++i) barrier.wait(t);
-      if (t == 0)
-        seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     }
-    runs.push_back(seconds * 1e6 / waits);
-  }
-  std::sort(runs.begin(), runs.end());
-  return runs[runs.size() / 2];
+  });
+  return ms * 1e3 / waits;
 }
 
 PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
@@ -283,7 +275,8 @@ PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
       actor.backward(ws, ones.data(), {});
     });
   if (o.fwd_b1) {
-    res.team_sync_us = team_sync_us(res.threads);  // the moment's cost of the team's syncs
+    // the moment's cost of the syncs of AnyMorph's batch-1 team (the baselines run batch 1 alone)
+    if (o.model == "anymorph") res.team_sync_us = team_sync_us(res.threads);
     res.actor_fwd_b1_ms = median_ms(20 * o.reps, [&] {
       actor.forward(ws1, {obs, act, limbs, state.data(), nullptr, 1}, out.data());
     });

@@ -33,16 +33,17 @@ struct PolicyBenchResult {
   double actor_fwd_b100_ms = 0, actor_fwdbwd_b100_ms = 0, actor_fwd_b1_ms = 0, td3_unit_ms = 0;
   // model FLOPs (2 m n k per GEMM, attention included) of each measurement
   double actor_fwd_flops = 0, actor_fwdbwd_flops = 0, actor_fwd_b1_flops = 0, td3_unit_flops = 0;
-  // What one synchronisation of the batch-1 team costs (team_sync_us), measured with the batch
-  // being timed; 0 on one thread. On a VM it follows where the vCPUs sit (bench/README.md,
-  // session 14): the batch-1 forward syncs its threads every layer and reads what the other wrote.
+  // What one synchronisation of AnyMorph's batch-1 team costs (team_sync_us), measured just
+  // before the batch-1 timing; 0 on one thread and for the baselines. On a VM it follows where the
+  // vCPUs sit (bench/README.md, session 14): the batch-1 forward syncs its threads every layer.
   double team_sync_us = 0;
 };
 
 PolicyBenchResult run_policy_bench(const PolicyBenchOptions& opt);
 
 // Microseconds one SpinBarrier wait of `threads` OpenMP threads takes (median of 5 runs of
-// `waits` waits each): the cost of each sync in a batch-1 team (slices.h). 0 for one thread.
+// `waits` waits each, opening the parallel region included): the cost of each sync in a batch-1
+// team (slices.h). 0 for one thread.
 double team_sync_us(int threads, int waits = 20000);
 
 // cheetah_7_full's tree for N_S = 133, N_A = 6; otherwise a chain of n_obs / 19 bodies whose

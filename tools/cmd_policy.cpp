@@ -102,7 +102,7 @@ void run_bench(const BenchArgs& a) {
         num(o.fwdbwd, gflops(r.actor_fwdbwd_flops, r.actor_fwdbwd_b100_ms)).c_str(),
         num(o.fwd_b1, gflops(r.actor_fwd_b1_flops, r.actor_fwd_b1_ms)).c_str(),
         num(o.td3, gflops(r.td3_unit_flops, r.td3_unit_ms)).c_str(),
-        num(o.fwd_b1 && r.threads > 1, r.team_sync_us).c_str());
+        num(r.team_sync_us > 0, r.team_sync_us).c_str());
     return;
   }
   std::printf("policy bench: %s, %s size, float%s, N_S=%d N_A=%d, threads=%d (medians)\n",
@@ -115,7 +115,7 @@ void run_bench(const BenchArgs& a) {
   if (o.fwdbwd)
     row("actor forward+backward, batch 100", r.actor_fwdbwd_b100_ms, r.actor_fwdbwd_flops);
   if (o.fwd_b1) row("actor forward, batch 1", r.actor_fwd_b1_ms, r.actor_fwd_b1_flops);
-  if (o.fwd_b1 && r.threads > 1)
+  if (r.team_sync_us > 0)
     std::printf("  %-48s %10.3f us  (batch 1 syncs its threads every layer)\n",
                 "one sync of the batch-1 team", r.team_sync_us);
   if (o.td3)

@@ -103,6 +103,11 @@ TEST_CASE("bench policy --only runs the named measurements and reports the other
   CHECK(two.code == 0);
   CHECK_THAT(two.out, Catch::Contains("\"team_sync_us\": "));
   CHECK_THAT(two.out, !Catch::Contains("\"team_sync_us\": null"));
+  const Run base =
+      run("bench policy --model smp --size small --reps 1 --threads 2 --json --only b1");
+  INFO(base.out);
+  CHECK(base.code == 0);
+  CHECK_THAT(base.out, Catch::Contains("\"team_sync_us\": null"));  // no batch-1 team
   const Run bad = run("bench policy --only b2");
   CHECK(bad.code != 0);
   CHECK_THAT(bad.out, Catch::Contains("b2"));

@@ -204,10 +204,12 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
       rows_pass(packed, pass, in, out,
                 Team{omp_get_thread_num(), omp_get_num_threads(), &barrier, cuts});
     }
-    if constexpr (adapt)
-      ws.split.update(
-          ws.split.waited(),
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    // Rates from the shared part of the pass only: the team's last sync ends it (a decoder of
+    // too few rows runs on thread 0 alone after it, rows_pass).
+    if constexpr (adapt) {
+      const auto shared_end = std::max(barrier.released(), start);  // start: the team never synced
+      ws.split.update(ws.split.waited(), std::chrono::duration<double>(shared_end - start).count());
+    }
     ws.B = B;
     return;
   }
@@ -335,7 +337,7 @@ void Model<T>::size_pass(Pass<T>& ws, const Inputs<T>& in) const {
 
 template <class T>
 void Model<T>::rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out,
-                         const Team& team) const {
+                         const Team& team_in) const {
   const ModelLayout& L = layout_;
   const ModelConfig& c = L.cfg;
   const bool critic = L.kind == Kind::Critic;
@@ -346,7 +348,7 @@ void Model<T>::rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out,
 
   // encoder input: [E_obs(id) ; phi(s)] -> obs_proj -> obs_norm
   const int wo = D + M;
-  team.rows(B, Ns, [&](std::size_t r, int n) {
+  team_in.rows(B, Ns, [&](std::size_t r, int n) {
     T* xo = ws.xo.data() + r * wo;
     embedding_rows(ws.xo.data(), wo, obs_ids, Ns, r, n, P, L.obs_embedding);
     phi_forward(xo + D, wo, in.state + r, n, M);
@@ -354,7 +356,19 @@ void Model<T>::rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out,
     layernorm_forward(ws.src.data() + r * d, ws.src_m.data() + r, ws.src_s.data() + r,
                       ws.src0.data() + r * d, P, L.obs_norm, n);
   });
-  encoder_rows(mm, ws.enc, ws.src.data(), P, L.encoder, L.encoder_norm, team);
+  encoder_rows(mm, ws.enc, ws.src.data(), P, L.encoder, L.encoder_norm, team_in);
+
+  // The decoder's rows are the motors (6 for a cheetah at batch 1): cut among threads, each would
+  // stream every decoder weight for fewer rows than the kernel's block of 6 and run its products
+  // at a fraction of the kernel's rate, so two threads take longer than one (bench/README,
+  // session 16). Then thread 0 runs it alone once the memory is whole.
+  constexpr int kDecoderRowsPerThread = 6;  // the float kernel's block at 64 columns (gemm.cpp)
+  const bool share_decoder = B * Na >= kDecoderRowsPerThread * team_in.nt;
+  if (!share_decoder) {
+    team_in.sync();
+    if (team_in.t != 0) return;
+  }
+  const Team team = share_decoder ? team_in : Team{};
 
   // decoder input: E_act(id) (critic: [E_act ; phi(a)]) -> act_proj -> act_norm
   const int wa = L.act_proj.in;

@@ -45,6 +45,7 @@ class SpinBarrier {
     const unsigned gen = gen_.load(std::memory_order_acquire);
     if (count_.fetch_add(1, std::memory_order_acq_rel) == n_ - 1) {
       count_.store(0, std::memory_order_relaxed);
+      released_ = std::chrono::steady_clock::now();  // ordered before the next release by gen_
       gen_.store(gen + 1, std::memory_order_release);
       return;
     }
@@ -58,10 +59,15 @@ class SpinBarrier {
     if (waited_)
       waited_[t] += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
+  // When the latest wait released the team (the epoch before any): read once the team is done.
+  std::chrono::steady_clock::time_point released() const {
+    return released_;
+  }
 
  private:
   int n_ = 1;
   double* waited_ = nullptr;  // [n] each written by its own thread
+  std::chrono::steady_clock::time_point released_{};
   std::atomic<int> count_{0};
   std::atomic<unsigned> gen_{0};
 };

@@ -1,6 +1,8 @@
 // Every layer's backward against central finite differences, in double.
 #include <omp.h>
 
+#include <chrono>
+
 #include <catch2/catch.hpp>
 
 #include "fd.h"
@@ -612,10 +614,11 @@ TEST_CASE("a team's forward gives the same bits however its rows are split", "[m
   // from pass to pass). Fixed uneven cuts, down to a thread with no decoder row, must give the
   // one-thread result; so must a run of passes that adapts them. (Without the AVX-512 kernel the
   // cuts stay equal, Eigen's rounding depending on the rows a thread takes: agreement to 1e-5.)
+  // Batch 1 (6 motor rows) runs the decoder on thread 0 alone; batch 2 shares its 12 rows.
   const Kind kind = GENERATE(Kind::Actor, Kind::Critic);
-  INFO(kind_name(kind));
+  const int B = GENERATE(1, 2);
+  INFO(kind_name(kind) << ", batch " << B);
   PaperForward f(kind, 5, 3, 2);
-  const int B = 2;
   auto run = [&](Workspace<float>& ws) { return f.run(ws, B); };
   const int saved = omp_get_max_threads();
   omp_set_num_threads(1);
@@ -644,6 +647,36 @@ TEST_CASE("a team's forward gives the same bits however its rows are split", "[m
   CHECK(shares[0] >= 0.25 - 1e-12);
   CHECK(shares[0] <= 0.75 + 1e-12);
   omp_set_num_threads(saved);
+}
+
+TEST_CASE("a SpinBarrier releases its team together and says when", "[model]") {
+  // The cuts' rates count the time up to the team's last release (model.cpp): it must fall
+  // between the first arrival and the end of the region, and every thread must have passed it.
+  SpinBarrier barrier;
+  std::vector<double> waited(2, 0.0);
+  barrier.init(2, waited.data());
+  std::vector<int> before(2, 0), after(2, 0);
+  const auto start = std::chrono::steady_clock::now();
+#pragma omp parallel num_threads(2)
+  {
+    const int t = omp_get_thread_num();
+    if (omp_get_num_threads() == 2) {
+      if (t == 1) {  // arrive late: thread 0's wait must show it
+        const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(20);
+        while (std::chrono::steady_clock::now() < until) {
+        }
+      }
+      before[t] = 1;
+      barrier.wait(t);
+      after[t] = before[0] + before[1];  // both arrived before either left
+    }
+  }
+  const auto end = std::chrono::steady_clock::now();
+  REQUIRE(after == std::vector<int>{2, 2});
+  CHECK(barrier.released() >= start + std::chrono::milliseconds(20));
+  CHECK(barrier.released() <= end);
+  CHECK(waited[0] >= 0.015);  // thread 0 waited for the late one
+  CHECK(waited[1] < waited[0]);
 }
 
 TEST_CASE("TeamSplit moves rows towards the thread that waits", "[model]") {

@@ -28,6 +28,13 @@ class SerialGuard {
  private:
   int saved_;
 };
+
+// A team's decoder rows (B samples of N_A motors) number fewer than the float kernel's block (6
+// rows at 64 columns) per thread: cut among the threads, each would run its products on a part
+// of the kernel's rows while streaming every decoder weight.
+constexpr bool few_decoder_rows(int B, int Na, int nt) {
+  return nt > 1 && B * Na < 6 * nt;
+}
 }  // namespace
 
 const char* kind_name(Kind k) {
@@ -191,6 +198,11 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
     // Eigen's blocking does), so that results never depend on timing.
     constexpr bool adapt = std::is_same_v<T, float> && float_kernel_available();
     const double* cuts = nullptr;
+    // With Eigen's products a decoder of few rows stays with thread 0: its bits depend on the rows
+    // a product takes, so choosing by timing would make them depend on timing.
+    const bool few_rows = few_decoder_rows(B, static_cast<int>(in.act_ids.size()), threads);
+    const bool share_few_rows = adapt && ws.decoder.shared();
+    std::chrono::steady_clock::time_point few_rows_start{};
     const auto start = std::chrono::steady_clock::now();
 #pragma omp parallel num_threads(threads)
     {
@@ -202,13 +214,17 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
         barrier.init(omp_get_num_threads());
       }
       rows_pass(packed, pass, in, out,
-                Team{omp_get_thread_num(), omp_get_num_threads(), &barrier, cuts});
+                Team{omp_get_thread_num(), omp_get_num_threads(), &barrier, cuts, share_few_rows,
+                     &few_rows_start});
     }
+    const auto end = std::chrono::steady_clock::now();
     // Rates from the shared part of the pass only: the team's last sync ends it (a decoder of
     // too few rows runs on thread 0 alone after it, rows_pass).
     if constexpr (adapt) {
       const auto shared_end = std::max(barrier.released(), start);  // start: the team never synced
       ws.split.update(ws.split.waited(), std::chrono::duration<double>(shared_end - start).count());
+      if (few_rows && few_rows_start > start)
+        ws.decoder.update(std::chrono::duration<double>(end - few_rows_start).count());
     }
     ws.B = B;
     return;
@@ -358,16 +374,14 @@ void Model<T>::rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out,
   });
   encoder_rows(mm, ws.enc, ws.src.data(), P, L.encoder, L.encoder_norm, team_in);
 
-  // The decoder's rows are the motors (6 for a cheetah at batch 1): cut among threads, each would
-  // stream every decoder weight for fewer rows than the kernel's block of 6 and run its products
-  // at a fraction of the kernel's rate, so two threads take longer than one (bench/README,
-  // session 16). Then thread 0 runs it alone once the memory is whole.
-  constexpr int kDecoderRowsPerThread = 6;  // the float kernel's block at 64 columns (gemm.cpp)
-  const bool share_decoder = B * Na >= kDecoderRowsPerThread * team_in.nt;
-  if (!share_decoder) {
-    team_in.sync();
-    if (team_in.t != 0) return;
-  }
+  // Every decoder row reads the whole memory. A decoder of few rows (a cheetah's 6 motors at
+  // batch 1) the team may leave to thread 0 (Team::share_few_rows, chosen by timing in forward).
+  team_in.sync();
+  const bool few_rows = few_decoder_rows(B, Na, team_in.nt);
+  if (few_rows && team_in.t == 0 && team_in.few_rows_start)
+    *team_in.few_rows_start = std::chrono::steady_clock::now();
+  const bool share_decoder = !few_rows || team_in.share_few_rows;
+  if (!share_decoder && team_in.t != 0) return;
   const Team team = share_decoder ? team_in : Team{};
 
   // decoder input: E_act(id) (critic: [E_act ; phi(a)]) -> act_proj -> act_norm

@@ -131,6 +131,7 @@ struct Workspace {
   // A team's rows (batches too small to slice), adapted pass to pass (float with our AVX-512
   // kernels; elsewhere equal shares).
   TeamSplit split;
+  StageChoice decoder;         // whether such a team shares a decoder of few rows (rows_pass)
   std::vector<Pass<T>> parts;  // [slices]
 };
 

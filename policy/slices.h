@@ -85,6 +85,10 @@ struct Team {
   // [nt + 1] where each thread's rows begin, as fractions of N from 0 to 1 (null: equal shares).
   // Fixed for a pass: every row-wise step must give a thread the same rows.
   const double* cuts = nullptr;
+  // A stage with too few rows to cut well (the batch-1 decoder): shared like the rest, or run by
+  // thread 0 alone (StageChoice); thread 0 stamps *few_rows_start as it begins it (nullable).
+  bool share_few_rows = false;
+  std::chrono::steady_clock::time_point* few_rows_start = nullptr;
   // An equal share of n tasks (attention's (sample, head) pairs).
   int lo(int n) const { return static_cast<int>(static_cast<long>(n) * t / nt); }
   int hi(int n) const { return static_cast<int>(static_cast<long>(n) * (t + 1) / nt); }
@@ -154,6 +158,43 @@ class TeamSplit {
 
  private:
   std::vector<double> share_, cuts_, waits_;
+};
+
+// Whether a team shares a stage of few rows (the batch-1 decoder: 6 motors) or leaves it to
+// thread 0. Shared, each thread runs products of 3 rows over every weight and the rows cross
+// cores at each sync; alone, thread 0 runs 6 rows with nothing to exchange. Which is faster
+// follows what the VM's vCPUs pay to share data, which changes by the minute (bench/README,
+// session 16: alone 64 us against 97 shared with them far apart, 90 against 75 near), so the team
+// keeps timing both: the faster on most passes, the other every kExplore-th. Either way gives
+// the same bits (our kernels; with Eigen's the stage stays with thread 0, model.cpp).
+class StageChoice {
+ public:
+  // This pass's way: shared (true) or thread 0 alone; each way is tried once first.
+  bool shared() const {
+    if (!seen_[1]) return true;
+    if (!seen_[0]) return false;
+    const bool best = mean_[1] <= mean_[0];
+    return pass_ % kExplore == kExplore - 1 ? !best : best;
+  }
+  // The stage took `seconds` the way shared() said; on to the next pass. A pass far slower than
+  // its way's mean (the VM took the core away) counts as twice the mean.
+  void update(double seconds) {
+    if (!(seconds >= 0)) return;
+    const int way = shared() ? 1 : 0;
+    mean_[way] =
+        seen_[way] ? kKeep * mean_[way] + (1 - kKeep) * std::min(seconds, 2 * mean_[way]) : seconds;
+    seen_[way] = true;
+    ++pass_;
+  }
+  // [alone, shared] mean seconds so far (0 before a way's first pass).
+  double mean(bool shared_way) const { return mean_[shared_way ? 1 : 0]; }
+
+ private:
+  static constexpr long kExplore = 16;  // one pass in 16 checks the other way
+  static constexpr double kKeep = 0.9;  // weight of the old mean in each update (~10 passes)
+  double mean_[2] = {0, 0};
+  bool seen_[2] = {false, false};
+  long pass_ = 0;
 };
 
 template <class T>

@@ -346,14 +346,14 @@ void decoder_size(DecoderCache<T>& c, const std::vector<DecoderLayerLayout>& L, 
   memory_panels_size(c.memory, mm, pack ? B : 0);
 }
 
-// The stack on a cache sized by decoder_size.
+// The stack on a cache sized by decoder_size. A team must have synced since the memory was
+// written: every decoder row reads all of it.
 template <class T>
 void decoder_rows(Matmul mm, DecoderCache<T>& c, const T* y, const T* mem, const T* P,
                   const std::vector<DecoderLayerLayout>& L, const LayerNormLayout& norm,
                   const Team& team) {
   if constexpr (std::is_same_v<T, float>) {
     if (!c.memory.keys.empty()) {
-      team.sync();  // every row of the memory is written (it is packed whole)
       pack_memory_panels(c.memory, mm.precision, mem, c.layers[0].ca.Nk, L[0].norm1.dim, team);
       // layer 0's self-attention syncs before its cross-attention reads the panels
     }

@@ -2,6 +2,7 @@
 #include <omp.h>
 
 #include <chrono>
+#include <cmath>
 
 #include <catch2/catch.hpp>
 
@@ -614,7 +615,8 @@ TEST_CASE("a team's forward gives the same bits however its rows are split", "[m
   // from pass to pass). Fixed uneven cuts, down to a thread with no decoder row, must give the
   // one-thread result; so must a run of passes that adapts them. (Without the AVX-512 kernel the
   // cuts stay equal, Eigen's rounding depending on the rows a thread takes: agreement to 1e-5.)
-  // Batch 1 (6 motor rows) runs the decoder on thread 0 alone; batch 2 shares its 12 rows.
+  // Batch 2 shares its 12 decoder rows; batch 1 (6 motor rows) shares them or leaves them to
+  // thread 0 as StageChoice says: its first two passes (below) take each way once.
   const Kind kind = GENERATE(Kind::Actor, Kind::Critic);
   const int B = GENERATE(1, 2);
   INFO(kind_name(kind) << ", batch " << B);
@@ -677,6 +679,43 @@ TEST_CASE("a SpinBarrier releases its team together and says when", "[model]") {
   CHECK(barrier.released() <= end);
   CHECK(waited[0] >= 0.015);  // thread 0 waited for the late one
   CHECK(waited[1] < waited[0]);
+}
+
+TEST_CASE("StageChoice keeps to the faster way and checks the other every 16th pass", "[model]") {
+  StageChoice c;
+  // Each way is tried once first: shared, then alone.
+  REQUIRE(c.shared());
+  c.update(80e-6);
+  REQUIRE_FALSE(c.shared());
+  c.update(95e-6);
+  CHECK(c.mean(true) == Approx(80e-6));
+  CHECK(c.mean(false) == Approx(95e-6));
+  // Shared is faster: 15 of the next 16 passes share, one runs alone.
+  auto count_shared = [&](int passes, double shared_s, double alone_s) {
+    int n = 0;
+    for (int p = 0; p < passes; ++p) {
+      const bool s = c.shared();
+      n += s;
+      c.update(s ? shared_s : alone_s);
+    }
+    return n;
+  };
+  CHECK(count_shared(16, 80e-6, 95e-6) == 15);
+  // The machine changes (the cores move apart): alone becomes the faster way, and the choice
+  // follows within a few of its checks.
+  count_shared(160, 97e-6, 64e-6);
+  CHECK(c.mean(false) < c.mean(true));
+  CHECK(count_shared(16, 97e-6, 64e-6) == 1);
+  // A pass the VM stalled counts as at most twice its way's mean; nonsense is ignored.
+  const double alone = c.mean(false);
+  REQUIRE_FALSE(c.shared());
+  c.update(1.0);
+  CHECK(c.mean(false) == Approx(0.9 * alone + 0.1 * 2 * alone));
+  const double shared_mean = c.mean(true), alone_mean = c.mean(false);
+  c.update(-1.0);
+  c.update(std::nan(""));
+  CHECK(c.mean(true) == shared_mean);
+  CHECK(c.mean(false) == alone_mean);
 }
 
 TEST_CASE("TeamSplit moves rows towards the thread that waits", "[model]") {

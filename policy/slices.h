@@ -165,35 +165,43 @@ class TeamSplit {
 // cores at each sync; alone, thread 0 runs 6 rows with nothing to exchange. Which is faster
 // follows what the VM's vCPUs pay to share data, which changes by the minute (bench/README,
 // session 16: alone 64 us against 97 shared with them far apart, 90 against 75 near), so the team
-// keeps timing both: the faster on most passes, the other every kExplore-th. Either way gives
-// the same bits (our kernels; with Eigen's the stage stays with thread 0, model.cpp).
+// keeps timing both: the faster way on most passes, the other on kTrial passes in every kPeriod.
+// The first pass after a change of way finds the other way's data in the caches and is not
+// counted. Either way gives the same bits (our kernels; with Eigen's the stage stays with thread
+// 0, model.cpp).
 class StageChoice {
  public:
-  // This pass's way: shared (true) or thread 0 alone; each way is tried once first.
+  // This pass's way: shared (true) or thread 0 alone; at first each way for two passes.
   bool shared() const {
     if (!seen_[1]) return true;
     if (!seen_[0]) return false;
     const bool best = mean_[1] <= mean_[0];
-    return pass_ % kExplore == kExplore - 1 ? !best : best;
+    return pass_ % kPeriod >= kPeriod - kTrial ? !best : best;
   }
   // The stage took `seconds` the way shared() said; on to the next pass. A pass far slower than
   // its way's mean (the VM took the core away) counts as twice the mean.
   void update(double seconds) {
     if (!(seconds >= 0)) return;
     const int way = shared() ? 1 : 0;
-    mean_[way] =
-        seen_[way] ? kKeep * mean_[way] + (1 - kKeep) * std::min(seconds, 2 * mean_[way]) : seconds;
-    seen_[way] = true;
+    if (way == last_way_) {
+      mean_[way] = seen_[way] ? kKeep * mean_[way] + (1 - kKeep) * std::min(seconds, 2 * mean_[way])
+                              : seconds;
+      seen_[way] = true;
+    }
+    last_way_ = way;
     ++pass_;
   }
-  // [alone, shared] mean seconds so far (0 before a way's first pass).
+  // The mean seconds of a way so far (0 before it is counted).
   double mean(bool shared_way) const { return mean_[shared_way ? 1 : 0]; }
 
+  static constexpr long kPeriod = 64;  // passes per check of the other way
+  static constexpr long kTrial = 4;    // passes of each check (the first not counted)
+
  private:
-  static constexpr long kExplore = 16;  // one pass in 16 checks the other way
   static constexpr double kKeep = 0.9;  // weight of the old mean in each update (~10 passes)
   double mean_[2] = {0, 0};
   bool seen_[2] = {false, false};
+  int last_way_ = -1;  // none yet
   long pass_ = 0;
 };
 

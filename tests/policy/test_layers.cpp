@@ -616,7 +616,7 @@ TEST_CASE("a team's forward gives the same bits however its rows are split", "[m
   // one-thread result; so must a run of passes that adapts them. (Without the AVX-512 kernel the
   // cuts stay equal, Eigen's rounding depending on the rows a thread takes: agreement to 1e-5.)
   // Batch 2 shares its 12 decoder rows; batch 1 (6 motor rows) shares them or leaves them to
-  // thread 0 as StageChoice says: its first two passes (below) take each way once.
+  // thread 0 as StageChoice says: its first four passes (below) take each way twice.
   const Kind kind = GENERATE(Kind::Actor, Kind::Critic);
   const int B = GENERATE(1, 2);
   INFO(kind_name(kind) << ", batch " << B);
@@ -681,31 +681,41 @@ TEST_CASE("a SpinBarrier releases its team together and says when", "[model]") {
   CHECK(waited[1] < waited[0]);
 }
 
-TEST_CASE("StageChoice keeps to the faster way and checks the other every 16th pass", "[model]") {
+TEST_CASE("StageChoice keeps to the faster way and checks the other now and then", "[model]") {
   StageChoice c;
-  // Each way is tried once first: shared, then alone.
+  const long period = StageChoice::kPeriod, trial = StageChoice::kTrial;
+  // Each way runs twice first, shared then alone; the first pass of each (the caches hold the
+  // other way's data) is not counted.
+  REQUIRE(c.shared());
+  c.update(1e-3);  // the very first pass: weights packed, everything cold
   REQUIRE(c.shared());
   c.update(80e-6);
+  REQUIRE_FALSE(c.shared());
+  c.update(500e-6);
   REQUIRE_FALSE(c.shared());
   c.update(95e-6);
   CHECK(c.mean(true) == Approx(80e-6));
   CHECK(c.mean(false) == Approx(95e-6));
-  // Shared is faster: 15 of the next 16 passes share, one runs alone.
-  auto count_shared = [&](int passes, double shared_s, double alone_s) {
-    int n = 0;
-    for (int p = 0; p < passes; ++p) {
+  // Shared is faster: in each period, trial passes run alone and the rest share.
+  auto count_shared = [&](long passes, double shared_s, double alone_s) {
+    long n = 0;
+    for (long p = 0; p < passes; ++p) {
       const bool s = c.shared();
       n += s;
       c.update(s ? shared_s : alone_s);
     }
     return n;
   };
-  CHECK(count_shared(16, 80e-6, 95e-6) == 15);
+  count_shared(period, 80e-6, 95e-6);  // to the start of a period
+  CHECK(count_shared(period, 80e-6, 95e-6) == period - trial);
+  // The first pass after each change of way does not count, however slow: the means stay put.
+  CHECK(c.mean(true) == Approx(80e-6));
+  CHECK(c.mean(false) == Approx(95e-6));
   // The machine changes (the cores move apart): alone becomes the faster way, and the choice
   // follows within a few of its checks.
-  count_shared(160, 97e-6, 64e-6);
+  count_shared(10 * period, 97e-6, 64e-6);
   CHECK(c.mean(false) < c.mean(true));
-  CHECK(count_shared(16, 97e-6, 64e-6) == 1);
+  CHECK(count_shared(period, 97e-6, 64e-6) == trial);
   // A pass the VM stalled counts as at most twice its way's mean; nonsense is ignored.
   const double alone = c.mean(false);
   REQUIRE_FALSE(c.shared());

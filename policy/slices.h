@@ -164,11 +164,11 @@ class TeamSplit {
 // thread 0. Shared, each thread runs products of 3 rows over every weight and the rows cross
 // cores at each sync; alone, thread 0 runs 6 rows with nothing to exchange. Which is faster
 // follows what the VM's vCPUs pay to share data, which changes by the minute (bench/README,
-// session 16: alone 64 us against 97 shared with them far apart, 90 against 75 near), so the team
-// keeps timing both: the faster way on most passes, the other on kTrial passes in every kPeriod.
-// The first pass after a change of way finds the other way's data in the caches and is not
-// counted. Either way gives the same bits (our kernels; with Eigen's the stage stays with thread
-// 0, model.cpp).
+// session 16: alone 91-105 us against 106-123 shared with them far apart, 92-96 against 79-91
+// near), so the team keeps timing both: the faster way on most passes, the other on kTrial
+// passes in every kPeriod. The first pass after a change of way finds the other way's data in
+// the caches and is not counted. Either way gives the same bits (our kernels; with Eigen's the
+// stage stays with thread 0, model.cpp).
 class StageChoice {
  public:
   // This pass's way: shared (true) or thread 0 alone; at first each way for two passes.

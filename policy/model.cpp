@@ -201,8 +201,8 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
     // With Eigen's products a decoder of few rows stays with thread 0: its bits depend on the rows
     // a product takes, so choosing by timing would make them depend on timing.
     const bool few_rows = few_decoder_rows(B, static_cast<int>(in.act_ids.size()), threads);
-    const bool share_few_rows = adapt && ws.decoder.shared();
-    std::chrono::steady_clock::time_point few_rows_start{};
+    const bool share_decoder = !few_rows || (adapt && ws.decoder.shared());
+    std::chrono::steady_clock::time_point decoder_start{};
     const auto start = std::chrono::steady_clock::now();
 #pragma omp parallel num_threads(threads)
     {
@@ -214,8 +214,8 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
         barrier.init(omp_get_num_threads());
       }
       rows_pass(packed, pass, in, out,
-                Team{omp_get_thread_num(), omp_get_num_threads(), &barrier, cuts, share_few_rows,
-                     &few_rows_start});
+                Team{omp_get_thread_num(), omp_get_num_threads(), &barrier, cuts, share_decoder,
+                     few_rows ? &decoder_start : nullptr});
     }
     const auto end = std::chrono::steady_clock::now();
     // Rates from the shared part of the pass only: the team's last sync ends it (a decoder of
@@ -223,8 +223,8 @@ void Model<T>::forward(Workspace<T>& ws, const Inputs<T>& in, T* out) const {
     if constexpr (adapt) {
       const auto shared_end = std::max(barrier.released(), start);  // start: the team never synced
       ws.split.update(ws.split.waited(), std::chrono::duration<double>(shared_end - start).count());
-      if (few_rows && few_rows_start > start)
-        ws.decoder.update(std::chrono::duration<double>(end - few_rows_start).count());
+      if (few_rows && decoder_start > start)
+        ws.decoder.update(std::chrono::duration<double>(end - decoder_start).count());
     }
     ws.B = B;
     return;
@@ -375,14 +375,12 @@ void Model<T>::rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out,
   encoder_rows(mm, ws.enc, ws.src.data(), P, L.encoder, L.encoder_norm, team_in);
 
   // Every decoder row reads the whole memory. A decoder of few rows (a cheetah's 6 motors at
-  // batch 1) the team may leave to thread 0 (Team::share_few_rows, chosen by timing in forward).
+  // batch 1) the team may leave to thread 0 (Team::share_decoder, chosen by timing in forward).
   team_in.sync();
-  const bool few_rows = few_decoder_rows(B, Na, team_in.nt);
-  if (few_rows && team_in.t == 0 && team_in.few_rows_start)
-    *team_in.few_rows_start = std::chrono::steady_clock::now();
-  const bool share_decoder = !few_rows || team_in.share_few_rows;
-  if (!share_decoder && team_in.t != 0) return;
-  const Team team = share_decoder ? team_in : Team{};
+  if (team_in.t == 0 && team_in.nt > 1 && team_in.decoder_start)
+    *team_in.decoder_start = std::chrono::steady_clock::now();
+  if (!team_in.share_decoder && team_in.t != 0) return;
+  const Team team = team_in.share_decoder ? team_in : Team{};
 
   // decoder input: E_act(id) (critic: [E_act ; phi(a)]) -> act_proj -> act_norm
   const int wa = L.act_proj.in;

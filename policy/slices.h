@@ -85,10 +85,10 @@ struct Team {
   // [nt + 1] where each thread's rows begin, as fractions of N from 0 to 1 (null: equal shares).
   // Fixed for a pass: every row-wise step must give a thread the same rows.
   const double* cuts = nullptr;
-  // A stage with too few rows to cut well (the batch-1 decoder): shared like the rest, or run by
-  // thread 0 alone (StageChoice); thread 0 stamps *few_rows_start as it begins it (nullable).
-  bool share_few_rows = false;
-  std::chrono::steady_clock::time_point* few_rows_start = nullptr;
+  // Whether the decoder is shared like the rest or run by thread 0 alone (a decoder of too few
+  // rows to cut well: StageChoice); thread 0 stamps *decoder_start as it begins it (nullable).
+  bool share_decoder = true;
+  std::chrono::steady_clock::time_point* decoder_start = nullptr;
   // An equal share of n tasks (attention's (sample, head) pairs).
   int lo(int n) const { return static_cast<int>(static_cast<long>(n) * t / nt); }
   int hi(int n) const { return static_cast<int>(static_cast<long>(n) * (t + 1) / nt); }

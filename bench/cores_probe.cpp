@@ -6,8 +6,8 @@
 //   remote read:  68 KB the other core has just written, then the same again, now local;
 //   shared write: 103 KB (a thread's q|k|v rows) rewritten after the other core read them,
 //                 against 103 KB no other core has touched.
-// On the 2-vCPU VMs we measure on, the round trip is ~70 ns when both vCPUs sit on one core
-// complex and 430-620 ns most of the time, when they do not (bench/README.md, session 14).
+// On the 2-vCPU VMs we measure on, the round trip is several times shorter when both vCPUs sit on
+// one core complex than when they do not (figures: bench/results/2026-12-16-cores-probe.md).
 // Not part of the build: g++ -O2 -march=native -std=c++20 -pthread -o /tmp/cores_probe
 //   bench/cores_probe.cpp && /tmp/cores_probe [CPU_A CPU_B]   (default cpus 0 and 1)
 #include <pthread.h>

@@ -2,10 +2,11 @@
 # Learning benchmark (not a CI test): trains the small preset on one cheetah and on the cheetahs
 # task, both at once (one thread each), for MINUTES of wall time each, then evaluates the trained
 # actor, a uniform random policy and the zero policy the same way (deterministic episodes, same
-# seeds) on the training bodies and the held-out ones. Writes bench/learn_results.md.
+# seeds) on the training bodies and the held-out ones. Writes REPORT (default
+# bench/results/DATE-learning.md, DATE today in UTC).
 #   MINUTES=50 STEPS=1000000 LR=3e-4 TAU=0.005 BATCH=64 CRITIC=amorpheus bench/learn.sh
 # MODEL picks the family (anymorph, amorpheus, smp), ORDER the update order (sequential as
-# ANYMORPH.md, or interleaved), RUNS which of the two runs ("cheetah cheetahs") to do;
+# docs/method.md, TD3, or interleaved), RUNS which of the two runs ("cheetah cheetahs") to do;
 # EVAL_ONLY=1 skips training and evaluates the runs already in OUT.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,7 +17,7 @@ STEPS=${STEPS:-1000000}
 EPISODES=${EPISODES:-5}
 LR=${LR:-3e-4}
 TAU=${TAU:-0.005}
-CRITIC=${CRITIC:-}   # empty: the token critic of ANYMORPH.md; amorpheus: the authors' limb critic
+CRITIC=${CRITIC:-}   # empty: the token critic (docs/method.md); amorpheus: the authors' limb critic
 BATCH=${BATCH:-64}
 MODEL=${MODEL:-anymorph}
 ORDER=${ORDER:-sequential}
@@ -42,7 +43,7 @@ for name in $RUNS; do
 done
 wait
 
-report=${REPORT:-bench/learn_results.md}
+report=${REPORT:-bench/results/$(date -u +%Y-%m-%d)-learning.md}
 {
   echo "# Learning benchmark: $(date -u +%Y-%m-%d), $MINUTES min or $STEPS steps per run, small preset"
   echo

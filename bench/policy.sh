@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Times the AnyMorph actor and one TD3 unit of work in PyTorch 1.13 (the anchor,
-# shared/tools/torch_ref.py, OpenBLAS, 1 thread as the anchor is defined) and in anymorph, back to
+# Times the AnyMorph actor and one TD3 unit of work in PyTorch 1.13 (the anchor of
+# docs/performance.md: $SHARED/tools/torch_ref.py, OpenBLAS, 1 thread) and in anymorph, back to
 # back on this machine, and prints the ratio table. Needs: apt-get install python3-torch
 # libopenblas0-pthread.
 # Usage: bench/policy.sh [ROUNDS=1]   (env: BIN=path/to/anymorph, SHARED=path/to/shared,
@@ -69,6 +69,6 @@ for k in ("fwd", "fwdbwd", "fwd1", "td3"):
         a = med(ours[t][k])
         row += f" {a:.2f} | {med(torch[k]) / a:.1f}x |"
     print(row)
-if sync:  # the batch-1 team's syncs follow where the VM's vCPUs sit (bench/README.md, session 14)
+if sync:  # the batch-1 team's syncs follow where the VM's vCPUs sit (bench/cores_probe.cpp)
     print(f"\nOne sync of the batch-1 team: {min(sync):.3f}-{max(sync):.3f} us over {len(sync)} runs")
 PY

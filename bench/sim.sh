@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Physics steps per second, one thread, per family template: anymorph (Bullet) against MuJoCo
-# 2.2.2 (shared/tools/mjbench.c), measured alternately in the same run; medians over ROUNDS.
+# 2.2.2 (the mjbench anchor of docs/performance.md, built from $SHARED/tools/mjbench.c), measured
+# alternately in the same run; medians over ROUNDS.
 # usage: bench/sim.sh   (env: ANYMORPH_BIN, ANYMORPH_SHARED_DIR, ROUNDS, STEPS, MJ_SECONDS, MJBENCH)
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
@@ -9,7 +10,7 @@ SHARED=${ANYMORPH_SHARED_DIR:-$ROOT/../shared}
 MJBENCH=${MJBENCH:-/tmp/mjbench}
 ROUNDS=${ROUNDS:-5}
 STEPS=${STEPS:-5000}  # env steps per anymorph round
-MJ_SECONDS=${MJ_SECONDS:-20}  # simulated seconds per mjbench round (PERF.md: 20; the cheetah's 20 s are 2,000 steps)
+MJ_SECONDS=${MJ_SECONDS:-20}  # simulated seconds per mjbench round (the anchor's 20; the cheetah's 20 s are 2,000 steps)
 
 [ -x "$BIN" ] || { echo "no anymorph binary at $BIN (set ANYMORPH_BIN)" >&2; exit 1; }
 if [ ! -x "$MJBENCH" ]; then

@@ -16,8 +16,8 @@ namespace {
 struct FamilyInfo {
   std::string family;
   std::string template_name;
-  // Limb type (0..3, -1 = all zeros) by template body name, BENCHMARK.md section 5. Hopper's
-  // lower_leg is a second "leg" segment.
+  // Limb type (0..3, -1 = all zeros) by template body name (docs/benchmark.md, Observations).
+  // Hopper's lower_leg is a second "leg" segment.
   std::map<std::string, int> limb_type;
 };
 

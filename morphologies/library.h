@@ -1,5 +1,5 @@
 // The benchmark's morphologies: the four embedded family templates, the 32 named variants as
-// recipes (BENCHMARK.md section 2), random variants, and name-or-path resolution.
+// recipes (docs/benchmark.md, The 32 morphologies), random variants, and name-or-path resolution.
 #pragma once
 
 #include <cstdint>
@@ -27,7 +27,7 @@ struct Recipe {
   std::string template_name;
   std::vector<Operation> ops;
 };
-// The 32 benchmark recipes, templates first then in BENCHMARK.md table order.
+// The 32 benchmark recipes, templates first then in the order of docs/benchmark.md's table.
 const std::vector<Recipe>& benchmark_recipes();
 // The 32 benchmark names, in benchmark_recipes() order.
 std::vector<std::string> benchmark_names();
@@ -51,9 +51,9 @@ void identify_family(Morphology& m);
 std::vector<Morphology> random_variants(const std::string& family, int count, uint64_t seed);
 
 // The limb view of a robot, what the limb-based baselines (Amorpheus, SMP) read: the bodies in
-// pre-order, which is the observation order (19 values per body, BENCHMARK.md section 5), and for
-// each action value, in the simulator's action order (motors stably sorted by template index), the
-// body whose hinge it drives.
+// pre-order, which is the observation order (19 values per body; docs/benchmark.md,
+// Observations), and for each action value, in the simulator's action order (motors stably sorted
+// by template index), the body whose hinge it drives.
 struct LimbView {
   std::vector<int> parent;      // [N_B] parent body, -1 for the root
   std::vector<int> children;    // [N_B] number of children

@@ -1,4 +1,5 @@
-// MJCF (MuJoCo XML) reading and writing for the planar subset of BENCHMARK.md section 1.
+// MJCF (MuJoCo XML) reading and writing for the planar subset the benchmark uses
+// (docs/benchmark.md, Families and templates).
 //
 // Read: <compiler angle coordinate inertiafromgeom>, <option timestep integrator gravity>,
 // <default> (nested classes, class= / childclass=) for joint/geom/motor, <include file>, one root

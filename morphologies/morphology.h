@@ -72,7 +72,7 @@ struct Body {
   Mat3 inertia{};     // inertia tensor about the centre of mass, body frame axes
   // Where this body sits in its family's template (for tokens and the limb-type one-hot).
   int template_index = 0;  // pre-order index of the body in the family template
-  int limb_type = -1;      // 0..3 per BENCHMARK.md section 5; -1 for "all zeros"
+  int limb_type = -1;      // 0..3 per docs/benchmark.md, Observations; -1 for "all zeros"
 };
 
 struct Option {

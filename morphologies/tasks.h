@@ -1,4 +1,4 @@
-// The eight multi-morphology tasks of the benchmark (BENCHMARK.md section 3), train / held-out.
+// The eight multi-morphology tasks of the benchmark (docs/benchmark.md, Tasks), train / held-out.
 #pragma once
 
 #include <string>
@@ -14,7 +14,7 @@ struct Task {
   std::vector<std::string> test;   // held out for zero-shot evaluation
 };
 
-// All eight tasks, in BENCHMARK.md order.
+// All eight tasks, in the order of docs/benchmark.md, Tasks.
 const std::vector<Task>& all_tasks();
 // The task names, in all_tasks() order.
 std::vector<std::string> task_names();

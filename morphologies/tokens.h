@@ -1,6 +1,6 @@
-// Morphology tokens (BENCHMARK.md section 6): a token names a sensor or a motor, not its position
-// in the vector. Families own disjoint ranges, in the fixed order cheetah, walker, humanoid,
-// hopper, custom:
+// Morphology tokens (docs/benchmark.md, Tokens): a token names a sensor or a motor, not its
+// position in the vector. Families own disjoint ranges, in the fixed order cheetah, walker,
+// humanoid, hopper, custom:
 //   observation: cheetah [0,133) walker [133,266) humanoid [266,437) hopper [437,532)
 //                custom [532,1140) (kMaxCustomBodies bodies by pre-order index)
 //   action:      cheetah [0,6) walker [6,12) humanoid [12,20) hopper [20,24)

@@ -1,5 +1,6 @@
-// Operations that make new morphologies from old ones (BENCHMARK.md section 2). Each returns a new
-// description with inertia, indices and motors consistent; errors are morph::Error.
+// Operations that make new morphologies from old ones (docs/benchmark.md, The 32 morphologies).
+// Each returns a new description with inertia, indices and motors consistent; errors are
+// morph::Error.
 #pragma once
 
 #include <string>

@@ -30,7 +30,7 @@
 namespace anymorph::policy {
 
 struct AmorpheusConfig {
-  int in = 19;        // observation values per body (BENCHMARK.md section 5)
+  int in = 19;        // observation values per body (docs/benchmark.md, Observations)
   int d_model = 128;  // token width
   int heads = 2;      // attention heads (divide d_model)
   int ff = 256;       // feed-forward width

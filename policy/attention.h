@@ -188,8 +188,7 @@ void attention_core_backward(Matmul mm, T* dQ, int lddq, T* dK, int lddk, T* dV,
     T* g = ds.data() + block * (shared ? omp_get_thread_num() : 0);      // d p, then d scores
     const T* dc = dctx + static_cast<std::size_t>(b) * Nq * d + h * dh;  // [Nq, dh]
     // p, stored by the forward and long out of the caches, is read next by columns (p^T dc).
-    // Asked for before dc v^T, it arrives while that product runs: p^T dc then takes 14 us a
-    // head at the paper's size instead of 23 (11 on p already in cache).
+    // Asked for before dc v^T, it arrives while that product runs instead of stalling p^T dc.
     prefetch_to_l2(pm, block);
     gemm<T>(mm.precision, Nq, Nk, dh, T(1), dc, d, 1, v, 1, ldv, false, nullptr, g,
             Nk);  // dc v^T
@@ -311,7 +310,7 @@ void mha_forward_rows(Matmul mm, T* out, AttentionCache<T>& c, const T* xq, cons
     if (team.nt > 1) {
       // Each thread attends with its own query rows over every head and projects them out: no
       // second sync, and rows, not heads, are what a team shares (slices.h TeamSplit). Each
-      // thread packs every head's keys for itself (~2 us a head at the paper's size).
+      // thread packs every head's keys for itself, which is cheaper than a second sync.
       team.rows(B, Nq, [&](std::size_t r, int n) {
         const std::size_t b = r / Nq, i = r % Nq;
         const T* qb = qkv + b * Nq * 3 * d;

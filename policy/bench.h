@@ -35,7 +35,7 @@ struct PolicyBenchResult {
   double actor_fwd_flops = 0, actor_fwdbwd_flops = 0, actor_fwd_b1_flops = 0, td3_unit_flops = 0;
   // What one synchronisation of AnyMorph's batch-1 team costs (team_sync_us), measured just
   // before the batch-1 timing; 0 on one thread and for the baselines. On a VM it follows where the
-  // vCPUs sit (bench/README.md, session 14): the batch-1 forward syncs its threads every layer.
+  // vCPUs sit (bench/cores_probe.cpp), and the batch-1 forward syncs its threads every layer.
   double team_sync_us = 0;
 };
 

@@ -144,9 +144,7 @@ void gemm_panels(int M, int N, int K, float alpha, const float* A, long a_rs, lo
   // on what it held before).
   thread_local std::vector<float, Eigen::aligned_allocator<float>> packed;
   // A row-major B whose columns fill whole vectors is read in place (dy^T x, p v): the kernel
-  // then needs neither padding nor a copy. (Packing such a B when its rows are strided, a head's v
-  // inside q|k|v, made the product alone 20% faster but the model's forward+backward no faster:
-  // the copy costs as much in the per-sample products.)
+  // then needs neither padding nor a copy, and the per-sample products would pay for the copy.
   const bool direct = b_cs == 1 && N % 16 == 0;
   const std::size_t need = direct ? 0 : static_cast<std::size_t>(p1 - p0) * std::min(K, kKC) * kNR;
   if (packed.size() < need) packed.resize(need);

@@ -36,11 +36,10 @@ inline void adam_element(T& p, T grad, T& m, T& v, const AdamScalars<T>& s) {
 }
 
 // Adam over [0, n) of one buffer. The compiler leaves the loop above scalar (std::sqrt's errno
-// path, scalars reloaded behind possible aliasing): 3 ns an element. The float path does the same
-// operations 16 lanes at a time, fused where GCC fuses the scalar loop's (b1 m + (a1 g),
-// b2 v + ((a2 g) g), wd p + g), so it gives the scalar loop's bits (checked on 5 M elements); the
-// division and the square root round exactly in either. The two critics' step (2.35 M parameters
-// at the paper's size) went from 7.3 to 1.7 ms on one thread, 4.5 to 1.0 ms on two.
+// path, scalars reloaded behind possible aliasing). The float path does the same operations 16
+// lanes at a time, fused where GCC fuses the scalar loop's (b1 m + (a1 g), b2 v + ((a2 g) g),
+// wd p + g), so it gives the scalar loop's bits; the division and the square root round exactly
+// in either.
 template <class T>
 void adam_range(T* p, const T* g, T* m, T* v, std::ptrdiff_t n, const AdamScalars<T>& s) {
   std::ptrdiff_t i = 0;
@@ -132,8 +131,8 @@ void Adam<T>::step(std::span<const ParamRef<T>> group) {
 }
 
 // The sum of squares is taken per chunk of each buffer (threads share the chunks) and the chunks'
-// sums added in order: the total does not depend on the thread count. One serial chain of double
-// additions over every element took 1.6 ms for the two critics' 2.35 M gradients; this, 0.1 ms.
+// sums added in order: the total does not depend on the thread count, and the chunks' chains of
+// additions run side by side instead of one serial chain over every element.
 template <class T>
 double clip_grad_norm(std::span<const std::span<T>> grads, double max_norm) {
   // per-thread scratch for the chunks' sums, grown once (a cache, not state)

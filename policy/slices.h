@@ -163,12 +163,12 @@ class TeamSplit {
 // Whether a team shares a stage of few rows (the batch-1 decoder: 6 motors) or leaves it to
 // thread 0. Shared, each thread runs products of 3 rows over every weight and the rows cross
 // cores at each sync; alone, thread 0 runs 6 rows with nothing to exchange. Which is faster
-// follows what the VM's vCPUs pay to share data, which changes by the minute (bench/README,
-// session 16: alone 91-105 us against 106-123 shared with them far apart, 92-96 against 79-91
-// near), so the team keeps timing both: the faster way on most passes, the other on kTrial
-// passes in every kPeriod. The first pass after a change of way finds the other way's data in
-// the caches and is not counted. Either way gives the same bits (our kernels; with Eigen's the
-// stage stays with thread 0, model.cpp).
+// follows what the VM's vCPUs pay to share data, which changes by the minute: sharing wins when
+// they sit on one core complex, thread 0 alone when they do not
+// (bench/results/2026-12-18-batch1-team.md). So the team keeps timing both: the faster way on
+// most passes, the other on kTrial passes in every kPeriod. The first pass after a change of way
+// finds the other way's data in the caches and is not counted. Either way gives the same bits
+// (our kernels; with Eigen's the stage stays with thread 0, model.cpp).
 class StageChoice {
  public:
   // This pass's way: shared (true) or thread 0 alone; at first each way for two passes.

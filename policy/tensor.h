@@ -67,8 +67,8 @@ void prefetch_to_l2(const T* p, std::size_t n) {
 // f(i) for i in [0, n), shared by the threads (static schedule) when worth_it and the caller is
 // not already in a parallel region (where a nested region would run on one thread anyway), else a
 // plain loop. Not `#pragma omp parallel for if (...)`: libgomp opens a region even when the
-// condition is false, and every region ends with a futex system call, 1.6 us here (3.2 us
-// nested), which for the row-wise steps of a batch-1 forward was more than their work.
+// condition is false, and every region ends with a futex system call, which costs more than
+// the row-wise steps of a batch-1 forward.
 template <class I>
 bool shares_loop(I n, bool worth_it) {  // whether parallel_for(n, worth_it, f) uses the threads
   return worth_it && n > 1 && !omp_in_parallel() && omp_get_max_threads() > 1;

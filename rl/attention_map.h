@@ -1,6 +1,6 @@
-// The attention picture (ANYMORPH.md, "Evaluation"): over one deterministic episode, the maximum
-// over time of each cell of the last decoder layer's head-averaged cross-attention, motors x
-// sensors, with the names of both.
+// The attention picture (docs/method.md, Attention picture): over one deterministic episode,
+// the maximum over time of each cell of the last decoder layer's head-averaged cross-attention,
+// motors x sensors, with the names of both.
 #pragma once
 
 #include <cstdint>
@@ -13,8 +13,8 @@
 
 namespace anymorph::rl {
 
-// "<body>:<value>" for the 19 values of each body (BENCHMARK.md section 5), bodies in pre-order:
-// x y z vx vy vz wx wy wz rx ry rz limb0..limb3 angle lo hi.
+// "<body>:<value>" for the 19 values of each body (docs/benchmark.md, Observations), bodies in
+// pre-order: x y z vx vy vz wx wy wz rx ry rz limb0..limb3 angle lo hi.
 std::vector<std::string> sensor_names(const sim::Model& m);
 // The motors' names in action order.
 std::vector<std::string> motor_names(const sim::Model& m);

@@ -1,4 +1,4 @@
-// The sensor-corruption experiment (ANYMORPH.md, "Evaluation"): sort the sensors by the mean over
+// The sensor-corruption experiment (docs/method.md, Robustness): sort the sensors by the mean over
 // a clean episode and over the motors (queries) of the last decoder layer's cross-attention, most
 // attended first; corrupt the first ceil(c * N_S) of that order with N(0,1) noise, for each
 // fraction c; one deterministic episode per morphology per seed; return against c, and the area

@@ -50,7 +50,7 @@ struct Model {
   std::vector<Eigen::Vector3d> joint_axis;    // hinge axis in the body frame (root: rooty's)
   std::vector<LinkFrame> link;
   std::vector<std::vector<ColliderGeom>> geoms;  // only geoms that can touch the floor
-  std::vector<int> limb_type;                    // 0..3 or -1 (BENCHMARK.md section 5)
+  std::vector<int> limb_type;                    // 0..3 or -1 (docs/benchmark.md, Observations)
 
   // Per generalised coordinate (nq).
   std::vector<std::string> dof_name;

@@ -1,4 +1,5 @@
-// The benchmark observation (BENCHMARK.md section 5): 19 values per body, bodies in pre-order.
+// The benchmark observation (docs/benchmark.md, Observations): 19 values per body, bodies in
+// pre-order.
 #pragma once
 
 #include <Eigen/Geometry>

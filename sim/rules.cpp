@@ -11,7 +11,7 @@
 namespace anymorph::sim {
 namespace {
 
-// BENCHMARK.md section 4, the benchmark's own constants.
+// The benchmark's own limits (docs/benchmark.md, Terminations).
 const std::map<std::string, ZLimits>& walker_table() {
   static const std::map<std::string, ZLimits> t{
       {"walker_2_main", {0.54, 1.74}},   {"walker_3_main", {0.54, 1.74}},

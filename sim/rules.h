@@ -1,6 +1,6 @@
-// Per-family environment rules (BENCHMARK.md section 4) in one place: integration step, frame
-// skip, reward weights, termination limits (with the derivation rule for new variants) and
-// reset noise.
+// Per-family environment rules in one place: integration step, frame skip, reward weights,
+// termination limits (with the derivation rule for new variants) and reset noise
+// (docs/benchmark.md, from Control and integration to Resets and episodes).
 #pragma once
 
 #include <limits>

@@ -85,7 +85,7 @@ void plot_attention(const rl::AttentionMap& a, const std::string& path) {
   h.row_labels = a.motors;
   h.col_labels = a.sensors;
   h.vmin = 0;
-  h.col_group = 19;  // one block per body (BENCHMARK.md section 5)
+  h.col_group = 19;  // one block per body (docs/benchmark.md, Observations)
   h.vmax = std::max(1e-6, *std::max_element(a.max.begin(), a.max.end()));
   // Cells at least 9 px wide so that every sensor name stays legible; rows a little taller.
   const int width = std::max(900, 200 + 9 * a.n_s + 150);

@@ -27,7 +27,8 @@ std::string slurp(const std::string& path) {
   return ss.str();
 }
 
-// template -> ordered (body, mass) from MuJoCo 2.2.2 (shared/reference/template_masses.json).
+// template -> ordered (body, mass) from MuJoCo 2.2.2 (reference/template_masses.json in the
+// fixtures folder, ANYMORPH_SHARED_DIR).
 std::map<std::string, std::vector<std::pair<std::string, double>>> reference_masses() {
   const std::string json =
       slurp(std::string(ANYMORPH_SHARED_DIR) + "/reference/template_masses.json");

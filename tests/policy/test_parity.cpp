@@ -1,5 +1,6 @@
-// Parity with PyTorch 1.13 (fixtures written by shared/tools/torch_ref.py): outputs, the last
-// cross-attention, input gradients and every parameter gradient of the actor and the critic.
+// Parity with PyTorch 1.13 (fixtures in ANYMORPH_SHARED_DIR, written by the PyTorch anchor of
+// docs/performance.md): outputs, the last cross-attention, input gradients and every parameter
+// gradient of the actor and the critic.
 #include <catch2/catch.hpp>
 #include <cstdio>
 

@@ -272,7 +272,8 @@ TEST_CASE("the derivation rule for new variants scales the lower limit with the 
   CHECK(z.lo == Approx(0.6));
   CHECK(z.hi == Approx(1.8));
   CHECK_THROWS_WITH(derive_z_limits({0.8, 2.0}, 1.2, -0.1), Catch::Contains("stand heights"));
-  // Against the benchmark's own constants, applied to the table's variants (README: within 0.13).
+  // Against the benchmark's own constants, applied to the table's variants (sim/README.md: within
+  // 0.13).
   for (const char* name : {"walker_2_main", "walker_3_main", "walker_4_main", "walker_5_main"}) {
     const morph::Morphology v = morph::make_benchmark(name);
     const morph::Morphology& t = morph::family_template("walker");

@@ -47,7 +47,7 @@ report=${REPORT:-bench/results/$(date -u +%Y-%m-%d)-learning.md}
 {
   echo "# Learning benchmark: $(date -u +%Y-%m-%d), $MINUTES min or $STEPS steps per run, small preset"
   echo
-  echo "Command: \`MINUTES=$MINUTES STEPS=$STEPS LR=$LR TAU=$TAU BATCH=$BATCH MODEL=$MODEL CRITIC=$CRITIC ORDER=$ORDER RUNS=\"$RUNS\" bench/learn.sh\` (other TD3 settings as ANYMORPH.md, start steps 5000); $EPISODES deterministic episodes per body."
+  echo "Command: \`MINUTES=$MINUTES STEPS=$STEPS LR=$LR TAU=$TAU BATCH=$BATCH MODEL=$MODEL CRITIC=$CRITIC ORDER=$ORDER RUNS=\"$RUNS\" bench/learn.sh\` (other TD3 settings as docs/method.md, start steps 5000); $EPISODES deterministic episodes per body."
   for name in $RUNS; do
     if [ ! -f "$OUT/$name/actor.safetensors" ]; then
       echo; echo "## $name: no checkpoint yet (the run did not finish a collection round)"; continue

@@ -1,6 +1,8 @@
-// The sinusoidal feature map phi of AnyMorph (ANYMORPH.md):
+// The sinusoidal feature map phi of AnyMorph (docs/method.md, phi features):
 //   phi(x) = [cos(k_0 x), sin(k_0 x), ..., cos(k_{M/2-1} x), sin(k_{M/2-1} x)],
-//   k_i = 0.1 * 10^(4 i / (M/2 - 1)).
+//   k_i = 0.1 * 10^(4 i / (M/2 - 1))   (frequencies 0.1 ... 1000).
+// A lower top frequency k_max spreads the M/2 frequencies over 0.1 ... k_max instead; the token
+// critic uses it for its action features, whose derivative is the actor's only learning signal.
 #pragma once
 #include <cmath>
 #include <cstddef>
@@ -14,13 +16,21 @@ namespace anymorph::policy {
 
 inline constexpr int kMaxPhiFeatures = 1024;  // M bound: the frequencies live on the stack
 
-inline double phi_frequency(int i, int M) {
-  return 0.1 * std::pow(10.0, 4.0 * i / (M / 2 - 1));
+inline constexpr double kPhiMinFrequency = 0.1;
+inline constexpr double kPhiMaxFrequency = 1000;  // the paper's top frequency
+
+inline double phi_frequency(int i, int M, double k_max = kPhiMaxFrequency) {
+  // The paper's decades are written as the literal 4 so that its frequencies keep their bits.
+  const double decades = k_max == kPhiMaxFrequency ? 4.0 : std::log10(k_max / kPhiMinFrequency);
+  return kPhiMinFrequency * std::pow(10.0, decades * i / (M / 2 - 1));
 }
-inline void phi_frequencies(double* k, int M) {
+inline void phi_frequencies(double* k, int M, double k_max = kPhiMaxFrequency) {
   if (M < 4 || M % 2 || M > kMaxPhiFeatures)
     throw std::invalid_argument("phi: M must be even and in [4, 1024], got " + std::to_string(M));
-  for (int i = 0; i < M / 2; ++i) k[i] = phi_frequency(i, M);
+  if (!(k_max > kPhiMinFrequency) || !std::isfinite(k_max))
+    throw std::invalid_argument("phi: the top frequency must be finite and above 0.1, got " +
+                                std::to_string(k_max));
+  for (int i = 0; i < M / 2; ++i) k[i] = phi_frequency(i, M, k_max);
 }
 
 namespace detail {
@@ -40,19 +50,19 @@ inline double sin_half_pi(double y) {
 }  // namespace detail
 
 // One row of float features, o [2H] = (cos k_0 x, sin k_0 x, ...), as phi_forward's float path
-// computes them, 8 frequencies at a time on AVX-512 (features.cpp; the compiler left the loop
-// below scalar: 5 ns per pair). Returns false (nothing written) without AVX-512.
+// computes them, 8 frequencies at a time on AVX-512 (features.cpp; the compiler leaves the loop
+// below scalar). Returns false (nothing written) without AVX-512.
 bool phi_row_f32(float* o, double x, const double* k, int H);
 
 // out [R, ldout] columns [0, M) = phi(x [R]). The argument k x is formed in double: at k = 1000 a
 // float product would already be off by ~1e-4 rad. For float outputs the sine and cosine are then
-// a reduction to [-pi, pi] and a polynomial (accurate to ~1e-11, far below float's rounding):
-// libm's sincos per feature was a tenth of a TD3 update. Double outputs keep libm, so parity
-// checks in double compare against std::sin/cos exactly.
+// a reduction to [-pi, pi] and a polynomial (accurate to ~1e-11, far below float's rounding),
+// much cheaper than libm's sincos per feature. Double outputs keep libm, so parity checks in
+// double compare against std::sin/cos exactly.
 template <class T>
-void phi_forward(T* out, int ldout, const T* x, int R, int M) {
+void phi_forward(T* out, int ldout, const T* x, int R, int M, double k_max = kPhiMaxFrequency) {
   double k[kMaxPhiFeatures / 2];
-  phi_frequencies(k, M);
+  phi_frequencies(k, M, k_max);
   const int H = M / 2;
   parallel_for(R, static_cast<long>(R) * M >= 65536, [&](int r) {
     T* o = out + static_cast<std::size_t>(r) * ldout;
@@ -80,9 +90,10 @@ void phi_forward(T* out, int ldout, const T* x, int R, int M) {
 // dx [R] += dphi . phi'(x), with phi' from the stored features f = phi(x) [R, ldf]:
 // d cos(kx) = -k sin(kx), d sin(kx) = k cos(kx).
 template <class T>
-void phi_backward(T* dx, const T* dphi, int lddphi, const T* f, int ldf, int R, int M) {
+void phi_backward(T* dx, const T* dphi, int lddphi, const T* f, int ldf, int R, int M,
+                  double k_max = kPhiMaxFrequency) {
   double kd[kMaxPhiFeatures / 2];
-  phi_frequencies(kd, M);
+  phi_frequencies(kd, M, k_max);
   parallel_for(R, static_cast<long>(R) * M >= 65536, [&](int r) {
     const T* d = dphi + static_cast<std::size_t>(r) * lddphi;
     const T* fr = f + static_cast<std::size_t>(r) * ldf;

@@ -54,6 +54,9 @@ void ModelConfig::validate() const {
        "must be positive and divide d_model");
   need(ff > 0, "ff", ff, "must be positive");
   need(layers > 0, "layers", layers, "must be positive");
+  if (!(act_k_max > kPhiMinFrequency) || !std::isfinite(act_k_max))
+    throw std::invalid_argument("model: act_k_max = " + std::to_string(act_k_max) +
+                                " must be finite and above 0.1");
 }
 
 ModelLayout::ModelLayout(const ModelConfig& c, Kind k) : cfg(c), kind(k) {
@@ -387,7 +390,7 @@ void Model<T>::rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out,
   team.rows(B, Na, [&](std::size_t r, int n) {
     T* xa = ws.xa.data() + r * wa;
     embedding_rows(ws.xa.data(), wa, act_ids, Na, r, n, P, L.act_embedding);
-    if (critic) phi_forward(xa + D, wa, in.action + r, n, M);
+    if (critic) phi_forward(xa + D, wa, in.action + r, n, M, c.act_k_max);
     linear_forward(mm, ws.tgt0.data() + r * d, xa, P, L.act_proj, n);
     layernorm_forward(ws.tgt.data() + r * d, ws.tgt_m.data() + r, ws.tgt_s.data() + r,
                       ws.tgt0.data() + r * d, P, L.act_norm, n);
@@ -458,7 +461,7 @@ void Model<T>::backward_pass(Matmul mm, Pass<T>& ws, const T* dout, const Backwa
     linear_backward(mm, ws.dxa.data(), dP, ws.dtgt.data(), ws.xa.data(), P, L.act_proj, Ra);
     if (dP) embedding_backward(dP, ws.dxa.data(), wa, ws.act_ids.data(), Na, B, L.act_embedding);
     if (req.d_action)
-      phi_backward(req.d_action, ws.dxa.data() + D, wa, ws.xa.data() + D, wa, Ra, M);
+      phi_backward(req.d_action, ws.dxa.data() + D, wa, ws.xa.data() + D, wa, Ra, M, c.act_k_max);
   }
   if (!need_encoder) return;
 

@@ -1,4 +1,4 @@
-// The AnyMorph actor and token critic (ANYMORPH.md, /work/shared/tools/torch_ref.py).
+// The AnyMorph actor and token critic (docs/method.md, Actor and Token critic).
 //
 //   obs tokens  [E_obs(id_i) ; phi(s_i)]                 -> obs_proj -> obs_norm -> encoder -> mem
 //   act tokens  [E_act(id_j)]  (critic: [E_act ; phi(a_j)]) -> act_proj -> act_norm -> decoder(mem)
@@ -46,14 +46,18 @@ struct ModelConfig {
   int heads = 2;      // attention heads (divide d_model)
   int ff = 256;       // feed-forward width
   int layers = 3;     // encoder layers = decoder layers
+  // Critic only: top phi frequency of the action features (rad per unit of action). The paper's
+  // 1000 makes dQ/da, the actor's only signal, oscillate with the action; a few rad keeps it
+  // smooth.
+  double act_k_max = 1000;
 
   // The paper's sizes (Table "model hyperparameters").
   static ModelConfig paper() { return {}; }
-  // CPU-scale RL (the main job, bench/learn.sh): D 16, M 32, d 32, 2 heads, ff 64, 1+1 layers.
-  // An update costs ~1/25 of the paper model's (the encoder's self-attention over every sensor
-  // dominates, and it scales with d and depth), so a 2-core machine runs ~10 TD3 updates a second
-  // on a 133-sensor cheetah, while the model keeps every part of the architecture: token
-  // embeddings, phi over 0.1 ... 1000 (16 frequencies), encoder, cross-attending decoder, head.
+  // CPU-scale RL (the main job, the learning benchmark): D 16, M 32, d 32, 2 heads, ff 64, 1+1
+  // layers. The encoder's self-attention over every sensor dominates an update and scales with d
+  // and depth, so this size makes TD3 affordable on two cores while keeping every part of the
+  // architecture: token embeddings, phi over 0.1 ... 1000 (16 frequencies), encoder,
+  // cross-attending decoder, head.
   static ModelConfig small() { return {4096, 512, 16, 32, 32, 2, 64, 1}; }
   void validate() const;  // throws std::invalid_argument naming the bad field
   bool operator==(const ModelConfig&) const = default;

@@ -1,5 +1,8 @@
 #include "policy/network.h"
 
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <stdexcept>
 
 namespace anymorph::policy {
@@ -50,6 +53,29 @@ int metadata_int(const std::map<std::string, std::string>& md, const std::string
   }
   throw std::runtime_error(path + ": __metadata__ '" + key + "' = '" + it->second +
                            "' is not an integer");
+}
+
+double metadata_double(const std::map<std::string, std::string>& md, const std::string& key,
+                       const std::string& path, double fallback) {
+  const auto it = md.find(key);
+  if (it == md.end()) return fallback;
+  try {
+    std::size_t used = 0;
+    const double v = std::stod(it->second, &used);
+    if (used == it->second.size() && std::isfinite(v)) return v;
+  } catch (const std::exception&) {
+  }
+  throw std::runtime_error(path + ": __metadata__ '" + key + "' = '" + it->second +
+                           "' is not a finite number");
+}
+
+std::string metadata_number(double v) {
+  char buf[32];
+  for (int digits = 6; digits <= 17; ++digits) {
+    std::snprintf(buf, sizeof buf, "%.*g", digits, v);
+    if (std::strtod(buf, nullptr) == v) break;
+  }
+  return buf;
 }
 
 }  // namespace anymorph::policy

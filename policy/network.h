@@ -177,5 +177,11 @@ std::vector<int> child_counts(std::span<const int> parent);
 // An integer size from safetensors __metadata__; throws naming the file and the key.
 int metadata_int(const std::map<std::string, std::string>& md, const std::string& key,
                  const std::string& path);
+// A real number from __metadata__, or `fallback` where the key is absent (files written before
+// the key existed); a present value that is not a finite number throws naming file and key.
+double metadata_double(const std::map<std::string, std::string>& md, const std::string& key,
+                       const std::string& path, double fallback);
+// The shortest text that reads back as the same double.
+std::string metadata_number(double v);
 
 }  // namespace anymorph::policy

@@ -4,6 +4,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "policy/features.h"
 #include "policy/safetensors.h"
 
 namespace anymorph::policy {
@@ -47,7 +48,8 @@ std::map<std::string, std::string> AnyMorphNetwork<T>::metadata() const {
           {"d", std::to_string(c.d_model)},
           {"heads", std::to_string(c.heads)},
           {"ff", std::to_string(c.ff)},
-          {"layers", std::to_string(c.layers)}};
+          {"layers", std::to_string(c.layers)},
+          {"act_k_max", metadata_number(c.act_k_max)}};
 }
 
 template <class T>
@@ -224,6 +226,7 @@ NetworkSpec spec_from_string(const std::string& text, const std::string& source)
     s.anymorph.heads = metadata_int(md, "heads", source);
     s.anymorph.ff = metadata_int(md, "ff", source);
     s.anymorph.layers = metadata_int(md, "layers", source);
+    s.anymorph.act_k_max = metadata_double(md, "act_k_max", source, kPhiMaxFrequency);
   }
   return s;
 }

@@ -8,6 +8,9 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "policy/features.h"
+#include "policy/network.h"
+
 namespace anymorph::policy {
 
 static_assert(std::endian::native == std::endian::little, "safetensors I/O assumes little endian");
@@ -434,6 +437,7 @@ void save_model(const std::string& path, const Model<T>& model, DType dtype) {
                  {"M", std::to_string(c.M)},          {"d", std::to_string(c.d_model)},
                  {"heads", std::to_string(c.heads)},  {"ff", std::to_string(c.ff)},
                  {"layers", std::to_string(c.layers)}};
+  if (model.kind() == Kind::Critic) st.metadata["act_k_max"] = metadata_number(c.act_k_max);
   for (const TensorSpec& s : model.tensors().specs())
     st.add(s.name, dtype, s.shape, model.params().data() + s.offset);
   write_safetensors(path, st);
@@ -480,6 +484,7 @@ std::pair<ModelConfig, Kind> checkpoint_config(const SafeTensors& st, const std:
   c.heads = meta_int("heads", 2);
   c.ff = meta_int("ff", static_cast<int>(l1[0]));
   c.layers = meta_int("layers", layers);
+  c.act_k_max = metadata_double(md, "act_k_max", path, kPhiMaxFrequency);
   Kind kind = pa[1] > ea[1] ? Kind::Critic : Kind::Actor;
   if (auto it = md.find("kind"); it != md.end()) {
     if (it->second == "actor")

@@ -117,6 +117,9 @@ std::string eval_json(const EvalResult& r) {
       std::snprintf(buf, sizeof buf, "%s%.6g", e ? "," : "", m.returns[e]);
       out += buf;
     }
+    out += "],\"lengths\":[";
+    for (std::size_t e = 0; e < m.lengths.size(); ++e)
+      out += (e ? "," : "") + std::to_string(m.lengths[e]);
     out += "]}";
   }
   std::snprintf(buf, sizeof buf, "],\"overall_mean_return\":%.6g,\"overall_ci95\":%.6g}",

@@ -13,12 +13,16 @@
 
 namespace anymorph::rl {
 
+// Every evaluation runs the benchmark's full episodes, whatever time limit training used, so that
+// returns compare across runs and with published numbers.
+inline constexpr int kBenchmarkEpisodeSteps = 1000;
+
 struct EvalOptions {
   std::string policy = "actor";  // "actor" (deterministic, no noise), "random" or "zero"
   int episodes = 10;             // per morphology
   uint64_t seed = 1'000'003;     // episode seeds: distinct from any training seed stream
   int threads = 2;
-  int max_episode_steps = 1000;
+  int max_episode_steps = kBenchmarkEpisodeSteps;
 };
 
 struct MorphEval {

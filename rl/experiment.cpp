@@ -101,7 +101,7 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
           EvalOptions eo;
           eo.episodes = opt.eval_episodes;
           eo.threads = cfg.threads;
-          eo.max_episode_steps = cfg.max_episode_steps;
+          eo.max_episode_steps = kBenchmarkEpisodeSteps;
           s.zero_shot = evaluate(actor.get(), test, eo);
           s.zero_shot.split = "test";
           write_text_file(s.dir + "/eval_test_actor.json", eval_json(s.zero_shot) + "\n");
@@ -112,7 +112,7 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
       RobustnessOptions ro;
       ro.fractions = opt.fractions;
       ro.seeds = {1'000'003 + seed};  // one deterministic episode per morphology per seed
-      ro.max_episode_steps = cfg.max_episode_steps;
+      ro.max_episode_steps = kBenchmarkEpisodeSteps;
       ro.threads = cfg.threads;
       s.robust = robustness(*actor, training_morphologies(cfg), ro);
       s.robust.split = "train";

@@ -180,7 +180,7 @@ ZeroShot zero_shot(const std::vector<RunGroup>& groups, const std::string& split
         EvalOptions opt;
         opt.episodes = episodes;
         opt.threads = threads;
-        opt.max_episode_steps = cfg.max_episode_steps;
+        opt.max_episode_steps = kBenchmarkEpisodeSteps;
         EvalResult r = evaluate(actor.get(), split_morphologies(cfg, split), opt);
         r.split = split;
         write_text_file(path, eval_json(r) + "\n");

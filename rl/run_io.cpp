@@ -185,6 +185,8 @@ void save_actor(const std::string& run_dir, const policy::Network<float>& actor,
 
 namespace {
 std::string actor_path(const std::string& run_dir) {
+  if (!fs::is_directory(run_dir))
+    throw std::runtime_error("run directory " + run_dir + " does not exist");
   const std::string path = run_dir + "/actor.safetensors";
   if (!fs::exists(path))
     throw std::runtime_error(run_dir + " is not a complete run: " + path +

@@ -14,7 +14,7 @@ using policy::Network;
 
 double effective_lr(const Td3Config& cfg) {
   if (cfg.lr >= 0) return cfg.lr;
-  return cfg.model == "anymorph" ? 5e-5 : 1e-4;  // ANYMORPH.md, "TD3"
+  return cfg.model == "anymorph" ? 5e-5 : 1e-4;  // docs/method.md, TD3 settings
 }
 
 double effective_grad_clip(const Td3Config& cfg) {
@@ -22,17 +22,25 @@ double effective_grad_clip(const Td3Config& cfg) {
   return cfg.model == "smp" ? 0.0 : 0.1;  // SMP's released code does not clip
 }
 
-policy::ModelConfig model_config_for(const Td3Config& cfg) {
-  if (cfg.preset == "paper") return policy::ModelConfig::paper();
-  if (cfg.preset == "small") return policy::ModelConfig::small();
-  if (cfg.preset == "tiny") {
+namespace {
+policy::ModelConfig preset_config(const std::string& preset) {
+  if (preset == "paper") return policy::ModelConfig::paper();
+  if (preset == "small") return policy::ModelConfig::small();
+  if (preset == "tiny") {
     // For tests and smoke runs only: every code path of the paper model at a negligible cost.
     policy::ModelConfig c = policy::ModelConfig::small();
     c.D = 8, c.M = 8, c.d_model = 16, c.heads = 2, c.ff = 32, c.layers = 1;
     return c;
   }
-  throw std::invalid_argument("unknown preset '" + cfg.preset +
-                              "' (expected paper, small or tiny)");
+  throw std::invalid_argument("unknown preset '" + preset + "' (expected paper, small or tiny)");
+}
+}  // namespace
+
+policy::ModelConfig model_config_for(const Td3Config& cfg) {
+  policy::ModelConfig c = preset_config(cfg.preset);
+  c.act_k_max = cfg.critic_act_k_max;
+  c.validate();
+  return c;
 }
 
 policy::NetworkSpec network_spec_for(const Td3Config& cfg, int max_children) {
@@ -199,6 +207,22 @@ void Td3Learner::actor_update(const MorphSpec& spec, const Batch& b, UpdateStats
 
   stats.actor_loss += -q / double(n);
   ++stats.actor_updates;
+}
+
+void Td3Learner::critic_value_and_grad(const MorphSpec& spec, const float* state,
+                                       const float* action, int batch, float* q, float* dq_da) {
+  const int A = spec.act_dim();
+  const std::size_t n = std::size_t(batch) * A;
+  q1_.resize(n), dq1_.resize(n);
+  critic1_->forward(*ws_q1_, spec.inputs(state, action, batch), q1_.data());
+  for (int i = 0; i < batch; ++i) {
+    double sum = 0;
+    for (int j = 0; j < A; ++j) sum += q1_[std::size_t(i) * A + j];
+    q[i] = float(sum / A);
+  }
+  std::fill(dq1_.begin(), dq1_.end(), float(1.0 / A));
+  std::fill(dq_da, dq_da + n, 0.f);
+  critic1_->backward(*ws_q1_, dq1_.data(), {.param_grads = false, .d_action = dq_da});
 }
 
 namespace {

@@ -23,16 +23,18 @@ struct Td3Config {
   std::vector<std::string> morphs;  // explicit training morphologies (overrides the task)
   std::string model = "anymorph";   // policy family: anymorph, amorpheus or smp (policy/networks.h)
   std::string preset = "small";     // model size: "paper", "small" or "tiny" (model_config_for)
-  // Critic family: empty = the model's own (AnyMorph: the token critic of ANYMORPH.md); e.g.
+  // Critic family: empty = the model's own (AnyMorph: the token critic, docs/method.md); e.g.
   // "amorpheus" pairs the AnyMorph actor with Amorpheus's limb critic, as the authors' runs did.
   std::string critic;
+  // Token critic only: top phi frequency of its action features (policy::ModelConfig::act_k_max).
+  double critic_act_k_max = 1000;
   int64_t total_steps = 200'000;  // environment steps, summed over morphologies
   uint64_t seed = 0;
   int threads = 2;                    // environment and learner threads
   int64_t checkpoint_every = 20'000;  // environment steps between checkpoints
   bool save_replay = true;            // store the replay buffers in checkpoints (exact resume)
   int max_episode_steps = 1000;       // time limit (truncation, not termination)
-  // --- TD3 (ANYMORPH.md, "TD3 hyperparameters") ---
+  // --- TD3 (docs/method.md, TD3 settings) ---
   int batch_size = 100;
   double discount = 0.99;
   double tau = 0.046;                 // Polyak factor of the target networks
@@ -42,7 +44,7 @@ struct Td3Config {
   int policy_freq = 2;                // critic updates per actor (and target) update
   int64_t start_steps = 10'000;       // initial steps of uniform random actions
   int64_t replay_total = 10'000'000;  // transitions, split evenly over the morphologies
-  // Order of a round's updates. "sequential" (ANYMORPH.md, the authors' code): all of one
+  // Order of a round's updates. "sequential" (docs/method.md, Training schedule): all of one
   // morphology's updates, then the next's. "interleaved": the same updates on the same buffers,
   // one morphology after another per update, so the shared networks are not pulled towards each
   // body in turn for a thousand steps at a time.
@@ -53,7 +55,7 @@ struct Td3Config {
   double lr = -1;         // Adam, actor and critics
   double grad_clip = -1;  // gradient-norm clip (actor and critics separately); 0 disables it
   // Float products of every network (policy/gemm.h): "highest" (float) or "medium" (bfloat16
-  // operands, float accumulation: up to 1.4x faster updates at the paper's size, ~1e-2 error).
+  // operands, float accumulation: faster at the paper's size, ~1e-2 error).
   std::string matmul_precision = "highest";
 };
 
@@ -70,6 +72,8 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("model", c.model, "policy family: anymorph, amorpheus or smp");
   v("preset", c.preset, "model size: paper or small");
   v("critic", c.critic, "critic family (empty: the model's own; amorpheus: the authors' runs)");
+  v("critic_act_k_max", c.critic_act_k_max,
+    "token critic: top phi frequency of the action features (the paper: 1000)");
   v("steps", c.total_steps, "environment steps, summed over morphologies");
   v("seed", c.seed, "random seed");
   v("threads", c.threads, "threads for environments and learner");
@@ -86,7 +90,7 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("start_steps", c.start_steps, "initial steps of uniform random actions");
   v("replay_total", c.replay_total, "replay capacity, split over morphologies");
   v("update_order", c.update_order,
-    "sequential (ANYMORPH.md: one morphology's updates after another's) or interleaved");
+    "sequential (the authors' schedule: one morphology's updates after another's) or interleaved");
   v("lr", c.lr, "Adam learning rate (< 0: the model's, anymorph 5e-5, amorpheus and smp 1e-4)");
   v("grad_clip", c.grad_clip,
     "gradient-norm clip (0: none; < 0: the model's, 0.1 for anymorph and amorpheus, none for smp)");
@@ -145,6 +149,11 @@ class Td3Learner {
 
   // Deterministic action of the current actor: state [B, N_S] -> action [B, N_A].
   void act(const MorphSpec& spec, const float* state, int batch, float* action);
+
+  // J(s, a) = mean over motors of Q1(s, a) for each of `batch` samples, and dJ/da: state
+  // [B, N_S], action [B, N_A] -> q [B], dq_da [B, N_A] (the signal the actor update follows).
+  void critic_value_and_grad(const MorphSpec& spec, const float* state, const float* action,
+                             int batch, float* q, float* dq_da);
 
   policy::Network<float>& actor() { return *actor_; }
   const policy::Network<float>& actor() const { return *actor_; }

@@ -1,6 +1,7 @@
-// The AnyMorph training schedule, for every model family (ANYMORPH.md, "TD3"): all training
-// morphologies collect one episode each in lockstep; then, for each morphology in turn, as many TD3
-// updates on its own buffer as steps were collected in total divided by the number of morphologies.
+// The AnyMorph training schedule, for every model family (docs/method.md, Training schedule): all
+// training morphologies collect one episode each in lockstep; then, for each morphology in turn, as
+// many TD3 updates on its own buffer as steps were collected in total divided by the number of
+// morphologies.
 #include "rl/trainer.h"
 
 #include <omp.h>

@@ -19,6 +19,7 @@
 #include "morphologies/library.h"
 #include "rl/attention_map.h"
 #include "rl/episode.h"
+#include "rl/evaluate.h"
 #include "rl/experiment.h"
 #include "rl/robustness.h"
 #include "rl/run_io.h"
@@ -167,7 +168,7 @@ void add_experiment_commands(CLI::App& app) {
       rl::RobustnessOptions opt;
       if (!a->fractions.empty()) opt.fractions = rl::parse_fractions(a->fractions, "--fractions");
       opt.seeds = parse_seeds(a->seeds, "--seeds");
-      opt.max_episode_steps = cfg.max_episode_steps;
+      opt.max_episode_steps = rl::kBenchmarkEpisodeSteps;
       opt.threads = a->threads;
       omp_set_num_threads(a->threads);
       rl::RobustnessResult r = rl::robustness(*actor, rl::split_morphologies(cfg, a->split), opt);
@@ -216,7 +217,7 @@ void add_experiment_commands(CLI::App& app) {
       const std::string out = a->out.empty() ? a->run + "/attention_" + m.name + ".png" : a->out;
       require_png(out, "--out");
       make_parent(out);
-      const rl::AttentionMap am = rl::attention_map(actor, m, a->seed, cfg.max_episode_steps);
+      const rl::AttentionMap am = rl::attention_map(actor, m, a->seed, rl::kBenchmarkEpisodeSteps);
       rl::write_text_file(stem_of(out) + ".csv", rl::attention_csv(am));
       draw::plot_attention(am, out);
       std::printf("%s: %d motors x %d sensors, return %.1f over %d steps\nwrote %s and %s.csv\n",
@@ -294,11 +295,10 @@ void add_experiment_commands(CLI::App& app) {
         std::printf("wrote %s\n", out.c_str());
         return;
       }
-      const rl::Td3Config cfg = rl::read_run_config(a->run);
       const std::unique_ptr<policy::Network<float>> actor = rl::load_policy(a->run);
       rl::EpisodeOptions eo;
       eo.seed = a->seed;
-      eo.max_steps = cfg.max_episode_steps;
+      eo.max_steps = rl::kBenchmarkEpisodeSteps;
       eo.frame_every = 1;
       const rl::EpisodeTrace tr = rl::run_episode(*actor, m, eo);
       auto scene = [&](std::size_t i) {

@@ -14,6 +14,7 @@
 #include "morphologies/tasks.h"
 #include "policy/networks.h"
 #include "policy/safetensors.h"
+#include "rl/critic_probe.h"
 #include "rl/evaluate.h"
 #include "rl/run_io.h"
 #include "rl/trainer.h"
@@ -122,7 +123,7 @@ void add_rl_commands(CLI::App& app) {
         "eval", "Evaluate a run: deterministic episodes, mean return and 95% CI per morphology");
     struct Args {
       std::string run, split = "test", policy = "actor";
-      int episodes = 10, threads = 2;
+      int episodes = 10, threads = 2, max_episode_steps = rl::kBenchmarkEpisodeSteps;
       bool json = false;
       uint64_t seed = 1'000'003;
     };
@@ -136,6 +137,10 @@ void add_rl_commands(CLI::App& app) {
         ->check(CLI::IsMember({"actor", "random", "zero"}));
     cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
     cmd->add_option("--seed", a->seed, "episode seed base")->capture_default_str();
+    cmd->add_option("--max-episode-steps", a->max_episode_steps,
+                    "episode time limit (the benchmark's, whatever the run trained with)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
     cmd->add_flag("--json", a->json, "print JSON instead of the table");
     cmd->callback([a]() {
       const rl::Td3Config cfg = rl::read_run_config(a->run);
@@ -147,7 +152,7 @@ void add_rl_commands(CLI::App& app) {
       opt.episodes = a->episodes;
       opt.seed = a->seed;
       opt.threads = a->threads;
-      opt.max_episode_steps = cfg.max_episode_steps;
+      opt.max_episode_steps = a->max_episode_steps;
       rl::EvalResult r = rl::evaluate(actor.get(), rl::split_morphologies(cfg, a->split), opt);
       r.split = a->split;
       const std::string json = rl::eval_json(r);
@@ -158,6 +163,34 @@ void add_rl_commands(CLI::App& app) {
         std::printf("%s split, %s policy, %d episodes each (%s)\n%s", a->split.c_str(),
                     a->policy.c_str(), a->episodes, a->run.c_str(), rl::eval_table(r).c_str());
       }
+    });
+  }
+  // --- probe critic ---
+  {
+    CLI::App* probe = app.add_subcommand("probe", "Diagnostics of a trained run");
+    probe->require_subcommand(1);
+    CLI::App* cmd = probe->add_subcommand(
+        "critic", "Does the critic's dQ/da agree with finite differences of Q along the action?");
+    struct Args {
+      std::string run;
+      rl::CriticProbeOptions opt;
+      bool json = false;
+    };
+    auto a = std::make_shared<Args>();
+    cmd->add_option("--run", a->run, "run directory (with checkpoint.bin)")->required();
+    cmd->add_option("--states", a->opt.states, "states per training morphology")
+        ->capture_default_str();
+    cmd->add_option("--steps", a->opt.steps, "finite-difference step sizes")
+        ->delimiter(',')
+        ->capture_default_str();
+    cmd->add_option("--seed", a->opt.seed, "rollout seed")->capture_default_str();
+    cmd->add_option("--threads", a->opt.threads, "threads")->capture_default_str();
+    cmd->add_flag("--json", a->json, "print JSON instead of the table");
+    cmd->callback([a]() {
+      const rl::CriticProbeResult r = rl::probe_critic(a->run, a->opt);
+      const std::string json = rl::critic_probe_json(r);
+      rl::write_text_file(a->run + "/critic_probe.json", json + "\n");
+      std::printf("%s", a->json ? (json + "\n").c_str() : rl::critic_probe_table(r).c_str());
     });
   }
   // --- act ---

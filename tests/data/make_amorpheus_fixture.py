@@ -12,7 +12,7 @@ import json, math, os, struct, sys
 import torch
 import torch.nn as nn
 
-OBS = 19  # observation values per body (BENCHMARK.md section 5)
+OBS = 19  # observation values per body (docs/benchmark.md, Observations)
 
 
 class Amorpheus(nn.Module):

@@ -196,6 +196,38 @@ TEST_CASE("relu, tanh and phi backward match finite differences", "[layers]") {
   check_gradient("phi", s, ds, phi_loss, 1e-6, 300, 1e-7);
 }
 
+TEST_CASE("phi with a lower top frequency spans 0.1 ... k_max and keeps its derivative",
+          "[layers]") {
+  const int M = 10, H = M / 2, R = 5;
+  // The paper's frequencies keep their bits whether or not k_max is given.
+  for (int i = 0; i < H; ++i)
+    CHECK(phi_frequency(i, M, 1000) == 0.1 * std::pow(10.0, 4.0 * i / (H - 1)));
+  CHECK(phi_frequency(0, M, 3) == Approx(0.1));
+  CHECK(phi_frequency(H - 1, M, 3) == Approx(3.0).epsilon(1e-14));
+  for (int i = 1; i < H; ++i) CHECK(phi_frequency(i, M, 3) > phi_frequency(i - 1, M, 3));
+  std::mt19937_64 g(11);
+  std::vector<double> s = randn(R, g), f(R * M), fc = randn(R * M, g);
+  auto loss = [&] {
+    phi_forward(f.data(), M, s.data(), R, M, 3.0);
+    return dot(f, fc);
+  };
+  loss();
+  CHECK(f[M - 1] == Approx(std::sin(3.0 * s[0])).epsilon(1e-12));
+  std::vector<double> ds(R, 0.0);
+  phi_backward(ds.data(), fc.data(), M, f.data(), M, R, M, 3.0);
+  check_gradient("phi k_max 3", s, ds, loss);
+  // Float features follow the same frequencies.
+  std::vector<float> sf(s.begin(), s.end()), ff(R * M);
+  phi_forward(ff.data(), M, sf.data(), R, M, 3.0);
+  CHECK(ff[M - 1] == Approx(std::sin(3.0 * double(sf[0]))).margin(1e-6));
+  double k[H];
+  CHECK_THROWS_WITH(phi_frequencies(k, M, 0.05), Catch::Contains("top frequency"));
+  CHECK_THROWS_WITH(phi_frequencies(k, M, NAN), Catch::Contains("top frequency"));
+  ModelConfig c = ModelConfig::small();
+  c.act_k_max = 0;
+  CHECK_THROWS_WITH(c.validate(), Catch::Contains("act_k_max"));
+}
+
 TEST_CASE("float phi is double phi rounded for arguments up to 1e5 rad", "[layers]") {
   // The float path reduces k x to [-pi, pi] in double and uses its own polynomial: it must stay
   // as accurate as rounding libm's double result, including at k = 1000 and |x| up to 100. M = 20

@@ -51,6 +51,28 @@ TEST_CASE("model checkpoints round trip with PyTorch names and metadata", "[safe
   std::filesystem::remove(p);
 }
 
+TEST_CASE("a critic's action top frequency travels with its weights", "[safetensors]") {
+  ModelConfig c = kCfg;
+  c.act_k_max = 2.5;
+  Model<double> m(c, Kind::Critic);
+  m.init(3);
+  const std::string p = tmp_path("kmax.safetensors");
+  save_model(p, m, DType::F64);
+  SafeTensors st = read_safetensors(p);
+  CHECK(st.metadata.at("act_k_max") == "2.5");
+  CHECK(checkpoint_config(st, p).first == c);
+  // Files from before the key existed hold the paper's frequencies.
+  st.metadata.erase("act_k_max");
+  CHECK(checkpoint_config(st, p).first.act_k_max == 1000);
+  st.metadata["act_k_max"] = "fast";
+  CHECK_THROWS_WITH(checkpoint_config(st, p), Catch::Contains("'act_k_max' = 'fast'"));
+  // Actors have no action input: their files carry no such key.
+  Model<double> actor(kCfg, Kind::Actor);
+  save_model(p, actor, DType::F64);
+  CHECK(read_safetensors(p).metadata.count("act_k_max") == 0);
+  std::filesystem::remove(p);
+}
+
 TEST_CASE("loading names every missing, unexpected and mis-shaped tensor", "[safetensors]") {
   Model<double> actor(kCfg, Kind::Actor);
   const std::string p = tmp_path("mismatch.safetensors");

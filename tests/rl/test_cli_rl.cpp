@@ -35,6 +35,16 @@ TEST_CASE("train then evaluate then act on a body made after training") {
   CHECK_THAT(e.out, Catch::Contains("\"morph\":\"cheetah_2_back\""));
   CHECK_THAT(e.out, Catch::Contains("\"morph\":\"cheetah_3_front\""));
   CHECK(fs::exists(dir / "run" / "eval_train_actor.json"));
+  // Evaluation runs the benchmark's 1000-step episodes, not the 50 the run trained with
+  // (a still cheetah never terminates).
+  Run z = run("eval --run " + runp + " --split train --policy zero --episodes 1 --json");
+  REQUIRE(z.code == 0);
+  CHECK_THAT(z.out, Catch::Contains("\"lengths\":[1000]"));
+  Run z50 = run("eval --run " + runp +
+                " --split train --policy zero --episodes 1 --json "
+                "--max-episode-steps 50");
+  REQUIRE(z50.code == 0);
+  CHECK_THAT(z50.out, Catch::Contains("\"lengths\":[50]"));
 
   // A variant nobody trained on, written as MJCF, then driven by the exported actor.
   Run g =

@@ -118,8 +118,10 @@ std::string eval_json(const EvalResult& r) {
       out += buf;
     }
     out += "],\"lengths\":[";
-    for (std::size_t e = 0; e < m.lengths.size(); ++e)
-      out += (e ? "," : "") + std::to_string(m.lengths[e]);
+    for (std::size_t e = 0; e < m.lengths.size(); ++e) {
+      if (e) out += ',';
+      out += std::to_string(m.lengths[e]);
+    }
     out += "]}";
   }
   std::snprintf(buf, sizeof buf, "],\"overall_mean_return\":%.6g,\"overall_ci95\":%.6g}",

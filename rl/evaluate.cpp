@@ -79,9 +79,13 @@ EvalResult evaluate(const policy::Network<float>* actor,
     me.ret = mean_ci95(me.returns);
     res.morphs.push_back(std::move(me));
   }
-  std::vector<double> means;
-  for (const auto& m : res.morphs) means.push_back(m.ret.mean);
+  std::vector<double> means, pooled;
+  for (const auto& m : res.morphs) {
+    means.push_back(m.ret.mean);
+    pooled.insert(pooled.end(), m.returns.begin(), m.returns.end());
+  }
   res.overall = mean_ci95(means);
+  res.episodes = mean_ci95(pooled);
   return res;
 }
 
@@ -124,8 +128,11 @@ std::string eval_json(const EvalResult& r) {
     }
     out += "]}";
   }
-  std::snprintf(buf, sizeof buf, "],\"overall_mean_return\":%.6g,\"overall_ci95\":%.6g}",
-                r.overall.mean, r.overall.half_width);
+  std::snprintf(
+      buf, sizeof buf,
+      "],\"overall_mean_return\":%.6g,\"overall_ci95\":%.6g,\"episodes_mean_return\":%.6g,"
+      "\"episodes_ci95\":%.6g}",
+      r.overall.mean, r.overall.half_width, r.episodes.mean, r.episodes.half_width);
   return out + buf;
 }
 

@@ -36,7 +36,8 @@ struct EvalResult {
   std::string split;
   std::string policy;
   std::vector<MorphEval> morphs;
-  MeanCI overall;  // mean over morphologies of their mean return; CI over those means
+  MeanCI overall;   // mean over morphologies of their mean return; CI over those means
+  MeanCI episodes;  // every episode of every morphology pooled; CI over those episodes
 };
 
 // `actor` may be null for the random and zero policies.

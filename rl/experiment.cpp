@@ -1,11 +1,16 @@
 #include "rl/experiment.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <map>
+#include <sstream>
 
+#include "morphologies/tasks.h"
 #include "policy/networks.h"
+#include "rl/plots_data.h"
 #include "rl/run_io.h"
 
 namespace anymorph::rl {
@@ -34,92 +39,199 @@ void check_options(const ExperimentOptions& opt) {
         throw std::invalid_argument("experiment: seed " + std::to_string(opt.seeds[i]) +
                                     " is listed twice");
   if (opt.eval_episodes < 1) throw std::invalid_argument("experiment: --episodes must be >= 1");
+  if (opt.max_minutes < 0) throw std::invalid_argument("experiment: --max-minutes must be >= 0");
 }
 
-void read_log_summary(SeedRun& s) {
-  const LogTable t = read_log(s.dir + "/log.csv");
-  const int cr = t.column("mean_return"), cw = t.column("wall_s");
-  if (cr < 0 || t.rows.empty()) return;
-  const std::size_t n = std::min<std::size_t>(5, t.rows.size());
-  s.final_return = 0;
-  for (std::size_t i = t.rows.size() - n; i < t.rows.size(); ++i)
-    s.final_return += t.rows[i][cr] / double(n);
-  if (cw >= 0) s.wall_s = t.rows.back()[cw];
+std::string cell_dir(const std::string& out, const std::string& model, uint64_t seed) {
+  return out + "/" + model + "/seed" + std::to_string(seed);
+}
+
+// The configuration of one cell: the baselines keep their own critics, as in the paper (an SMP
+// actor under Amorpheus's critic is not SMP).
+Td3Config cell_config(const ExperimentOptions& opt, const std::string& model, uint64_t seed) {
+  Td3Config cfg = opt.base;
+  cfg.model = model;
+  if (model != "anymorph") cfg.critic.clear();
+  cfg.seed = seed;
+  return cfg;
+}
+
+bool has_split(const Td3Config& cfg, const std::string& split) {
+  if (split == "train") return true;
+  return cfg.morphs.empty() && !morph::find_task(cfg.task).test.empty();
+}
+
+void evaluate_to(const policy::Network<float>* actor, const Td3Config& cfg,
+                 const std::string& split, const std::string& policy, int episodes,
+                 const std::string& path) {
+  EvalOptions eo;
+  eo.policy = policy;
+  eo.episodes = episodes;
+  eo.threads = cfg.threads;
+  EvalResult r = evaluate(actor, split_morphologies(cfg, split), eo);
+  r.split = split;
+  write_text_file(path, eval_json(r) + "\n");
+}
+
+// A finished cell's evaluations: actor on both splits, the corruption curves on the training one.
+// Files already there are kept, so a rerun of the command only fills in what is missing.
+void evaluate_cell(const ExperimentOptions& opt, const Td3Config& cfg, const std::string& dir) {
+  const std::unique_ptr<policy::Network<float>> actor = load_policy(dir);
+  for (const std::string split : {"train", "test"}) {
+    const std::string path = dir + "/eval_" + split + "_actor.json";
+    if (has_split(cfg, split) && !fs::exists(path))
+      evaluate_to(actor.get(), cfg, split, "actor", opt.eval_episodes, path);
+  }
+  if (opt.robustness && !fs::exists(dir + "/robustness_train.csv")) {
+    RobustnessOptions ro;
+    ro.fractions = opt.fractions;
+    ro.seeds = {1'000'003 + cfg.seed};  // one deterministic episode per morphology per seed
+    ro.threads = cfg.threads;
+    RobustnessResult rr = robustness(*actor, training_morphologies(cfg), ro);
+    rr.split = "train";
+    write_text_file(dir + "/robustness_train.json", robustness_json(rr) + "\n");
+    write_text_file(dir + "/robustness_train.csv", robustness_csv(rr));
+  }
+}
+
+// The random and zero policies do not depend on the model or seed: evaluated once per task.
+void evaluate_baselines(const ExperimentOptions& opt) {
+  const std::string dir = opt.out_dir + "/baselines";
+  fs::create_directories(dir);
+  for (const std::string split : {"train", "test"})
+    for (const std::string policy : {"random", "zero"}) {
+      const std::string path = dir + "/eval_" + split + "_" + policy + ".json";
+      if (has_split(opt.base, split) && !fs::exists(path))
+        evaluate_to(nullptr, opt.base, split, policy, opt.eval_episodes, path);
+    }
 }
 
 std::string pm(const MeanCI& m) {
   char buf[64];
   if (m.n >= 2)
     std::snprintf(buf, sizeof buf, "%.1f ± %.1f", m.mean, m.half_width);
-  else
+  else if (m.n == 1)
     std::snprintf(buf, sizeof buf, "%.1f", m.mean);
+  else
+    return "-";
   return buf;
 }
 
-std::string fmt_g(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
+std::string join(const std::vector<std::string>& v, const char* sep = ", ") {
+  std::string s;
+  for (const auto& x : v) s += (s.empty() ? "" : sep) + x;
+  return s;
 }
 
 }  // namespace
 
+EvalSummary read_eval_summary(const std::string& path) {
+  EvalSummary s;
+  if (!fs::exists(path)) return s;
+  const EvalFile e = read_eval_json(path);
+  s.present = true;
+  s.morphs = e.morphs;
+  std::vector<double> pooled;
+  for (const auto& rets : e.returns) {
+    double m = 0;
+    for (double r : rets) m += r / double(rets.size());
+    s.morph_means.push_back(m);
+    s.overall += m / double(e.returns.size());
+    pooled.insert(pooled.end(), rets.begin(), rets.end());
+  }
+  s.episodes = mean_ci95(pooled);
+  return s;
+}
+
+std::vector<CellRun> collect_cells(const std::string& out_dir) {
+  std::vector<CellRun> cells;
+  if (!fs::is_directory(out_dir)) return cells;
+  std::vector<fs::path> dirs;
+  for (const auto& m : fs::directory_iterator(out_dir)) {
+    if (!m.is_directory()) continue;
+    for (const auto& s : fs::directory_iterator(m.path()))
+      if (s.is_directory() && s.path().filename().string().rfind("seed", 0) == 0 &&
+          fs::exists(s.path() / "config.toml"))
+        dirs.push_back(s.path());
+  }
+  for (const fs::path& d : dirs) {
+    CellRun c;
+    c.dir = d.string();
+    const Td3Config cfg = read_run_config(c.dir);
+    c.model = cfg.model;
+    c.seed = cfg.seed;
+    c.total_steps = cfg.total_steps;
+    if (fs::exists(d / "log.csv")) {
+      const LogTable t = read_log((d / "log.csv").string());
+      const int cs = t.column("step"), cw = t.column("wall_s");
+      if (!t.rows.empty() && cs >= 0) c.env_steps = int64_t(t.rows.back()[cs]);
+      if (!t.rows.empty() && cw >= 0) c.wall_s = t.rows.back()[cw];
+    }
+    c.finished = c.env_steps >= c.total_steps && fs::exists(d / "actor.safetensors");
+    c.train = read_eval_summary(c.dir + "/eval_train_actor.json");
+    c.test = read_eval_summary(c.dir + "/eval_test_actor.json");
+    if (fs::exists(d / "robustness_train.csv")) {
+      c.robust = read_robustness_csv((d / "robustness_train.csv").string());
+      c.robust.split = "train";
+      c.robust.order_by = c.model == "anymorph" ? "cross-attention" : "random";
+    }
+    cells.push_back(std::move(c));
+  }
+  // Models in the order known_models() lists them, then by seed.
+  auto rank = [](const std::string& m) {
+    const auto& k = known_models();
+    return std::find(k.begin(), k.end(), m) - k.begin();
+  };
+  std::sort(cells.begin(), cells.end(), [&](const CellRun& a, const CellRun& b) {
+    return std::pair(rank(a.model), a.seed) < std::pair(rank(b.model), b.seed);
+  });
+  return cells;
+}
+
 ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker& pictures) {
   check_options(opt);
-  ExperimentResult res;
-  res.opt = opt;
   fs::create_directories(opt.out_dir);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto minutes_left = [&] {
+    const double used =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / 60;
+    return opt.max_minutes - used;
+  };
   for (const std::string& model : opt.models)
     for (uint64_t seed : opt.seeds) {
-      SeedRun s;
-      s.model = model;
-      s.seed = seed;
-      s.dir = opt.out_dir + "/" + model + "/seed" + std::to_string(seed);
-      Td3Config cfg = opt.base;
-      cfg.model = model;
-      // --critic chooses the AnyMorph actor's critic; the baselines are compared with their own
-      // critics, as in the paper (an SMP actor under Amorpheus's critic is not SMP).
-      if (model != "anymorph") cfg.critic.clear();
-      cfg.seed = seed;
+      const Td3Config cfg = cell_config(opt, model, seed);
       TrainOptions to;
-      to.out_dir = s.dir;
+      to.out_dir = cell_dir(opt.out_dir, model, seed);
       to.quiet = opt.quiet;
-      to.resume = fs::exists(s.dir + "/checkpoint.bin");
-      s.resumed = to.resume;
+      to.resume = fs::exists(to.out_dir + "/checkpoint.bin");
+      if (opt.max_minutes > 0) {
+        to.max_minutes = minutes_left();
+        if (to.max_minutes <= 0) break;  // this invocation's time is spent: later cells wait
+      }
       if (!opt.quiet)
         std::printf("[experiment] %s seed %llu: %s %s\n", model.c_str(), (unsigned long long)seed,
-                    to.resume ? "resuming" : "training", s.dir.c_str());
+                    to.resume ? "resuming" : "training", to.out_dir.c_str());
       std::fflush(stdout);
-      s.env_steps = train(cfg, to).env_steps;
-      read_log_summary(s);
-
-      const std::unique_ptr<policy::Network<float>> actor = load_policy(s.dir);
-      try {
-        const auto test = split_morphologies(cfg, "test");
-        s.has_test = !test.empty();
-        if (s.has_test) {
-          EvalOptions eo;
-          eo.episodes = opt.eval_episodes;
-          eo.threads = cfg.threads;
-          eo.max_episode_steps = kBenchmarkEpisodeSteps;
-          s.zero_shot = evaluate(actor.get(), test, eo);
-          s.zero_shot.split = "test";
-          write_text_file(s.dir + "/eval_test_actor.json", eval_json(s.zero_shot) + "\n");
-        }
-      } catch (const std::invalid_argument&) {
-        s.has_test = false;  // --morphs runs and tasks without held-out bodies
+      const TrainSummary s = train(cfg, to);
+      if (s.env_steps >= cfg.total_steps) {
+        evaluate_cell(opt, cfg, to.out_dir);
+      } else if (!opt.quiet) {
+        std::printf(
+            "[experiment] %s seed %llu stopped at its time limit (%lld of %lld steps): "
+            "not evaluated; run the same command to continue it\n",
+            model.c_str(), (unsigned long long)seed, (long long)s.env_steps,
+            (long long)cfg.total_steps);
       }
-      RobustnessOptions ro;
-      ro.fractions = opt.fractions;
-      ro.seeds = {1'000'003 + seed};  // one deterministic episode per morphology per seed
-      ro.max_episode_steps = kBenchmarkEpisodeSteps;
-      ro.threads = cfg.threads;
-      s.robust = robustness(*actor, training_morphologies(cfg), ro);
-      s.robust.split = "train";
-      write_text_file(s.dir + "/robustness_train.csv", robustness_csv(s.robust));
-      write_text_file(s.dir + "/robustness_train.json", robustness_json(s.robust) + "\n");
-      res.runs.push_back(std::move(s));
     }
+  evaluate_baselines(opt);
+
+  ExperimentResult res;
+  res.opt = opt;
+  res.runs = collect_cells(opt.out_dir);
+  const std::string b = opt.out_dir + "/baselines/eval_";
+  res.baselines = {
+      read_eval_summary(b + "train_random.json"), read_eval_summary(b + "train_zero.json"),
+      read_eval_summary(b + "test_random.json"), read_eval_summary(b + "test_zero.json")};
   if (pictures) res.pictures = pictures(res);
   write_text_file(opt.out_dir + "/summary.md", summary_markdown(res));
   return res;
@@ -127,127 +239,128 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
 
 std::string summary_markdown(const ExperimentResult& r) {
   const ExperimentOptions& o = r.opt;
-  std::string seeds;
-  for (uint64_t s : o.seeds) seeds += (seeds.empty() ? "" : ",") + std::to_string(s);
-  std::string md =
-      "# Experiment: " + (o.base.morphs.empty() ? o.base.task : "custom bodies") + "\n\n";
-  md += "Models " +
-        [&] {
-          std::string m;
-          for (const auto& x : o.models) m += (m.empty() ? "" : ", ") + x;
-          return m;
-        }() +
-        "; seeds " + seeds + "; " + std::to_string(o.base.total_steps) +
-        " environment steps per seed (preset " + o.base.preset + ", episode limit " +
-        std::to_string(o.base.max_episode_steps) + "). Intervals are 95% (Student's t) over " +
-        "seeds unless stated; a value without one had a single seed.\n\n";
-
-  auto runs_of = [&](const std::string& model) {
-    std::vector<const SeedRun*> v;
-    for (const auto& s : r.runs)
-      if (s.model == model) v.push_back(&s);
+  const std::string task = o.base.morphs.empty() ? o.base.task : "custom bodies";
+  std::vector<std::string> models;  // every model with a cell, in known_models() order
+  for (const auto& c : r.runs)
+    if (std::find(models.begin(), models.end(), c.model) == models.end()) models.push_back(c.model);
+  auto cells_of = [&](const std::string& model) {
+    std::vector<const CellRun*> v;
+    for (const auto& c : r.runs)
+      if (c.model == model) v.push_back(&c);
     return v;
   };
-  // Training return.
+  std::string md = "# Experiment: " + task + "\n\n";
+  md += std::to_string(o.base.total_steps) + " environment steps per cell (preset " +
+        o.base.preset + "). Returns are deterministic evaluations, " +
+        std::to_string(o.eval_episodes) + " episodes of up to " +
+        std::to_string(kBenchmarkEpisodeSteps) +
+        " steps per morphology, averaged over the split's morphologies. Actor rows: mean and 95% "
+        "CI (Student's t) over the finished seeds. Random and zero rows: CI over their pooled "
+        "episodes. Cells that have not reached their step budget are listed under Cells and left "
+        "out of the tables.\n\n";
+
+  // Main table.
   md +=
-      "## Training return\n\nMean return over the training morphologies (one episode each), "
-      "averaged over the last (up to 5) logged rounds.\n\n| model | seeds | env steps | return |\n"
-      "|---|---|---|---|\n";
-  for (const auto& model : o.models) {
-    const auto v = runs_of(model);
-    std::vector<double> f;
+      "## Returns\n\n| policy | finished seeds | env steps | wall time per seed (h) | training "
+      "return | zero-shot return |\n|---|---|---|---|---|---|\n";
+  for (const auto& model : models) {
+    std::vector<double> tr, te, wall;
     int64_t steps = 0;
-    for (const auto* s : v) f.push_back(s->final_return), steps = std::max(steps, s->env_steps);
-    md += "| " + model + " | " + std::to_string(v.size()) + " | " + std::to_string(steps) + " | " +
-          pm(mean_ci95(f)) + " |\n";
+    int finished = 0;
+    for (const auto* c : cells_of(model)) {
+      if (!c->finished) continue;
+      ++finished;
+      steps = std::max(steps, c->env_steps);
+      wall.push_back(c->wall_s / 3600);
+      if (c->train.present) tr.push_back(c->train.overall);
+      if (c->test.present) te.push_back(c->test.overall);
+    }
+    char w[32];
+    std::snprintf(w, sizeof w, "%.2f", wall.empty() ? 0.0 : mean_ci95(wall).mean);
+    md += "| " + model + " | " + std::to_string(finished) + " | " + std::to_string(steps) + " | " +
+          (wall.empty() ? "-" : w) + " | " + pm(mean_ci95(tr)) + " | " + pm(mean_ci95(te)) + " |\n";
   }
-  // Zero-shot.
-  const bool any_test =
-      std::any_of(r.runs.begin(), r.runs.end(), [](const auto& s) { return s.has_test; });
-  if (any_test) {
-    md += "\n## Zero-shot return (held-out morphologies)\n\n" + std::to_string(o.eval_episodes) +
-          " deterministic episodes per morphology per seed; per morphology the seeds' mean "
-          "returns are averaged, CI over seeds.\n\n| morphology |";
-    for (const auto& m : o.models) md += " " + m + " |";
-    md += "\n|---|";
-    for (std::size_t i = 0; i < o.models.size(); ++i) md += "---|";
+  const Baselines& b = r.baselines;
+  md += "| random | | | | " + pm(b.train_random.episodes) + " | " + pm(b.test_random.episodes) +
+        " |\n";
+  md += "| zero | | | | " + pm(b.train_zero.episodes) + " | " + pm(b.test_zero.episodes) + " |\n";
+
+  // Zero-shot per held-out morphology.
+  if (b.test_zero.present) {
+    md += "\n## Zero-shot return per held-out morphology\n\n| morphology |";
+    for (const auto& m : models) md += " " + m + " |";
+    md += " random | zero |\n|---|";
+    for (std::size_t i = 0; i < models.size() + 2; ++i) md += "---|";
     md += "\n";
-    std::vector<std::string> names;
-    for (const auto& s : r.runs)
-      for (const auto& me : s.zero_shot.morphs)
-        if (std::find(names.begin(), names.end(), me.name) == names.end()) names.push_back(me.name);
-    for (const auto& n : names) {
-      md += "| " + n + " |";
-      for (const auto& model : o.models) {
+    for (std::size_t k = 0; k < b.test_zero.morphs.size(); ++k) {
+      const std::string& name = b.test_zero.morphs[k];
+      md += "| " + name + " |";
+      for (const auto& model : models) {
         std::vector<double> v;
-        for (const auto* s : runs_of(model))
-          for (const auto& me : s->zero_shot.morphs)
-            if (me.name == n) v.push_back(me.ret.mean);
-        md += " " + (v.empty() ? std::string("-") : pm(mean_ci95(v))) + " |";
+        for (const auto* c : cells_of(model))
+          for (std::size_t i = 0; c->finished && i < c->test.morphs.size(); ++i)
+            if (c->test.morphs[i] == name) v.push_back(c->test.morph_means[i]);
+        md += " " + pm(mean_ci95(v)) + " |";
       }
-      md += "\n";
+      char buf[64];
+      std::snprintf(buf, sizeof buf, " %.1f | %.1f |\n", b.test_random.morph_means.at(k),
+                    b.test_zero.morph_means.at(k));
+      md += buf;
     }
-    md += "| **overall** |";
-    for (const auto& model : o.models) {
-      std::vector<double> v;
-      for (const auto* s : runs_of(model)) v.push_back(s->zero_shot.overall.mean);
-      md += " **" + pm(mean_ci95(v)) + "** |";
-    }
-    md += "\n";
   }
+
   // Robustness.
-  md +=
-      "\n## Robustness to sensor corruption (training morphologies)\n\nSensors sorted by the "
-      "mean last-decoder-layer cross-attention of a clean episode, most attended first; the "
-      "first ceil(c N_S) replaced by N(0,1) noise; one deterministic episode per morphology per "
-      "seed. Area under return-vs-c over c in [" +
-      fmt_g(o.fractions.front()) + ", " + fmt_g(o.fractions.back()) +
-      "]; return at c = 0 and at the last c. Amorpheus and SMP have no cross-attention: their "
-      "sensors are corrupted in a random order drawn from the episode seed.\n\n"
-      "| model | morphology | return c=0 | return c=last | AUC |\n|---|---|---|---|---|\n";
-  for (const auto& model : o.models) {
-    const auto v = runs_of(model);
-    if (v.empty()) continue;
-    std::vector<double> overall;
-    const std::size_t M = v[0]->robust.morphs.size();
-    std::vector<std::vector<double>> auc_by_seed(v.size());
-    for (std::size_t m = 0; m < M; ++m) {
-      std::vector<double> a, r0, r1;
-      for (std::size_t k = 0; k < v.size(); ++k) {
-        const auto& mr = v[k]->robust.morphs[m];
-        a.push_back(mr.auc_ci.mean);
-        r0.push_back(mr.mean.front());
-        r1.push_back(mr.mean.back());
-        auc_by_seed[k].push_back(mr.auc_ci.mean);
-      }
-      md += "| " + model + " | " + v[0]->robust.morphs[m].name + " | " + pm(mean_ci95(r0)) + " | " +
-            pm(mean_ci95(r1)) + " | " + pm(mean_ci95(a)) + " |\n";
-    }
-    for (const auto& s : auc_by_seed) {
-      double mean = 0;
-      for (double x : s) mean += x / double(s.size());
-      overall.push_back(mean);
-    }
+  bool any_robust = false;
+  for (const auto& c : r.runs) any_robust |= c.finished && !c.robust.morphs.empty();
+  if (any_robust) {
     md +=
-        "| " + model + " | **mean over morphologies** | | | **" + pm(mean_ci95(overall)) + "** |\n";
+        "\n## Robustness to sensor corruption (training morphologies)\n\nArea under return "
+        "against the corrupted fraction c (the most attended sensors first for AnyMorph, a "
+        "random order for the baselines), one episode per morphology per seed; mean over "
+        "morphologies, CI over seeds.\n\n| model | order | AUC |\n|---|---|---|\n";
+    for (const auto& model : models) {
+      std::vector<double> per_seed;
+      std::string order;
+      for (const auto* c : cells_of(model)) {
+        if (!c->finished || c->robust.morphs.empty()) continue;
+        per_seed.push_back(c->robust.auc.mean);
+        order = c->robust.order_by;
+      }
+      md += "| " + model + " | " + order + " | " + pm(mean_ci95(per_seed)) + " |\n";
+    }
   }
-  {
-    std::string orders;
-    for (const auto& model : o.models)
-      if (const auto v = runs_of(model); !v.empty())
-        orders += (orders.empty() ? "" : "; ") + model + ": " + v[0]->robust.order_by;
-    md += "\nCorruption order per model: " + orders + ".\n";
-  }
-  // Runs.
+
+  // Cells.
   md +=
-      "\n## Runs\n\n| model | seed | directory | env steps | wall time (s) | resumed |\n"
-      "|---|---|---|---|---|---|\n";
-  for (const auto& s : r.runs) {
-    char buf[64];
-    std::snprintf(buf, sizeof buf, "%.0f", s.wall_s);
-    md += "| " + s.model + " | " + std::to_string(s.seed) + " | `" + s.dir + "` | " +
-          std::to_string(s.env_steps) + " | " + buf + " | " + (s.resumed ? "yes" : "no") + " |\n";
+      "\n## Cells\n\n| model | seed | env steps | wall time (h) | state | training return | "
+      "zero-shot return |\n|---|---|---|---|---|---|---|\n";
+  for (const auto& c : r.runs) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "| %s | %llu | %lld / %lld | %.2f | %s | ", c.model.c_str(),
+                  (unsigned long long)c.seed, (long long)c.env_steps, (long long)c.total_steps,
+                  c.wall_s / 3600, c.finished ? "finished" : "in progress");
+    md += buf;
+    auto cell = [](const EvalSummary& e) {
+      char v[32];
+      std::snprintf(v, sizeof v, "%.1f", e.overall);
+      return e.present ? std::string(v) : std::string("-");
+    };
+    md += cell(c.train) + " | " + cell(c.test) + " |\n";
   }
+  const std::string flags = config_flags(o.base, {"task", "model", "seed", "steps", "critic"});
+  std::vector<std::string> seeds;
+  for (const auto& c : r.runs) {
+    const std::string s = std::to_string(c.seed);
+    if (std::find(seeds.begin(), seeds.end(), s) == seeds.end()) seeds.push_back(s);
+  }
+  md +=
+      "\nReproduce a cell (or all of them, with every model and seed listed):\n\n```sh\nanymorph "
+      "experiment --task " +
+      o.base.task + " --steps " + std::to_string(o.base.total_steps) + " --models " +
+      join(models, ",") + " --seeds " + join(seeds, ",") +
+      (o.base.critic.empty() ? "" : " --critic " + o.base.critic) +
+      (flags.empty() ? "" : " " + flags) + " --out " + o.out_dir + "\n```\n";
+
   if (!r.pictures.empty()) {
     md += "\n## Pictures\n\n";
     for (const auto& p : r.pictures) md += "![" + p + "](" + p + ")\n\n";

@@ -1,6 +1,8 @@
-// The multi-seed experiment of the paper as one call: train (or resume) every model x seed under
-// OUT/<model>/seed<k>/, evaluate zero-shot on the held-out split, run the corruption experiment on
-// the training split, draw the pictures (through a callback: rl/ draws nothing), write summary.md.
+// The learning benchmark of one task as cells of model x seed under OUT/<model>/seed<k>/. Each
+// cell trains (or resumes) up to its step budget or a time limit; a finished cell is evaluated on
+// the training and held-out splits, and the random and zero policies once per task under
+// OUT/baselines/. The summary is built from every cell found under OUT, so cells may run in
+// separate processes, side by side, and over several sittings.
 #pragma once
 
 #include <cstdint>
@@ -19,40 +21,63 @@ namespace anymorph::rl {
 const std::vector<std::string>& known_models();
 
 struct ExperimentOptions {
-  Td3Config base;  // task, step budget and hyperparameters; `model` and `seed` are set per run
+  Td3Config base;  // task, step budget and hyperparameters; `model` and `seed` are set per cell
   std::vector<std::string> models{"anymorph"};
   std::vector<uint64_t> seeds{0, 1, 2, 3};
   std::string out_dir;
-  int eval_episodes = 10;  // zero-shot episodes per held-out morphology per seed
+  int eval_episodes = 10;  // deterministic episodes per morphology, every split and policy
+  double max_minutes = 0;  // per cell and per invocation; 0: no limit
+  bool robustness = true;  // the corruption experiment on the training split of finished cells
   std::vector<double> fractions = default_fractions();
   bool quiet = false;
 };
 
-struct SeedRun {
+// An evaluation file reduced to what the summary shows.
+struct EvalSummary {
+  bool present = false;
+  std::vector<std::string> morphs;
+  std::vector<double> morph_means;  // [morph]
+  double overall = 0;               // mean over morphologies
+  MeanCI episodes;                  // every episode pooled
+};
+
+// One model x seed cell, as read back from its directory.
+struct CellRun {
   std::string model;
   uint64_t seed = 0;
   std::string dir;
-  bool resumed = false;
-  int64_t env_steps = 0;
-  double wall_s = 0;        // the log's last wall time
-  double final_return = 0;  // mean over training morphologies, mean of the last 5 log rows
-  bool has_test = false;
-  EvalResult zero_shot;     // held-out split, when the task has one
-  RobustnessResult robust;  // training split
+  int64_t env_steps = 0, total_steps = 0;
+  double wall_s = 0;
+  bool finished = false;  // reached its step budget (only then is it evaluated)
+  EvalSummary train, test;
+  RobustnessResult robust;  // training split; no morphologies when it was not run
+};
+
+// The random and zero policies on the task's splits, shared by every cell.
+struct Baselines {
+  EvalSummary train_random, train_zero, test_random, test_zero;
 };
 
 struct ExperimentResult {
   ExperimentOptions opt;
-  std::vector<SeedRun> runs;          // models in order, seeds in order
+  std::vector<CellRun> runs;  // every cell under out_dir, models then seeds
+  Baselines baselines;
   std::vector<std::string> pictures;  // paths relative to out_dir
 };
 
 using PictureMaker = std::function<std::vector<std::string>(const ExperimentResult&)>;
 
+// Trains and evaluates the cells named by opt.models x opt.seeds, then summarises every cell
+// under opt.out_dir into summary.md (pictures through the callback: rl/ draws nothing).
 ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker& pictures);
 
-// The tables of summary.md: training return, zero-shot return per held-out morphology,
-// corruption AUC per training morphology; means with 95% CIs over seeds.
+// Every cell under `out_dir` (directories <model>/seed<k> holding a config.toml).
+std::vector<CellRun> collect_cells(const std::string& out_dir);
+EvalSummary read_eval_summary(const std::string& path);
+
+// summary.md: per model, training and zero-shot return (mean and 95% CI over finished seeds)
+// beside the random and zero policies, steps and wall time; zero-shot per held-out morphology;
+// corruption AUC; the cells and the command that reproduces each.
 std::string summary_markdown(const ExperimentResult& r);
 
 }  // namespace anymorph::rl

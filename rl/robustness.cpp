@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdio>
 #include <exception>
+#include <fstream>
+#include <map>
 #include <numeric>
 #include <sstream>
 #include <stdexcept>
@@ -177,6 +179,68 @@ std::string robustness_csv(const RobustnessResult& r) {
         out += buf;
       }
   return out;
+}
+
+RobustnessResult read_robustness_csv(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw std::runtime_error("cannot read " + path);
+  RobustnessResult r;
+  std::string line;
+  if (!std::getline(f, line) || line != "morph,seed,fraction,corrupted,return")
+    throw std::runtime_error(path + ":1: expected the header morph,seed,fraction,corrupted,return");
+  int lineno = 1;
+  auto index_of = [](auto& v, const auto& x) {
+    const auto it = std::find(v.begin(), v.end(), x);
+    if (it != v.end()) return std::size_t(it - v.begin());
+    v.push_back(x);
+    return v.size() - 1;
+  };
+  std::vector<std::string> names;
+  std::vector<std::map<std::pair<std::size_t, std::size_t>, double>> cells;
+  while (std::getline(f, line)) {
+    ++lineno;
+    std::stringstream ss(line);
+    std::string name, seed, frac, corrupted, ret;
+    std::getline(ss, name, ',');
+    std::getline(ss, seed, ',');
+    std::getline(ss, frac, ',');
+    std::getline(ss, corrupted, ',');
+    std::getline(ss, ret);
+    try {
+      const std::size_t m = index_of(names, name);
+      if (cells.size() < names.size()) cells.resize(names.size());
+      const std::size_t s = index_of(r.seeds, uint64_t(std::stoull(seed)));
+      const std::size_t k = index_of(r.fractions, std::stod(frac));
+      cells[m][{s, k}] = std::stod(ret);
+    } catch (const std::exception&) {
+      throw std::runtime_error(path + ":" + std::to_string(lineno) + ": malformed row '" + line +
+                               "'");
+    }
+  }
+  std::vector<double> means;
+  for (std::size_t m = 0; m < names.size(); ++m) {
+    MorphRobustness mr;
+    mr.name = names[m];
+    mr.returns.assign(r.seeds.size(), std::vector<double>(r.fractions.size()));
+    mr.mean.assign(r.fractions.size(), 0.0);
+    for (std::size_t s = 0; s < r.seeds.size(); ++s) {
+      for (std::size_t k = 0; k < r.fractions.size(); ++k) {
+        const auto it = cells[m].find({s, k});
+        if (it == cells[m].end())
+          throw std::runtime_error(path + ": " + mr.name + " lacks seed " +
+                                   std::to_string(r.seeds[s]) + " at fraction " +
+                                   std::to_string(r.fractions[k]));
+        mr.returns[s][k] = it->second;
+        mr.mean[k] += it->second / double(r.seeds.size());
+      }
+      mr.auc.push_back(area_under_curve(r.fractions, mr.returns[s]));
+    }
+    mr.auc_ci = mean_ci95(mr.auc);
+    means.push_back(mr.auc_ci.mean);
+    r.morphs.push_back(std::move(mr));
+  }
+  r.auc = mean_ci95(means);
+  return r;
 }
 
 std::string robustness_json(const RobustnessResult& r) {

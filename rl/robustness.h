@@ -72,6 +72,8 @@ std::vector<int> random_order(int n, uint64_t seed);
 
 // morph, seed, fraction, corrupted, return: one row per episode.
 std::string robustness_csv(const RobustnessResult& r);
+// Reads robustness_csv's format back (without the corruption orders); errors name file and line.
+RobustnessResult read_robustness_csv(const std::string& path);
 std::string robustness_json(const RobustnessResult& r);
 
 }  // namespace anymorph::rl

@@ -1,5 +1,6 @@
 #include "rl/run_io.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -133,6 +134,34 @@ std::string config_to_json(const Td3Config& cfg) {
     first = false;
   });
   return out + "\n}\n";
+}
+
+std::string config_flags(const Td3Config& cfg, const std::vector<std::string>& skip) {
+  const Td3Config defaults;
+  std::vector<std::string> mine, theirs;
+  visit_fields(cfg,
+               [&](const char*, const auto& v, const char*) { mine.push_back(value_text(v)); });
+  visit_fields(defaults,
+               [&](const char*, const auto& v, const char*) { theirs.push_back(value_text(v)); });
+  std::string out;
+  std::size_t i = 0;
+  visit_fields(cfg, [&](const char* name, const auto& v, const char*) {
+    const std::size_t k = i++;
+    if (mine[k] == theirs[k] || std::find(skip.begin(), skip.end(), name) != skip.end()) return;
+    std::string flag = std::string("--") + name;
+    std::replace(flag.begin(), flag.end(), '_', '-');
+    using T = std::decay_t<decltype(v)>;
+    std::string text;
+    if constexpr (std::is_same_v<T, std::vector<std::string>>) {
+      for (const auto& x : v) text += (text.empty() ? "" : ",") + x;
+    } else if constexpr (std::is_same_v<T, std::string>) {
+      text = v.empty() ? "''" : v;
+    } else {
+      text = value_text(v);
+    }
+    out += (out.empty() ? "" : " ") + flag + " " + text;
+  });
+  return out;
 }
 
 Td3Config parse_config_toml(const std::string& text, const std::string& source) {

@@ -20,6 +20,9 @@ MorphSpec spec_of(const sim::Env& env, const morph::Morphology& m);
 
 std::string config_to_toml(const Td3Config& cfg);
 std::string config_to_json(const Td3Config& cfg);
+// The command-line flags that give `cfg` from the defaults (`--name value` for every field that
+// differs, the fields in `skip` left out): how a summary says which command reproduces a run.
+std::string config_flags(const Td3Config& cfg, const std::vector<std::string>& skip = {});
 // Parses config_to_toml's format; `source` names the file in errors (line and key).
 Td3Config parse_config_toml(const std::string& text, const std::string& source);
 // `run_dir`/config.toml; a clear error when the directory or the file is missing.

@@ -354,13 +354,15 @@ void add_experiment_commands(CLI::App& app) {
   {
     CLI::App* cmd = app.add_subcommand(
         "experiment",
-        "Train (or resume) every model x seed into OUT/<model>/seed<k>/, then "
-        "zero-shot evaluation, the corruption experiment, plots and OUT/summary.md");
+        "Train (or resume) model x seed cells into OUT/<model>/seed<k>/, evaluate finished cells "
+        "on the training and held-out bodies beside the random and zero policies, plots, and "
+        "OUT/summary.md over every cell under OUT");
     struct Args {
       std::string out, seeds = "0,1,2,3", fractions;
       std::vector<std::string> models{"anymorph"};
       int episodes = 10;
-      bool quiet = false;
+      double max_minutes = 0;
+      bool quiet = false, no_robustness = false;
     };
     auto a = std::make_shared<Args>();
     auto flags = std::make_shared<PassThroughFlags>();
@@ -371,8 +373,14 @@ void add_experiment_commands(CLI::App& app) {
                     "policy families, comma-separated: anymorph, amorpheus, smp")
         ->delimiter(',')
         ->capture_default_str();
-    cmd->add_option("--episodes", a->episodes, "zero-shot episodes per held-out body per seed")
+    cmd->add_option("--episodes", a->episodes,
+                    "deterministic episodes per body, every split and policy")
         ->capture_default_str();
+    cmd->add_option("--max-minutes", a->max_minutes,
+                    "wall-time limit of this invocation: the running cell is checkpointed and "
+                    "left unevaluated; the same command continues it")
+        ->check(CLI::NonNegativeNumber);
+    cmd->add_flag("--no-robustness", a->no_robustness, "skip the corruption experiment");
     cmd->add_option("--fractions", a->fractions, "corruption fractions (default 0,0.1,...,1)");
     cmd->add_flag("--quiet", a->quiet, "no progress lines");
     cmd->callback([a, flags]() {
@@ -382,33 +390,48 @@ void add_experiment_commands(CLI::App& app) {
       opt.seeds = parse_seeds(a->seeds, "--seeds");
       opt.out_dir = a->out;
       opt.eval_episodes = a->episodes;
+      opt.max_minutes = a->max_minutes;
+      opt.robustness = !a->no_robustness;
       if (!a->fractions.empty()) opt.fractions = rl::parse_fractions(a->fractions, "--fractions");
       opt.quiet = a->quiet;
       omp_set_num_threads(opt.base.threads);
       auto pictures = [&](const rl::ExperimentResult& r) {
         std::vector<std::string> runs;
-        std::vector<std::vector<rl::RobustnessResult>> robust(opt.models.size());
-        for (const auto& s : r.runs) {
-          runs.push_back(s.dir);
-          const auto k = std::size_t(std::find(opt.models.begin(), opt.models.end(), s.model) -
-                                     opt.models.begin());
-          robust[k].push_back(s.robust);
-        }
+        for (const auto& c : r.runs)
+          if (c.finished) runs.push_back(c.dir);
+        if (runs.empty()) return std::vector<std::string>{};
         const std::string dir = opt.out_dir + "/plots";
         std::vector<std::string> notes;
         std::vector<std::string> files =
             draw::plot_runs(runs, dir, opt.eval_episodes, opt.base.threads, &notes);
-        files.push_back(dir + "/robustness.png");
-        draw::plot_robustness_models(opt.models, robust,
-                                     "Robustness to sensor corruption (training morphologies)",
-                                     files.back());
+        std::vector<std::string> models;
+        std::vector<std::vector<rl::RobustnessResult>> robust;
+        for (const auto& c : r.runs) {
+          if (!c.finished || c.robust.morphs.empty()) continue;
+          auto it = std::find(models.begin(), models.end(), c.model);
+          if (it == models.end()) {
+            models.push_back(c.model);
+            robust.emplace_back();
+            it = models.end() - 1;
+          }
+          robust[std::size_t(it - models.begin())].push_back(c.robust);
+        }
+        if (!models.empty()) {
+          files.push_back(dir + "/robustness.png");
+          draw::plot_robustness_models(models, robust,
+                                       "Robustness to sensor corruption (training morphologies)",
+                                       files.back());
+        }
         std::vector<std::string> rel;
         for (const auto& f : files) rel.push_back(fs::relative(f, opt.out_dir).string());
         return rel;
       };
       const rl::ExperimentResult r = rl::run_experiment(opt, pictures);
-      std::printf("%zu runs; wrote %s/summary.md and %zu pictures in %s/plots\n", r.runs.size(),
-                  opt.out_dir.c_str(), r.pictures.size(), opt.out_dir.c_str());
+      int finished = 0;
+      for (const auto& c : r.runs) finished += c.finished;
+      std::printf("%zu cells under %s (%d finished); wrote %s/summary.md and %zu pictures\n",
+                  r.runs.size(), opt.out_dir.c_str(), finished, opt.out_dir.c_str(),
+                  r.pictures.size());
     });
   }
 }

@@ -15,6 +15,7 @@ namespace {
 
 using anymorph::test::Run;
 using anymorph::test::run;
+using anymorph::test::slurp;
 
 // An empty, existing scratch directory for this process.
 fs::path fresh_dir(const std::string& name) {
@@ -120,7 +121,7 @@ TEST_CASE("experiment trains every seed, then resumes them, and writes the summa
   const std::string args =
       "experiment --morphs cheetah_3_front --seeds 0,1 --steps 80 --preset tiny --start-steps 40 "
       "--max-episode-steps 20 --batch-size 8 --checkpoint-every 40 --replay-total 1000 "
-      "--threads 1 --fractions 0,0.5,1 --out " +
+      "--threads 1 --episodes 2 --fractions 0,0.5,1 --out " +
       d.string();
   const Run first = run(args);
   INFO(first.out);
@@ -129,18 +130,60 @@ TEST_CASE("experiment trains every seed, then resumes them, and writes the summa
   for (const char* seed : {"seed0", "seed1"}) {
     CHECK(fs::exists(d / "anymorph" / seed / "actor.safetensors"));
     CHECK(fs::exists(d / "anymorph" / seed / "robustness_train.json"));
+    CHECK(fs::exists(d / "anymorph" / seed / "eval_train_actor.json"));
+    CHECK(!fs::exists(d / "anymorph" / seed / "eval_test_actor.json"));  // --morphs: no test split
   }
+  // The random and zero policies once per task, on the training bodies (no held-out ones here).
+  CHECK(fs::exists(d / "baselines" / "eval_train_random.json"));
+  CHECK(fs::exists(d / "baselines" / "eval_train_zero.json"));
   CHECK(is_png(d / "plots" / "training_curves.png"));
   CHECK(is_png(d / "plots" / "robustness.png"));
   std::ifstream f(d / "summary.md");
   std::stringstream ss;
   ss << f.rdbuf();
   const std::string md = ss.str();
-  CHECK_THAT(md, Catch::Contains("## Training return"));
+  CHECK_THAT(md, Catch::Contains("## Returns"));
   CHECK_THAT(md, Catch::Contains("| anymorph | 2 | 80 |"));
-  CHECK_THAT(md, Catch::Contains("| anymorph | cheetah_3_front |"));
+  CHECK_THAT(md, Catch::Contains("| zero | | | | "));
+  CHECK_THAT(md, Catch::Contains("| anymorph | cross-attention |"));
+  CHECK_THAT(md, Catch::Contains("| anymorph | 1 | 80 / 80 |"));
+  CHECK_THAT(md, Catch::Contains("anymorph experiment --task cheetahs --steps 80 --models anymorph"
+                                 " --seeds 0,1"));
   CHECK_THAT(md, Catch::Contains("![plots/robustness.png](plots/robustness.png)"));
   const Run again = run(args);
   REQUIRE(again.code == 0);
   CHECK_THAT(again.out, Catch::Contains("anymorph seed 0: resuming"));
+}
+
+TEST_CASE("experiment cells run in separate invocations, stop at a time limit and continue") {
+  const fs::path d = fresh_dir("cells_experiment");
+  const std::string common =
+      "experiment --morphs cheetah_3_front --steps 120 --preset tiny --start-steps 40 "
+      "--max-episode-steps 20 --batch-size 8 --checkpoint-every 40 --replay-total 1000 "
+      "--threads 1 --episodes 2 --no-robustness --out " +
+      d.string();
+  // A limit below one round's time: the cell stops after its first round, unevaluated.
+  const Run cut = run(common + " --seeds 0 --max-minutes 0.00001");
+  INFO(cut.out);
+  REQUIRE(cut.code == 0);
+  CHECK_THAT(cut.out, Catch::Contains("stopped at its time limit"));
+  CHECK(fs::exists(d / "anymorph" / "seed0" / "checkpoint.bin"));
+  CHECK(!fs::exists(d / "anymorph" / "seed0" / "eval_train_actor.json"));
+  CHECK_THAT(slurp(d / "summary.md"), Catch::Contains("| 20 / 120 | "));
+  CHECK_THAT(slurp(d / "summary.md"), Catch::Contains("in progress"));
+  // Another cell in its own process; the summary covers both.
+  const Run other = run(common + " --seeds 1");
+  REQUIRE(other.code == 0);
+  std::string md = slurp(d / "summary.md");
+  CHECK_THAT(md, Catch::Contains("| anymorph | 1 | 120 |"));  // one finished seed
+  CHECK_THAT(md, Catch::Contains("in progress"));
+  // The same command continues the cut cell to its budget and evaluates it.
+  const Run resumed = run(common + " --seeds 0");
+  REQUIRE(resumed.code == 0);
+  CHECK_THAT(resumed.out, Catch::Contains("anymorph seed 0: resuming"));
+  CHECK(fs::exists(d / "anymorph" / "seed0" / "eval_train_actor.json"));
+  md = slurp(d / "summary.md");
+  CHECK_THAT(md, Catch::Contains("| anymorph | 2 | 120 |"));
+  CHECK_THAT(md, !Catch::Contains("in progress"));
+  CHECK_THAT(md, !Catch::Contains("## Robustness"));
 }

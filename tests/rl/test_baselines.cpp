@@ -225,11 +225,12 @@ TEST_CASE("experiment puts anymorph, amorpheus and smp side by side") {
   const std::string md = slurp(d / "summary.md");
   for (const char* m : {"anymorph", "amorpheus", "smp"}) {
     CHECK_THAT(md, Catch::Contains(std::string("| ") + m + " | 1 | 60 |"));
-    CHECK_THAT(md, Catch::Contains(std::string("| ") + m + " | cheetah_3_front |"));
+    CHECK(fs::exists(d / m / "seed0" / "eval_train_actor.json"));
     CHECK(fs::exists(d / m / "seed0" / "actor.safetensors"));
   }
-  CHECK_THAT(md, Catch::Contains(
-                     "order per model: anymorph: cross-attention; amorpheus: random; smp: random"));
+  CHECK_THAT(md, Catch::Contains("| anymorph | cross-attention |"));
+  CHECK_THAT(md, Catch::Contains("| amorpheus | random |"));
+  CHECK_THAT(md, Catch::Contains("| smp | random |"));
   // --critic is the AnyMorph actor's: the baselines keep their own critics.
   CHECK(rl::read_run_config((d / "anymorph" / "seed0").string()).critic == "amorpheus");
   CHECK(rl::read_run_config((d / "smp" / "seed0").string()).critic.empty());

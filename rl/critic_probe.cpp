@@ -59,7 +59,7 @@ CriticProbeResult probe_critic(const std::string& run_dir, const CriticProbeOpti
 
   CriticProbeResult out;
   out.run = run_dir;
-  out.critic = cfg.critic.empty() ? cfg.model : cfg.critic;
+  out.critic = effective_critic(cfg);
   out.act_k_max = cfg.critic_act_k_max;
   for (std::size_t k = 0; k < morphs.size(); ++k) {
     sim::Env env(morphs[k]);

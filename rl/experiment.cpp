@@ -46,12 +46,12 @@ std::string cell_dir(const std::string& out, const std::string& model, uint64_t 
   return out + "/" + model + "/seed" + std::to_string(seed);
 }
 
-// The configuration of one cell: the baselines keep their own critics, as in the paper (an SMP
-// actor under Amorpheus's critic is not SMP).
+// The configuration of one cell: --critic is the AnyMorph actor's; the baselines keep their own
+// critics, as in the paper (an SMP actor under Amorpheus's critic is not SMP).
 Td3Config cell_config(const ExperimentOptions& opt, const std::string& model, uint64_t seed) {
   Td3Config cfg = opt.base;
   cfg.model = model;
-  if (model != "anymorph") cfg.critic.clear();
+  if (model != "anymorph") cfg.critic = "auto";
   cfg.seed = seed;
   return cfg;
 }

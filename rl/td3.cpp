@@ -12,6 +12,13 @@ namespace anymorph::rl {
 using policy::Kind;
 using policy::Network;
 
+std::string effective_critic(const Td3Config& cfg) {
+  if (cfg.critic == "auto") return cfg.model == "anymorph" ? "amorpheus" : cfg.model;
+  if (cfg.critic.empty()) return cfg.model;
+  policy::check_family(cfg.critic, "--critic");
+  return cfg.critic;
+}
+
 double effective_lr(const Td3Config& cfg) {
   if (cfg.lr >= 0) return cfg.lr;
   return cfg.model == "anymorph" ? 5e-5 : 1e-4;  // docs/method.md, TD3 settings
@@ -70,10 +77,7 @@ Td3Learner::Td3Learner(const Td3Config& cfg, const policy::NetworkSpec& spec)
       spec_(spec),
       critic_spec_([&] {
         policy::NetworkSpec c = spec;
-        if (!cfg.critic.empty()) {
-          policy::check_family(cfg.critic, "--critic");
-          c.family = cfg.critic;
-        }
+        c.family = effective_critic(cfg);
         return c;
       }()),
       grad_clip_(effective_grad_clip(cfg)),

@@ -23,42 +23,46 @@ struct Td3Config {
   std::vector<std::string> morphs;  // explicit training morphologies (overrides the task)
   std::string model = "anymorph";   // policy family: anymorph, amorpheus or smp (policy/networks.h)
   std::string preset = "small";     // model size: "paper", "small" or "tiny" (model_config_for)
-  // Critic family: empty = the model's own (AnyMorph: the token critic, docs/method.md); e.g.
-  // "amorpheus" pairs the AnyMorph actor with Amorpheus's limb critic, as the authors' runs did.
-  std::string critic;
+  // Critic family (effective_critic): "auto" pairs the AnyMorph actor with Amorpheus's limb
+  // critic, as the authors' runs did, and each baseline with its own; "anymorph" is the token
+  // critic (docs/method.md, Token critic), which did not learn in our budgets; empty is the
+  // model's own family (the token critic for AnyMorph, as in runs made before "auto").
+  std::string critic = "auto";
   // Token critic only: top phi frequency of its action features (policy::ModelConfig::act_k_max).
   double critic_act_k_max = 1000;
-  int64_t total_steps = 200'000;  // environment steps, summed over morphologies
+  int64_t total_steps = 300'000;  // environment steps, summed over morphologies
   uint64_t seed = 0;
   int threads = 2;                    // environment and learner threads
   int64_t checkpoint_every = 20'000;  // environment steps between checkpoints
   bool save_replay = true;            // store the replay buffers in checkpoints (exact resume)
   int max_episode_steps = 1000;       // time limit (truncation, not termination)
-  // --- TD3 (docs/method.md, TD3 settings) ---
-  int batch_size = 100;
+  // --- TD3 (docs/method.md, TD3 settings; docs/defaults.md says where and why we differ) ---
+  int batch_size = 64;
   double discount = 0.99;
-  double tau = 0.046;                 // Polyak factor of the target networks
+  double tau = 0.005;                 // Polyak factor of the target networks
   double policy_noise = 0.2;          // target-policy smoothing noise (std)
   double noise_clip = 0.5;            // ... clipped to +-noise_clip
   double expl_noise = 0.126;          // exploration noise (std) on the action
   int policy_freq = 2;                // critic updates per actor (and target) update
-  int64_t start_steps = 10'000;       // initial steps of uniform random actions
+  int64_t start_steps = 5'000;        // initial steps of uniform random actions, in total
   int64_t replay_total = 10'000'000;  // transitions, split evenly over the morphologies
   // Order of a round's updates. "sequential" (docs/method.md, Training schedule): all of one
   // morphology's updates, then the next's. "interleaved": the same updates on the same buffers,
   // one morphology after another per update, so the shared networks are not pulled towards each
   // body in turn for a thousand steps at a time.
-  std::string update_order = "sequential";
-  // The two settings the paper gives per model. A negative value (the default) means the model's
-  // own, from effective_lr / effective_grad_clip: AnyMorph lr 5e-5, clip 0.1; Amorpheus lr 1e-4,
-  // clip 0.1; SMP lr 1e-4, no clipping. An explicit value applies to any model.
-  double lr = -1;         // Adam, actor and critics
+  std::string update_order = "interleaved";
+  // The two settings the paper gives per model. A negative value means the paper's, from
+  // effective_lr / effective_grad_clip: AnyMorph lr 5e-5, clip 0.1; Amorpheus lr 1e-4, clip 0.1;
+  // SMP lr 1e-4, no clipping. An explicit value applies to any model.
+  double lr = 3e-4;       // Adam, actor and critics
   double grad_clip = -1;  // gradient-norm clip (actor and critics separately); 0 disables it
   // Float products of every network (policy/gemm.h): "highest" (float) or "medium" (bfloat16
   // operands, float accumulation: faster at the paper's size, ~1e-2 error).
   std::string matmul_precision = "highest";
 };
 
+// The critic family a run trains (see Td3Config::critic); throws on an unknown name.
+std::string effective_critic(const Td3Config& cfg);
 // The learning rate and gradient clip a run uses (see Td3Config::lr).
 double effective_lr(const Td3Config& cfg);
 double effective_grad_clip(const Td3Config& cfg);  // 0: no clipping
@@ -71,7 +75,9 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("morphs", c.morphs, "training morphologies (names or MJCF paths), instead of the task's");
   v("model", c.model, "policy family: anymorph, amorpheus or smp");
   v("preset", c.preset, "model size: paper or small");
-  v("critic", c.critic, "critic family (empty: the model's own; amorpheus: the authors' runs)");
+  v("critic", c.critic,
+    "critic: auto (AnyMorph: Amorpheus's limb critic; baselines: their own), anymorph (token "
+    "critic), amorpheus, smp, or empty (the model's own)");
   v("critic_act_k_max", c.critic_act_k_max,
     "token critic: top phi frequency of the action features (the paper: 1000)");
   v("steps", c.total_steps, "environment steps, summed over morphologies");
@@ -91,7 +97,7 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("replay_total", c.replay_total, "replay capacity, split over morphologies");
   v("update_order", c.update_order,
     "sequential (the authors' schedule: one morphology's updates after another's) or interleaved");
-  v("lr", c.lr, "Adam learning rate (< 0: the model's, anymorph 5e-5, amorpheus and smp 1e-4)");
+  v("lr", c.lr, "Adam learning rate (< 0: the paper's, anymorph 5e-5, amorpheus and smp 1e-4)");
   v("grad_clip", c.grad_clip,
     "gradient-norm clip (0: none; < 0: the model's, 0.1 for anymorph and amorpheus, none for smp)");
   v("matmul_precision", c.matmul_precision,

@@ -126,6 +126,8 @@ TEST_CASE("the anymorph actor trains with amorpheus's limb critic as in the auth
 
 TEST_CASE("per-model learning rate and clipping unless given explicitly") {
   rl::Td3Config c;
+  CHECK(rl::effective_lr(c) == 3e-4);  // the default, settled by experiment (docs/defaults.md)
+  c.lr = -1;                           // the paper's per-model values
   CHECK(rl::effective_lr(c) == 5e-5);
   CHECK(rl::effective_grad_clip(c) == 0.1);
   c.model = "amorpheus";
@@ -134,10 +136,42 @@ TEST_CASE("per-model learning rate and clipping unless given explicitly") {
   c.model = "smp";
   CHECK(rl::effective_lr(c) == 1e-4);
   CHECK(rl::effective_grad_clip(c) == 0.0);
-  c.lr = 3e-4;
+  c.lr = 2e-4;
   c.grad_clip = 0.5;
-  CHECK(rl::effective_lr(c) == 3e-4);
+  CHECK(rl::effective_lr(c) == 2e-4);
   CHECK(rl::effective_grad_clip(c) == 0.5);
+}
+
+TEST_CASE("the training defaults are the settings that learned (docs/defaults.md)") {
+  const rl::Td3Config c;
+  CHECK(c.critic == "auto");
+  CHECK(rl::effective_critic(c) == "amorpheus");  // the AnyMorph actor with the limb critic
+  rl::Td3Config m = c;
+  for (const char* model : {"amorpheus", "smp"}) {
+    m.model = model;
+    CHECK(rl::effective_critic(m) == model);  // each baseline with its own critic
+  }
+  m.model = "anymorph";
+  m.critic = "";
+  CHECK(rl::effective_critic(m) == "anymorph");  // runs from before "auto": the token critic
+  m.critic = "mlp";
+  CHECK_THROWS_WITH(rl::effective_critic(m), Catch::Contains("unknown"));
+  CHECK(c.update_order == "interleaved");
+  CHECK(c.lr == 3e-4);
+  CHECK(c.tau == 0.005);
+  CHECK(c.batch_size == 64);
+  CHECK(c.start_steps == 5'000);
+  CHECK(c.total_steps == 300'000);
+  CHECK(c.preset == "small");
+  CHECK(c.critic_act_k_max == 1000);
+  CHECK(c.max_episode_steps == 1000);
+  // Unchanged from the paper.
+  CHECK(c.discount == 0.99);
+  CHECK(c.policy_noise == 0.2);
+  CHECK(c.noise_clip == 0.5);
+  CHECK(c.expl_noise == 0.126);
+  CHECK(c.policy_freq == 2);
+  CHECK(rl::effective_grad_clip(c) == 0.1);
 }
 
 TEST_CASE("a baseline run resumed from its checkpoint reaches the same weights") {
@@ -179,10 +213,11 @@ TEST_CASE("the CLI trains an smp run, then evaluates it and acts with it on anot
   const std::string runp = (dir / "run").string();
   Run t =
       run("train --model smp --morphs cheetah_2_back --preset tiny --steps 150 --start-steps 100"
-          " --max-episode-steps 50 --batch-size 8 --threads 1 --out " +
+          " --max-episode-steps 50 --batch-size 8 --threads 1 --lr -1 --out " +
           runp);
   INFO(t.out);
   REQUIRE(t.code == 0);
+  // --lr -1: the paper's learning rate for the model.
   CHECK_THAT(t.out, Catch::Contains("model smp (preset tiny): lr 0.0001, gradient clip none"));
   CHECK_THAT(slurp(dir / "run" / "config.toml"), Catch::Contains("model = \"smp\""));
   Run e = run("eval --run " + runp + " --split train --episodes 2 --json");
@@ -233,8 +268,9 @@ TEST_CASE("experiment puts anymorph, amorpheus and smp side by side") {
   CHECK_THAT(md, Catch::Contains("| smp | random |"));
   // --critic is the AnyMorph actor's: the baselines keep their own critics.
   CHECK(rl::read_run_config((d / "anymorph" / "seed0").string()).critic == "amorpheus");
-  CHECK(rl::read_run_config((d / "smp" / "seed0").string()).critic.empty());
-  CHECK(rl::read_run_config((d / "amorpheus" / "seed0").string()).critic.empty());
+  CHECK(rl::effective_critic(rl::read_run_config((d / "smp" / "seed0").string())) == "smp");
+  CHECK(rl::effective_critic(rl::read_run_config((d / "amorpheus" / "seed0").string())) ==
+        "amorpheus");
   CHECK(rl::read_run_config((d / "smp" / "seed0").string()).update_order == "interleaved");
   fs::remove_all(d);
 }

@@ -15,6 +15,7 @@ TEST_CASE("the critic probe's gradient matches finite differences at a small ste
   for (const double k_max : {1000.0, 3.0}) {
     const auto dir = test::fresh_dir("critic_probe");
     rl::Td3Config cfg = test::tiny_config();
+    cfg.critic = "anymorph";  // the token critic, whose action features the probe is about
     cfg.critic_act_k_max = k_max;
     rl::train(cfg, test::quiet_options(dir));
     rl::CriticProbeOptions opt;

@@ -108,6 +108,33 @@ std::string eval_table(const EvalResult& r) {
   return out;
 }
 
+std::string side_by_side_table(const std::vector<EvalResult>& rs) {
+  if (rs.empty()) return "";
+  std::string out;
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "%-24s", "morphology");
+  out += buf;
+  for (const auto& r : rs) {
+    std::snprintf(buf, sizeof buf, " %9s%10s", r.policy.c_str(), "");
+    out += buf;
+  }
+  out += "\n";
+  auto cell = [&](const MeanCI& m) {
+    std::snprintf(buf, sizeof buf, " %9.1f +- %-6.1f", m.mean, m.half_width);
+    return std::string(buf);
+  };
+  for (std::size_t k = 0; k < rs[0].morphs.size(); ++k) {
+    std::snprintf(buf, sizeof buf, "%-24s", rs[0].morphs[k].name.c_str());
+    out += buf;
+    for (const auto& r : rs) out += cell(r.morphs.at(k).ret);
+    out += "\n";
+  }
+  std::snprintf(buf, sizeof buf, "%-24s", "all episodes");
+  out += buf;
+  for (const auto& r : rs) out += cell(r.episodes);
+  return out + "\n";
+}
+
 std::string eval_json(const EvalResult& r) {
   std::string out = "{\"split\":\"" + r.split + "\",\"policy\":\"" + r.policy + "\",\"morphs\":[";
   char buf[256];

@@ -48,6 +48,9 @@ EvalResult evaluate(const policy::Model<float>* actor, const std::vector<morph::
                     const EvalOptions& opt);
 
 std::string eval_table(const EvalResult& r);
+// Several policies on the same bodies, one column each (mean +- 95% CI over episodes), and a
+// last row with every episode pooled.
+std::string side_by_side_table(const std::vector<EvalResult>& rs);
 std::string eval_json(const EvalResult& r);
 
 }  // namespace anymorph::rl

@@ -1,25 +1,62 @@
 #!/usr/bin/env bash
-# The main job, small enough for a 2-core machine in under 10 minutes: train AnyMorph (small
-# preset) with TD3 on the cheetahs task's 12 training bodies, then evaluate it on them and
-# zero-shot on the 3 held-out cheetahs. Pass extra `anymorph train` flags to change it.
+# The main job, under 10 minutes on a 2-core machine once scripts/setup.sh has built the tree:
+#  1. zero-shot: the shipped AnyMorph actors (pretrained/<task>/, each made by the anymorph command
+#     its manifest.json gives) on the held-out bodies of every family, against the random and the
+#     zero policy, every number simulated now;
+#  2. a short training from scratch on one body, evaluated against random and zero;
+#  3. pictures: a rendered zero-shot episode and the learning curve (PNG).
+# The last line is one JSON object with the zero-shot summary per family.
+#   OUT=runs/main_job STEPS=40000 EPISODES=10 THREADS=2 bash scripts/main_job.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/tools/anymorph}
-RUN=${RUN:-runs/main_cheetahs}
-if [ -f "$RUN/checkpoint.bin" ]; then
-  echo "reusing the finished run in $RUN (delete it to train again)"
+OUT=${OUT:-runs/main_job}
+EPISODES=${EPISODES:-10}
+THREADS=${THREADS:-2}
+STEPS=${STEPS:-40000}
+BODY=${BODY:-cheetah_7_full}
+PRETRAINED=${PRETRAINED:-pretrained}
+start=$(date +%s)
+[ -x "$BIN" ] || { echo "main_job: $BIN not found; run bash scripts/setup.sh first" >&2; exit 1; }
+mkdir -p "$OUT"
+
+# The summary object of `eval --policy all --out`: {"actor":{...},"random":{...},"zero":{...}}.
+summary_of() { sed -n 's/.*"summary":\({.*}\)}$/\1/p' "$1"; }
+
+echo "== 1. zero-shot on held-out bodies: shipped actors against random and zero =="
+json_families=""
+for family in cheetah walker humanoid; do
+  task=${family}s
+  weights=$PRETRAINED/$task/actor.safetensors
+  [ -f "$weights" ] || { echo "main_job: $weights is missing" >&2; exit 1; }
+  echo
+  echo "-- $family: trained on the $task task's training bodies ($PRETRAINED/$task/manifest.json)"
+  "$BIN" eval --weights "$weights" --task "$task" --split test --policy all \
+    --episodes "$EPISODES" --threads "$THREADS" --out "$OUT/zero_shot_$family.json"
+  json_families+="${json_families:+, }\"$family\": $(summary_of "$OUT/zero_shot_$family.json")"
+done
+
+echo
+echo "== 2. a short training from scratch on $BODY ($STEPS steps, the training defaults) =="
+if [ -f "$OUT/train/checkpoint.bin" ]; then
+  echo "reusing the run in $OUT/train (delete it to train again)"
 else
-  # The AnyMorph actor with the authors' limb critic (--critic amorpheus): with the token critic
-  # the actor learned to stand still, not to run. Updates interleaved over the bodies: in turns
-  # of a thousand updates per body the 12-body task did not take off (bench/README.md, "Learning").
-  "$BIN" train --task cheetahs --preset small --steps "${STEPS:-9600}" --start-steps 1200 \
-    --max-episode-steps 100 --batch-size 64 --seed 0 --critic amorpheus --lr 3e-4 --tau 0.005 \
-    --update-order interleaved \
-    --out "$RUN" "$@"
+  "$BIN" train --morphs "$BODY" --steps "$STEPS" --threads "$THREADS" --seed 0 --quiet \
+    --checkpoint-every "$STEPS" --out "$OUT/train"
 fi
+"$BIN" eval --run "$OUT/train" --split train --policy all --episodes 5 --threads "$THREADS" \
+  --out "$OUT/train_eval.json"
+
 echo
-echo "== training morphologies (deterministic policy, 5 episodes each) =="
-"$BIN" eval --run "$RUN" --split train --episodes 5
+echo "== 3. pictures =="
+"$BIN" plot --runs "$OUT/train" --out "$OUT/plots" --threads "$THREADS"
+"$BIN" render --weights "$PRETRAINED/cheetahs/actor.safetensors" --morph cheetah_6_front \
+  --out "$OUT/zero_shot_cheetah_6_front.png"
+"$BIN" render --weights "$PRETRAINED/walkers/actor.safetensors" --morph walker_6_main \
+  --out "$OUT/zero_shot_walker_6_main.png"
+echo "learning curve:   $OUT/plots/training_curves.png"
+echo "zero-shot frames: $OUT/zero_shot_cheetah_6_front.png, $OUT/zero_shot_walker_6_main.png"
+
+seconds=$(($(date +%s) - start))
 echo
-echo "== held-out morphologies, zero-shot (10 episodes each) =="
-"$BIN" eval --run "$RUN" --split test --episodes 10
+echo "{\"zero_shot\": {$json_families}, \"training\": {\"$BODY\": $(summary_of "$OUT/train_eval.json")}, \"seconds\": $seconds}"

@@ -262,14 +262,16 @@ void add_experiment_commands(CLI::App& app) {
         "Side view (x-z) of a morphology as simulated; with --run, frames of a "
         "deterministic episode as a strip (FILE.png) or a directory of PNGs (+ GIF)");
     struct Args {
-      std::string morph, run, out;
+      std::string morph, run, weights, out;
       bool names = false;
       int frames = 8, cols = 4, every = 2;
       uint64_t seed = 0;
     };
     auto a = std::make_shared<Args>();
     cmd->add_option("--morph", a->morph, "morphology name or MJCF path")->required();
-    cmd->add_option("--run", a->run, "run directory: draw an episode of its actor");
+    auto* run_opt = cmd->add_option("--run", a->run, "run directory: draw an episode of its actor");
+    cmd->add_option("--weights", a->weights, "actor safetensors: draw an episode of it")
+        ->excludes(run_opt);
     cmd->add_option("--out", a->out,
                     "FILE.png, or a directory for one PNG per frame "
                     "(default <morph>.png)");
@@ -287,7 +289,7 @@ void add_experiment_commands(CLI::App& app) {
     cmd->callback([a]() {
       const morph::Morphology m = morph::resolve_morphology(a->morph);
       const std::string out = a->out.empty() ? m.name + ".png" : a->out;
-      if (a->run.empty()) {
+      if (a->run.empty() && a->weights.empty()) {
         require_png(out, "--out");
         make_parent(out);
         draw::save_scene(draw::robot_scene(m, draw::model_pose(m), a->names),
@@ -295,7 +297,9 @@ void add_experiment_commands(CLI::App& app) {
         std::printf("wrote %s\n", out.c_str());
         return;
       }
-      const std::unique_ptr<policy::Network<float>> actor = rl::load_policy(a->run);
+      const policy::Kind want = policy::Kind::Actor;
+      const std::unique_ptr<policy::Network<float>> actor =
+          a->run.empty() ? policy::load_network(a->weights, &want) : rl::load_policy(a->run);
       rl::EpisodeOptions eo;
       eo.seed = a->seed;
       eo.max_steps = rl::kBenchmarkEpisodeSteps;

@@ -120,21 +120,32 @@ void add_rl_commands(CLI::App& app) {
   // --- eval ---
   {
     CLI::App* cmd = app.add_subcommand(
-        "eval", "Evaluate a run: deterministic episodes, mean return and 95% CI per morphology");
+        "eval",
+        "Evaluate a run or exported weights: deterministic episodes, mean return and 95% CI per "
+        "morphology; --policy all puts the actor beside the random and zero policies");
     struct Args {
-      std::string run, split = "test", policy = "actor";
+      std::string run, weights, task, split = "test", policy = "actor", out;
+      std::vector<std::string> morphs;
       int episodes = 10, threads = 2, max_episode_steps = rl::kBenchmarkEpisodeSteps;
       bool json = false;
       uint64_t seed = 1'000'003;
     };
     auto a = std::make_shared<Args>();
-    cmd->add_option("--run", a->run, "run directory")->required();
+    auto* run_opt = cmd->add_option("--run", a->run, "run directory");
+    auto* w_opt = cmd->add_option("--weights", a->weights,
+                                  "actor safetensors (any family) instead of a run; the bodies "
+                                  "come from --task and --split, or --morphs");
+    run_opt->excludes(w_opt);
+    cmd->add_option("--task", a->task, "with --weights: the task whose split is evaluated");
+    cmd->add_option("--morphs", a->morphs, "bodies to evaluate (names or MJCF paths)")
+        ->delimiter(',');
     cmd->add_option("--split", a->split, "train or test (held-out, zero-shot)")
         ->capture_default_str();
     cmd->add_option("--episodes", a->episodes, "episodes per morphology")->capture_default_str();
-    cmd->add_option("--policy", a->policy, "actor, or a random / zero baseline")
+    cmd->add_option("--policy", a->policy,
+                    "actor, a random or zero baseline, or all three side by side")
         ->capture_default_str()
-        ->check(CLI::IsMember({"actor", "random", "zero"}));
+        ->check(CLI::IsMember({"actor", "random", "zero", "all"}));
     cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
     cmd->add_option("--seed", a->seed, "episode seed base")->capture_default_str();
     cmd->add_option("--max-episode-steps", a->max_episode_steps,
@@ -142,26 +153,73 @@ void add_rl_commands(CLI::App& app) {
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
     cmd->add_flag("--json", a->json, "print JSON instead of the table");
+    cmd->add_option("--out", a->out, "also write the JSON to this file");
     cmd->callback([a]() {
-      const rl::Td3Config cfg = rl::read_run_config(a->run);
+      if (a->run.empty() && a->weights.empty())
+        throw std::invalid_argument("eval needs --run DIR or --weights FILE");
       omp_set_num_threads(a->threads);
+      // The bodies: the run's split, a task's split, or an explicit list.
+      std::vector<morph::Morphology> morphs;
+      if (!a->morphs.empty()) {
+        for (const auto& m : a->morphs) morphs.push_back(morph::resolve_morphology(m));
+      } else {
+        rl::Td3Config cfg;
+        if (!a->run.empty()) {
+          cfg = rl::read_run_config(a->run);
+        } else if (a->task.empty()) {
+          throw std::invalid_argument("eval --weights needs --task T (with --split) or --morphs");
+        } else {
+          cfg.task = a->task;
+        }
+        morphs = rl::split_morphologies(cfg, a->split);
+      }
       std::unique_ptr<policy::Network<float>> actor;
-      if (a->policy == "actor") actor = rl::load_policy(a->run);
-      rl::EvalOptions opt;
-      opt.policy = a->policy;
-      opt.episodes = a->episodes;
-      opt.seed = a->seed;
-      opt.threads = a->threads;
-      opt.max_episode_steps = a->max_episode_steps;
-      rl::EvalResult r = rl::evaluate(actor.get(), rl::split_morphologies(cfg, a->split), opt);
-      r.split = a->split;
-      const std::string json = rl::eval_json(r);
-      rl::write_text_file(a->run + "/eval_" + a->split + "_" + a->policy + ".json", json + "\n");
+      const bool need_actor = a->policy == "actor" || a->policy == "all";
+      if (need_actor && !a->run.empty()) actor = rl::load_policy(a->run);
+      if (need_actor && !a->weights.empty()) {
+        const policy::Kind want = policy::Kind::Actor;
+        actor = policy::load_network(a->weights, &want);
+      }
+      const std::vector<std::string> policies =
+          a->policy == "all" ? std::vector<std::string>{"actor", "random", "zero"}
+                             : std::vector<std::string>{a->policy};
+      std::string jsons, summary;
+      std::vector<rl::EvalResult> results;
+      for (const std::string& pol : policies) {
+        rl::EvalOptions opt;
+        opt.policy = pol;
+        opt.episodes = a->episodes;
+        opt.seed = a->seed;
+        opt.threads = a->threads;
+        opt.max_episode_steps = a->max_episode_steps;
+        rl::EvalResult r = rl::evaluate(pol == "actor" ? actor.get() : nullptr, morphs, opt);
+        r.split = a->morphs.empty() ? a->split : "morphs";
+        const std::string json = rl::eval_json(r);
+        if (!a->run.empty() && a->morphs.empty())
+          rl::write_text_file(a->run + "/eval_" + a->split + "_" + pol + ".json", json + "\n");
+        jsons += (jsons.empty() ? "" : ",") + ("\"" + pol + "\":" + json);
+        char buf[128];
+        std::snprintf(buf, sizeof buf, "\"%s\":{\"mean\":%.6g,\"ci95\":%.6g}", pol.c_str(),
+                      r.episodes.mean, r.episodes.half_width);
+        summary += (summary.empty() ? "" : ",") + std::string(buf);
+        results.push_back(std::move(r));
+      }
+      // --policy all: also the mean over every episode of every body, with its 95% CI.
+      const std::string json = a->policy == "all"
+                                   ? "{\"policies\":{" + jsons + "},\"summary\":{" + summary + "}}"
+                                   : jsons.substr(jsons.find(':') + 1);
+      if (!a->out.empty()) rl::write_text_file(a->out, json + "\n");
+      const std::string source = a->run.empty() ? a->weights : a->run;
       if (a->json) {
         std::printf("%s\n", json.c_str());
+      } else if (a->policy != "all") {
+        std::printf("%s split, %s policy, %d episodes each (%s)\n%s", results[0].split.c_str(),
+                    a->policy.c_str(), a->episodes, source.c_str(),
+                    rl::eval_table(results[0]).c_str());
       } else {
-        std::printf("%s split, %s policy, %d episodes each (%s)\n%s", a->split.c_str(),
-                    a->policy.c_str(), a->episodes, a->run.c_str(), rl::eval_table(r).c_str());
+        std::printf("%s split, %d episodes of up to %d steps per body (%s)\n%s",
+                    results[0].split.c_str(), a->episodes, a->max_episode_steps, source.c_str(),
+                    rl::side_by_side_table(results).c_str());
       }
     });
   }

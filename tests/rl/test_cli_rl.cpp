@@ -46,6 +46,27 @@ TEST_CASE("train then evaluate then act on a body made after training") {
   REQUIRE(z50.code == 0);
   CHECK_THAT(z50.out, Catch::Contains("\"lengths\":[50]"));
 
+  // Exported weights on a task's held-out bodies, beside the random and zero policies.
+  const std::string weights = runp + "/actor.safetensors";
+  Run all = run("eval --weights " + weights + " --task cheetahs --split test --policy all "
+                "--episodes 2 --max-episode-steps 30 --out " + (dir / "all.json").string());
+  INFO(all.out);
+  REQUIRE(all.code == 0);
+  for (const char* m : {"cheetah_3_balanced", "cheetah_5_back", "cheetah_6_front", "all episodes"})
+    CHECK_THAT(all.out, Catch::Contains(m));
+  const std::string all_json = anymorph::test::slurp(dir / "all.json");
+  CHECK_THAT(all_json, Catch::StartsWith("{\"policies\":{\"actor\":{"));
+  CHECK_THAT(all_json, Catch::Contains("\"summary\":{\"actor\":{\"mean\":"));
+  CHECK_THAT(all_json, Catch::Contains("\"random\":{\"mean\":"));
+  CHECK_THAT(all_json, Catch::Contains("\"zero\":{\"mean\":"));
+  CHECK_THAT(all_json, Catch::Contains("\"lengths\":[30,30]"));
+  Run no_bodies = run("eval --weights " + weights);
+  CHECK(no_bodies.code != 0);
+  CHECK_THAT(no_bodies.out, Catch::Contains("needs --task T (with --split) or --morphs"));
+  Run both = run("eval --weights " + weights + " --run " + runp + " --task cheetahs");
+  CHECK(both.code != 0);
+  CHECK_THAT(both.out, Catch::Contains("excludes"));
+
   // A variant nobody trained on, written as MJCF, then driven by the exported actor.
   Run g =
       run("morph generate --template cheetah_7_full --prune fthigh --prune bfoot --name "

@@ -197,6 +197,7 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / 60;
     return opt.max_minutes - used;
   };
+  bool started = false;
   for (const std::string& model : opt.models)
     for (uint64_t seed : opt.seeds) {
       const Td3Config cfg = cell_config(opt, model, seed);
@@ -205,9 +206,12 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
       to.quiet = opt.quiet;
       to.resume = fs::exists(to.out_dir + "/checkpoint.bin");
       if (opt.max_minutes > 0) {
-        to.max_minutes = minutes_left();
-        if (to.max_minutes <= 0) break;  // this invocation's time is spent: later cells wait
+        // The first cell always makes progress (at least one round); later ones start only
+        // while this invocation has time left.
+        to.max_minutes = std::max(minutes_left(), 1e-9);
+        if (started && minutes_left() <= 0) break;
       }
+      started = true;
       if (!opt.quiet)
         std::printf("[experiment] %s seed %llu: %s %s\n", model.c_str(), (unsigned long long)seed,
                     to.resume ? "resuming" : "training", to.out_dir.c_str());

@@ -39,6 +39,7 @@ find_package(CLI11 REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Threads REQUIRED)
 
+add_subdirectory(core)
 add_subdirectory(morphologies)
 add_subdirectory(sim)
 add_subdirectory(policy)

@@ -1,9 +1,9 @@
 // The question behind --matmul-precision medium: how much faster would the policy core's GEMM be
 // in bfloat16 (AVX512-BF16 vdpbf16ps, fp32 accumulation) than in fp32, and how far off is it?
 // Results: bench/results/2026-12-15-bf16.md.
-// policy/gemm.cpp's inner block (6 x 64 of C in 24 zmm registers, B packed, A broadcast) written
-// both ways, on data that stays in L1: the ceiling of either kernel on this CPU, not a GEMM.
-// Not part of the build: g++ -O3 -march=native -o /tmp/bf16_probe bench/bf16_probe.cpp
+// policy/kernels/gemm.cpp's inner block (6 x 64 of C in 24 zmm registers, B packed, A broadcast)
+// written both ways, on data that stays in L1: the ceiling of either kernel on this CPU, not a
+// GEMM. Not part of the build: g++ -O3 -march=native -o /tmp/bf16_probe bench/bf16_probe.cpp
 #include <immintrin.h>
 #include <chrono>
 #include <cmath>

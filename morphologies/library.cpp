@@ -6,6 +6,7 @@
 #include <random>
 #include <set>
 
+#include "core/rng.h"
 #include "morphologies/geometry.h"
 #include "morphologies/mjcf.h"
 #include "morphologies/templates.h"
@@ -104,7 +105,7 @@ std::map<std::string, Morphology> parse_templates() {
   std::map<std::string, Morphology> out;
   for (const FamilyInfo& f : families()) {
     const std::string& xml = template_xml(f.template_name);
-    Morphology m = detail::parse_mjcf_untagged(xml, f.template_name + ".xml", "");
+    Morphology m = read_mjcf(xml, f.template_name + ".xml", "");
     m.name = f.template_name;
     m.source = "template " + f.template_name;
     tag_custom(m);
@@ -166,10 +167,7 @@ std::vector<Recipe> build_recipes() {
   return r;
 }
 
-// Uniform in [0, 1) from the top 53 bits: identical on every standard library.
-double uniform01(std::mt19937_64& rng) {
-  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
-}
+using core::uniform01;  // identical on every standard library (core/rng.h)
 
 bool looks_like_path(const std::string& s) {
   return s.find('/') != std::string::npos ||
@@ -257,6 +255,19 @@ Morphology resolve_morphology(const std::string& name_or_path) {
     if (!std::filesystem::exists(name_or_path)) return make_benchmark(name_or_path);
   }
   return load_mjcf(name_or_path);
+}
+
+Morphology load_mjcf(const std::string& path) {
+  Morphology m = read_mjcf_file(path);
+  identify_family(m);
+  return m;
+}
+
+Morphology parse_mjcf(const std::string& xml_text, const std::string& source_name,
+                      const std::string& base_dir) {
+  Morphology m = read_mjcf(xml_text, source_name, base_dir);
+  identify_family(m);
+  return m;
 }
 
 std::vector<Morphology> random_variants(const std::string& family, int count, uint64_t seed) {

@@ -44,6 +44,13 @@ Morphology resolve_morphology(const std::string& name_or_path);
 // model belongs to that family; otherwise it is "custom", indexed by pre-order / actuator order.
 void identify_family(Morphology& m);
 
+// Loads an MJCF file (morphologies/mjcf.h read_mjcf_file) and infers its family, template indices
+// and limb types from the body names (identify_family). Throws morph::Error.
+Morphology load_mjcf(const std::string& path);
+// The same for MJCF text: `source_name` names it in error messages, `base_dir` resolves includes.
+Morphology parse_mjcf(const std::string& xml_text, const std::string& source_name,
+                      const std::string& base_dir);
+
 // `count` random valid variants of a family's template (random prunes and splices, then limb
 // lengths scaled by U(0.8, 1.2), then lowered/raised so the lowest point matches the template's).
 // Each keeps at least one motor, names are "<family>_rand<seed>_<k>", and the same seed gives the

@@ -16,7 +16,6 @@
 #include <vector>
 
 #include "morphologies/geometry.h"
-#include "morphologies/library.h"
 
 namespace anymorph::morph {
 namespace {
@@ -738,23 +737,13 @@ void write_body(std::ostringstream& o, const Morphology& m, int bi, int depth) {
 
 }  // namespace
 
-namespace detail {
-Morphology parse_mjcf_untagged(const std::string& xml_text, const std::string& source_name,
-                               const std::string& base_dir) {
+Morphology read_mjcf(const std::string& xml_text, const std::string& source_name,
+                     const std::string& base_dir) {
   return Parser(source_name, base_dir).parse(xml_text);
 }
-}  // namespace detail
 
-Morphology parse_mjcf(const std::string& xml_text, const std::string& source_name,
-                      const std::string& base_dir) {
-  Morphology m = detail::parse_mjcf_untagged(xml_text, source_name, base_dir);
-  identify_family(m);
-  return m;
-}
-
-Morphology load_mjcf(const std::string& path) {
-  const std::string text = read_file(path);
-  return parse_mjcf(text, path, std::filesystem::path(path).parent_path().string());
+Morphology read_mjcf_file(const std::string& path) {
+  return read_mjcf(read_file(path), path, std::filesystem::path(path).parent_path().string());
 }
 
 std::string write_mjcf(const Morphology& m) {

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "morphologies/morphology.h"
-#include "policy/model.h"
+#include "policy/models/anymorph.h"
 #include "sim/model.h"
 
 namespace anymorph::rl {

@@ -8,8 +8,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "core/rng.h"
 #include "morphologies/library.h"
-#include "policy/rng.h"
 #include "rl/checkpoint.h"
 #include "rl/run_io.h"
 #include "rl/td3.h"
@@ -26,7 +26,7 @@ std::vector<float> visited_states(Td3Learner& learner, const Td3Config& cfg, sim
                                   const MorphSpec& spec, int n, uint64_t seed) {
   const int S = spec.obs_dim(), A = spec.act_dim();
   constexpr int kStride = 5;  // steps between kept states, so they are not near copies
-  policy::Rng rng(seed);
+  core::Rng rng(seed);
   std::vector<float> states, obs(S), act(A);
   std::vector<double> action(A);
   sim::StepResult res;

@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <stdexcept>
 
-#include "policy/networks.h"
-#include "policy/rng.h"
+#include "core/rng.h"
+#include "policy/models/families.h"
 #include "rl/run_io.h"
 #include "sim/env.h"
 
@@ -37,7 +37,7 @@ EpisodeTrace run_episode(const policy::Network<float>& actor, const morph::Morph
     tr.attn_max.assign(std::size_t(A) * S, 0.0);
   }
   const std::unique_ptr<policy::NetWorkspace> ws = actor.make_workspace();
-  policy::Rng noise(opt.noise_seed);
+  core::Rng noise(opt.noise_seed);
   std::vector<float> state(S), act(A), attn(want_attn ? std::size_t(A) * S : 0);
   std::vector<double> action(A);
   sim::StepResult res;

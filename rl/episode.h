@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "morphologies/morphology.h"
-#include "policy/model.h"
-#include "policy/network.h"
+#include "policy/models/anymorph.h"
+#include "policy/models/network.h"
 #include "sim/world.h"
 
 namespace anymorph::rl {

@@ -5,8 +5,8 @@
 #include <cstdio>
 #include <stdexcept>
 
-#include "policy/networks.h"
-#include "policy/rng.h"
+#include "core/rng.h"
+#include "policy/models/families.h"
 #include "rl/run_io.h"
 #include "sim/env.h"
 
@@ -44,7 +44,7 @@ EvalResult evaluate(const policy::Network<float>* actor,
     std::vector<float> state, act;
     std::vector<std::vector<double>> action(E, std::vector<double>(A, 0.0));
     std::vector<sim::StepResult> out(E);
-    policy::Rng rng(opt.seed ^ (0xA5A5ull << 32) ^ mi);
+    core::Rng rng(opt.seed ^ (0xA5A5ull << 32) ^ mi);
     while (true) {
       idx.clear();
       for (int e = 0; e < E; ++e)

@@ -7,8 +7,8 @@
 #include <vector>
 
 #include "morphologies/morphology.h"
-#include "policy/model.h"
-#include "policy/network.h"
+#include "policy/models/anymorph.h"
+#include "policy/models/network.h"
 #include "rl/stats.h"
 
 namespace anymorph::rl {

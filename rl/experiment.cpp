@@ -5,7 +5,7 @@
 #include <filesystem>
 #include <map>
 
-#include "policy/networks.h"
+#include "policy/models/families.h"
 #include "rl/run_io.h"
 
 namespace anymorph::rl {

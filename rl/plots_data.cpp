@@ -3,11 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <sstream>
 #include <stdexcept>
 
+#include "policy/io/json.h"
 #include "rl/evaluate.h"
 #include "rl/run_io.h"
 #include "rl/trainer.h"
@@ -131,38 +131,26 @@ TrainingCurve training_curve(const RunGroup& g, int points) {
 }
 
 EvalFile read_eval_json(const std::string& path) {
-  std::ifstream f(path);
-  if (!f) throw std::runtime_error("cannot read " + path);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  const std::string s = ss.str();
-  EvalFile e;
   // The format is eval_json's own (rl/evaluate.cpp): read exactly that, fail on anything else.
-  std::size_t pos = 0;
-  while ((pos = s.find("{\"morph\":\"", pos)) != std::string::npos) {
-    pos += 10;
-    const std::size_t q = s.find('"', pos);
-    const std::size_t r = s.find("\"returns\":[", pos);
-    if (q == std::string::npos || r == std::string::npos)
-      throw std::runtime_error(path + ": malformed evaluation entry at byte " +
-                               std::to_string(pos));
-    e.morphs.push_back(s.substr(pos, q - pos));
-    const std::size_t end = s.find(']', r);
-    if (end == std::string::npos) throw std::runtime_error(path + ": unterminated returns list");
+  using policy::Json;
+  const Json root = policy::read_json_file(path);
+  const Json* morphs = root.find("morphs");
+  if (!morphs || morphs->type != Json::Array || morphs->items.empty())
+    throw std::runtime_error(path + ": no morphologies in the evaluation");
+  EvalFile e;
+  for (const Json& m : morphs->items) {
+    const Json* name = m.find("morph");
+    const Json* returns = m.find("returns");
+    if (!name || name->type != Json::String || !returns || returns->type != Json::Array)
+      throw std::runtime_error(path + ": malformed evaluation entry " +
+                               std::to_string(e.morphs.size()));
     std::vector<double> rets;
-    std::stringstream list(s.substr(r + 11, end - r - 11));
-    std::string item;
-    while (std::getline(list, item, ',')) {
-      char* stop = nullptr;
-      const double v = std::strtod(item.c_str(), &stop);
-      if (stop == item.c_str()) throw std::runtime_error(path + ": bad return '" + item + "'");
-      rets.push_back(v);
-    }
-    if (rets.empty()) throw std::runtime_error(path + ": " + e.morphs.back() + " has no returns");
+    for (const Json& r : returns->items)
+      rets.push_back(policy::json_number(r, path, "a return of " + name->str));
+    if (rets.empty()) throw std::runtime_error(path + ": " + name->str + " has no returns");
+    e.morphs.push_back(name->str);
     e.returns.push_back(std::move(rets));
-    pos = end;
   }
-  if (e.morphs.empty()) throw std::runtime_error(path + ": no morphologies in the evaluation");
   return e;
 }
 

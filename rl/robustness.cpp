@@ -8,8 +8,8 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "policy/networks.h"
-#include "policy/rng.h"
+#include "core/rng.h"
+#include "policy/models/families.h"
 #include "rl/episode.h"
 
 namespace anymorph::rl {
@@ -88,7 +88,7 @@ std::vector<double> parse_fractions(const std::string& text, const std::string& 
 std::vector<int> random_order(int n, uint64_t seed) {
   std::vector<int> order(n);
   std::iota(order.begin(), order.end(), 0);
-  policy::Rng rng(seed ^ 0x5DEECE66Dull);
+  core::Rng rng(seed ^ 0x5DEECE66Dull);
   for (int i = n - 1; i > 0; --i) {  // Fisher-Yates with our own draws: the same on every platform
     const int j = std::min(i, int(rng.uniform(0.0, double(i + 1))));
     std::swap(order[i], order[j]);
@@ -141,7 +141,7 @@ RobustnessResult robustness(const policy::Network<float>& actor,
           c.seed = seed;  // the same start as the clean episode: only the corruption differs
           c.max_steps = opt.max_episode_steps;
           c.corrupt = corruption_mask(order, opt.fractions[f]);
-          c.noise_seed = 0x9E3779B97F4A7C15ull ^ (seed * 1'000'003 + mi);
+          c.noise_seed = core::kGoldenGamma ^ (seed * 1'000'003 + mi);
           rets[f] = run_episode(actor, morphs[mi], c).ret;
         } catch (...) {
           errors[f] = std::current_exception();  // exceptions may not leave an OpenMP region

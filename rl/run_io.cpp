@@ -9,7 +9,7 @@
 #include <type_traits>
 
 #include "morphologies/library.h"
-#include "policy/safetensors.h"
+#include "policy/io/safetensors.h"
 #include "rl/checkpoint.h"
 
 namespace anymorph::rl {

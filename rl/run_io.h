@@ -7,8 +7,8 @@
 #include <vector>
 
 #include "morphologies/morphology.h"
-#include "policy/model.h"
-#include "policy/networks.h"
+#include "policy/models/anymorph.h"
+#include "policy/models/families.h"
 #include "rl/td3.h"
 #include "sim/env.h"
 

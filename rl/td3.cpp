@@ -7,6 +7,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "morphologies/tokens.h"
+
 namespace anymorph::rl {
 
 using policy::Kind;
@@ -55,8 +57,8 @@ policy::NetworkSpec network_spec_for(const Td3Config& cfg, int max_children) {
     s.amorpheus = policy::AmorpheusConfig::small();
     s.smp = policy::SmpConfig::small();
   } else {  // tiny: tests and smoke runs
-    s.amorpheus = {19, 16, 2, 32, 1};
-    s.smp = {19, 8, 16, 32, 32, 2};
+    s.amorpheus = {morph::kObsPerBody, 16, 2, 32, 1};
+    s.smp = {morph::kObsPerBody, 8, 16, 32, 32, 2};
   }
   s.smp.max_children = std::max(1, max_children);
   return s;
@@ -85,8 +87,8 @@ Td3Learner::Td3Learner(const Td3Config& cfg, const policy::NetworkSpec& spec)
       critic2_target_(policy::make_network<float>(critic_spec_, Kind::Critic)),
       actor_opt_(actor_->params().size(), {.lr = effective_lr(cfg)}),
       critic_opt_(critic1_->params().size() + critic2_->params().size(), {.lr = effective_lr(cfg)}),
-      sample_rng_(cfg.seed * 0x9E3779B97F4A7C15ull + 11),
-      noise_rng_(cfg.seed * 0x9E3779B97F4A7C15ull + 12),
+      sample_rng_(core::stream_seed(cfg.seed, 11)),
+      noise_rng_(core::stream_seed(cfg.seed, 12)),
       ws_actor_(actor_->make_workspace()),
       ws_target_actor_(actor_->make_workspace()),
       ws_q1_(critic1_->make_workspace()),

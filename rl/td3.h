@@ -9,10 +9,10 @@
 #include <string>
 #include <vector>
 
-#include "policy/model.h"
-#include "policy/networks.h"
-#include "policy/optim.h"
-#include "policy/rng.h"
+#include "core/rng.h"
+#include "policy/models/anymorph.h"
+#include "policy/models/families.h"
+#include "policy/nn/optim.h"
 #include "rl/replay.h"
 
 namespace anymorph::rl {
@@ -21,7 +21,7 @@ struct Td3Config {
   // --- run ---
   std::string task = "cheetahs";    // benchmark task (morphologies/tasks.h)
   std::vector<std::string> morphs;  // explicit training morphologies (overrides the task)
-  std::string model = "anymorph";   // policy family: anymorph, amorpheus or smp (policy/networks.h)
+  std::string model = "anymorph";   // family: anymorph, amorpheus or smp (policy/models/families.h)
   std::string preset = "small";     // model size: "paper", "small" or "tiny" (model_config_for)
   // Critic family: empty = the model's own (AnyMorph: the token critic, docs/method.md); e.g.
   // "amorpheus" pairs the AnyMorph actor with Amorpheus's limb critic, as the authors' runs did.
@@ -180,7 +180,7 @@ class Td3Learner {
   std::unique_ptr<policy::Network<float>> critic1_, critic2_, critic1_target_, critic2_target_;
   policy::Adam<float> actor_opt_, critic_opt_;
   std::mt19937_64 sample_rng_;  // minibatch indices
-  policy::Rng noise_rng_;       // target-policy noise
+  core::Rng noise_rng_;         // target-policy noise
   int64_t critic_updates_ = 0;
   // Reused buffers: no allocation once the largest morphology has been seen.
   std::unique_ptr<policy::NetWorkspace> ws_actor_, ws_target_actor_, ws_q1_, ws_q2_, ws_q1t_,

@@ -14,9 +14,10 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "core/rng.h"
 #include "morphologies/library.h"
 #include "morphologies/tasks.h"
-#include "policy/safetensors.h"
+#include "policy/io/safetensors.h"
 #include "rl/checkpoint.h"
 #include "rl/run_io.h"
 #include "sim/env.h"
@@ -53,13 +54,7 @@ std::vector<morph::Morphology> split_morphologies(const rl::Td3Config& cfg,
 
 namespace {
 
-// A seed for (run seed, stream, a, b) by SplitMix64 mixing: independent streams per purpose.
-uint64_t mix_seed(uint64_t seed, uint64_t stream, uint64_t a, uint64_t b = 0) {
-  uint64_t z = seed * 0x9E3779B97F4A7C15ull ^ (stream << 48) ^ (a << 24) ^ b;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
+using core::mix_seed;  // the seed of each of a run's streams (core/rng.h)
 
 struct Counters {
   int64_t env_steps = 0;
@@ -243,7 +238,7 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
         sim::Env& env = envs[k];
         const int A = specs[k].act_dim();
         // Each env's noise comes from its own stream of (round, step): thread-count independent.
-        policy::Rng rng(
+        core::Rng rng(
             mix_seed(cfg.seed, 2, uint64_t(ctr.rounds), uint64_t(k) << 20 | uint64_t(ep_len[k])));
         action[k].resize(A);
         prev_obs[k] = env.observation();

@@ -2,30 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
-#include <numbers>
-#include <random>
 #include <stdexcept>
 
+#include "core/rng.h"
 #include "morphologies/tokens.h"
 #include "sim/observation.h"
 
 namespace anymorph::sim {
-namespace {
-
-// Uniform in [0, 1) from the top 53 bits: the same numbers on every standard library.
-double uniform01(std::mt19937_64& rng) {
-  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
-}
-double uniform(std::mt19937_64& rng, double a) {
-  return a * (2 * uniform01(rng) - 1);
-}
-double normal(std::mt19937_64& rng) {
-  const double u1 = 1 - uniform01(rng);  // (0, 1]
-  const double u2 = uniform01(rng);
-  return std::sqrt(-2 * std::log(u1)) * std::cos(2 * std::numbers::pi * u2);
-}
-
-}  // namespace
 
 Env::Env(const morph::Morphology& m)
     : model_(std::make_unique<Model>(compile_model(m))),
@@ -37,7 +20,7 @@ Env::Env(const morph::Morphology& m)
   q_ = md.qpos0;
   qdot_.assign(md.nq, 0);
   ctrl_.assign(md.nu, 0);
-  obs_.assign(kObsPerBody * md.nbody, 0);
+  obs_.assign(morph::kObsPerBody * md.nbody, 0);
   if (obs_tokens_.size() != obs_.size())
     throw std::logic_error("morphology '" + md.name + "': " + std::to_string(obs_tokens_.size()) +
                            " observation tokens for " + std::to_string(obs_.size()) + " values");
@@ -56,10 +39,10 @@ void Env::refresh() {
 const std::vector<double>& Env::reset(uint64_t seed) {
   const Model& m = *model_;
   const Rules& r = m.rules;
-  std::mt19937_64 rng(seed);
-  for (int i = 0; i < m.nq; ++i) q_[i] = m.qpos0[i] + uniform(rng, r.q_noise);
+  core::Rng rng(seed);
+  for (int i = 0; i < m.nq; ++i) q_[i] = m.qpos0[i] + rng.symmetric(r.q_noise);
   for (int i = 0; i < m.nq; ++i)
-    qdot_[i] = r.gaussian_qdot_noise ? r.qdot_noise * normal(rng) : uniform(rng, r.qdot_noise);
+    qdot_[i] = r.gaussian_qdot_noise ? r.qdot_noise * rng.normal() : rng.symmetric(r.qdot_noise);
   world_->set_state(q_, qdot_);
   refresh();
   steps_ = 0;

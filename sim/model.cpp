@@ -50,17 +50,14 @@ void check_root(const morph::Morphology& m) {
     fail(m, "root joint '" + j[2].name + "' must be a hinge about world y");
 }
 
-}  // namespace
-
-Model compile_model(const morph::Morphology& m) {
-  if (m.bodies.empty()) fail(m, "has no bodies");
-  check_root(m);
+// The model's name, rules and sizes, every per-body and per-dof array at its size.
+Model allocate_model(const morph::Morphology& m) {
   Model md;
   md.name = m.name;
   md.family = m.family;
   md.rules = rules_for(m);
   md.nbody = static_cast<int>(m.bodies.size());
-  md.nq = md.nbody + 2;
+  md.nq = kRootDofs + md.nbody - 1;
   md.gravity = vec(m.option.gravity);
   if (!md.gravity.allFinite()) fail(m, "gravity is not finite");
 
@@ -83,60 +80,64 @@ Model compile_model(const morph::Morphology& m) {
   md.range_lo.assign(md.nq, 0);
   md.range_hi.assign(md.nq, 0);
   md.dof_inertia.assign(md.nq, 0);
+  return md;
+}
 
-  for (int b = 0; b < nb; ++b) {
-    const morph::Body& body = m.bodies[b];
-    if (b > 0 && (body.parent < 0 || body.parent >= b))
-      fail(m, "body '" + body.name + "' has parent " + std::to_string(body.parent) +
-                  ", expected an earlier body (pre-order)");
-    if (b > 0 && (body.joints.size() != 1 || body.joints[0].type != morph::JointType::Hinge))
-      fail(m, "body '" + body.name + "' must carry exactly one hinge joint");
-    if (!(body.mass >= 0) || !std::isfinite(body.mass))
-      fail(m, "body '" + body.name + "' has invalid mass");
-    md.parent[b] = body.parent;
-    md.body_name[b] = body.name;
-    md.body_pos[b] = vec(body.pos);
-    md.body_quat[b] = quat(body.quat);
-    md.limb_type[b] = body.limb_type;
-    const morph::Joint& hinge = b == 0 ? body.joints[2] : body.joints[0];
-    md.joint_anchor[b] = vec(hinge.pos);
-    md.joint_axis[b] = vec(hinge.axis).normalized();
-    if (!md.joint_axis[b].allFinite()) fail(m, "joint '" + hinge.name + "' has a zero axis");
+// Body b: its frame, its hinge, its link frame (armature folded in) and its floor colliders.
+void compile_body(const morph::Morphology& m, int b, Model& md) {
+  const morph::Body& body = m.bodies[b];
+  if (b > 0 && (body.parent < 0 || body.parent >= b))
+    fail(m, "body '" + body.name + "' has parent " + std::to_string(body.parent) +
+                ", expected an earlier body (pre-order)");
+  if (b > 0 && (body.joints.size() != 1 || body.joints[0].type != morph::JointType::Hinge))
+    fail(m, "body '" + body.name + "' must carry exactly one hinge joint");
+  if (!(body.mass >= 0) || !std::isfinite(body.mass))
+    fail(m, "body '" + body.name + "' has invalid mass");
+  md.parent[b] = body.parent;
+  md.body_name[b] = body.name;
+  md.body_pos[b] = vec(body.pos);
+  md.body_quat[b] = quat(body.quat);
+  md.limb_type[b] = body.limb_type;
+  const morph::Joint& hinge = b == 0 ? body.joints[2] : body.joints[0];
+  md.joint_anchor[b] = vec(hinge.pos);
+  md.joint_axis[b] = vec(hinge.axis).normalized();
+  if (!md.joint_axis[b].allFinite()) fail(m, "joint '" + hinge.name + "' has a zero axis");
 
-    // Armature folded into the link inertia about the hinge axis (sim/README.md: "Armature").
-    Eigen::Matrix3d inertia = mat(body.inertia);
-    const double arm = hinge.armature;
-    if (!(arm >= 0)) fail(m, "joint '" + hinge.name + "' has negative armature");
-    inertia += arm * md.joint_axis[b] * md.joint_axis[b].transpose();
-    inertia = 0.5 * (inertia + inertia.transpose());
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(inertia);
-    Eigen::Matrix3d axes = eig.eigenvectors();
-    if (axes.determinant() < 0) axes.col(2) = -axes.col(2);
-    LinkFrame& lf = md.link[b];
-    lf.mass = body.mass;
-    lf.com = vec(body.com);
-    lf.principal = Eigen::Quaterniond(axes).normalized();
-    lf.inertia = eig.eigenvalues().cwiseMax(0.0);
+  // Armature folded into the link inertia about the hinge axis (sim/README.md: "Armature").
+  Eigen::Matrix3d inertia = mat(body.inertia);
+  const double arm = hinge.armature;
+  if (!(arm >= 0)) fail(m, "joint '" + hinge.name + "' has negative armature");
+  inertia += arm * md.joint_axis[b] * md.joint_axis[b].transpose();
+  inertia = 0.5 * (inertia + inertia.transpose());
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(inertia);
+  Eigen::Matrix3d axes = eig.eigenvectors();
+  if (axes.determinant() < 0) axes.col(2) = -axes.col(2);
+  LinkFrame& lf = md.link[b];
+  lf.mass = body.mass;
+  lf.com = vec(body.com);
+  lf.principal = Eigen::Quaterniond(axes).normalized();
+  lf.inertia = eig.eigenvalues().cwiseMax(0.0);
 
-    for (const morph::Geom& g : body.geoms) {
-      const bool touches_floor =
-          (g.contype & m.floor.conaffinity) != 0 || (m.floor.contype & g.conaffinity) != 0;
-      if (!touches_floor) continue;
-      if (!(g.radius > 0))
-        fail(m, "geom '" + g.name + "' in body '" + body.name + "' has radius <= 0");
-      ColliderGeom c;
-      c.type = g.type;
-      c.pos = vec(g.pos);
-      c.quat = quat(g.quat);
-      c.radius = g.radius;
-      c.half_length = g.type == morph::GeomType::Capsule ? g.half_length : 0;
-      // MuJoCo combines two geoms' friction by taking the larger.
-      c.friction = std::max(g.friction[0], m.floor.friction[0]);
-      md.geoms[b].push_back(c);
-    }
+  for (const morph::Geom& g : body.geoms) {
+    const bool touches_floor =
+        (g.contype & m.floor.conaffinity) != 0 || (m.floor.contype & g.conaffinity) != 0;
+    if (!touches_floor) continue;
+    if (!(g.radius > 0))
+      fail(m, "geom '" + g.name + "' in body '" + body.name + "' has radius <= 0");
+    ColliderGeom c;
+    c.type = g.type;
+    c.pos = vec(g.pos);
+    c.quat = quat(g.quat);
+    c.radius = g.radius;
+    c.half_length = g.type == morph::GeomType::Capsule ? g.half_length : 0;
+    // MuJoCo combines two geoms' friction by taking the larger.
+    c.friction = std::max(g.friction[0], m.floor.friction[0]);
+    md.geoms[b].push_back(c);
   }
+}
 
-  // Generalised coordinates: the root's three, then one hinge per body.
+// Generalised coordinates: the root's three, then one hinge per body.
+void compile_dofs(const morph::Morphology& m, Model& md) {
   const auto set_dof = [&](int d, const morph::Joint& j, bool allow_limit) {
     md.dof_name[d] = j.name;
     md.qpos0[d] = j.ref;
@@ -152,23 +153,18 @@ Model compile_model(const morph::Morphology& m) {
       md.range_hi[d] = j.range_hi;
     }
   };
-  for (int d = 0; d < 3; ++d) set_dof(d, m.bodies[0].joints[d], false);
-  for (int b = 1; b < nb; ++b) set_dof(b + 2, m.bodies[b].joints[0], true);
+  for (int d = 0; d < kRootDofs; ++d) set_dof(d, m.bodies[0].joints[d], false);
+  for (int b = 1; b < md.nbody; ++b) set_dof(link_dof(b), m.bodies[b].joints[0], true);
   md.root_axis_sign = (quat(m.bodies[0].quat) * md.joint_axis[0]).y() > 0 ? 1 : -1;
+}
 
-  // Model-pose world frames, for the inertia each hinge sees.
-  std::vector<Eigen::Quaterniond> wq(nb);
-  std::vector<Eigen::Vector3d> wp(nb);
-  for (int b = 0; b < nb; ++b) {
-    if (b == 0) {
-      wq[0] = md.body_quat[0];
-      wp[0] = md.body_pos[0];
-    } else {
-      const int p = md.parent[b];
-      wq[b] = wq[p] * md.body_quat[b];
-      wp[b] = wp[p] + wq[p] * md.body_pos[b];
-    }
-  }
+// The inertia each dof sees at the model pose: the total mass for the root slides, for a hinge
+// its rigid subtree's inertia about the axis plus armature.
+void compile_dof_inertia(const morph::Morphology& m, Model& md) {
+  const int nb = md.nbody;
+  const ModelPose pose = model_pose(md);
+  const std::vector<Eigen::Quaterniond>& wq = pose.quat;
+  const std::vector<Eigen::Vector3d>& wp = pose.pos;
   double total_mass = 0;
   for (int b = 0; b < nb; ++b) total_mass += md.link[b].mass;
   if (!(total_mass > 0)) fail(m, "has no mass");
@@ -176,7 +172,7 @@ Model compile_model(const morph::Morphology& m) {
   for (int b = 0; b < nb; ++b) {
     const Eigen::Vector3d u = wq[b] * md.joint_axis[b];
     const Eigen::Vector3d a = wp[b] + wq[b] * md.joint_anchor[b];
-    double inertia = md.armature[b == 0 ? 2 : b + 2];
+    double inertia = md.armature[hinge_dof(b)];
     for (int k = b; k < nb; ++k) {
       bool in_subtree = false;
       for (int x = k; x != -1; x = md.parent[x])
@@ -189,11 +185,13 @@ Model compile_model(const morph::Morphology& m) {
     }
     if (b > 0 && !(inertia > 1e-12))
       fail(m, "body '" + md.body_name[b] + "' and its subtree have no inertia about joint '" +
-                  md.dof_name[b + 2] + "'");
-    md.dof_inertia[b == 0 ? 2 : b + 2] = inertia;
+                  md.dof_name[link_dof(b)] + "'");
+    md.dof_inertia[hinge_dof(b)] = inertia;
   }
+}
 
-  // Motors in template order (the action order), each on a non-root hinge.
+// Motors in template order (the action order), each on a non-root hinge.
+void compile_motors(const morph::Morphology& m, Model& md) {
   std::vector<int> order(m.motors.size());
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
@@ -203,8 +201,8 @@ Model compile_model(const morph::Morphology& m) {
   for (int i : order) {
     const morph::Motor& mo = m.motors[i];
     int dof = -1;
-    for (int b = 1; b < nb; ++b)
-      if (m.bodies[b].joints[0].name == mo.joint) dof = b + 2;
+    for (int b = 1; b < md.nbody; ++b)
+      if (m.bodies[b].joints[0].name == mo.joint) dof = link_dof(b);
     if (dof < 0)
       fail(m, "motor '" + mo.name + "' drives '" + mo.joint + "', which is not a non-root hinge");
     if (!std::isfinite(mo.gear)) fail(m, "motor '" + mo.name + "' has a non-finite gear");
@@ -218,6 +216,30 @@ Model compile_model(const morph::Morphology& m) {
     md.motor_source.push_back(i);
   }
   md.nu = static_cast<int>(md.motor_dof.size());
+}
+
+}  // namespace
+
+ModelPose model_pose(const Model& m) {
+  ModelPose pose;
+  pose.quat.resize(m.nbody);
+  pose.pos.resize(m.nbody);
+  for (int i = 0; i < m.nbody; ++i) {
+    const int p = m.parent[i];
+    pose.quat[i] = p < 0 ? m.body_quat[i] : pose.quat[p] * m.body_quat[i];
+    pose.pos[i] = p < 0 ? m.body_pos[i] : pose.pos[p] + pose.quat[p] * m.body_pos[i];
+  }
+  return pose;
+}
+
+Model compile_model(const morph::Morphology& m) {
+  if (m.bodies.empty()) fail(m, "has no bodies");
+  check_root(m);
+  Model md = allocate_model(m);
+  for (int b = 0; b < md.nbody; ++b) compile_body(m, b, md);
+  compile_dofs(m, md);
+  compile_dof_inertia(m, md);
+  compile_motors(m, md);
   return md;
 }
 

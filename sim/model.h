@@ -31,13 +31,29 @@ struct ColliderGeom {
   double friction = 1;     // sliding friction against the floor (MuJoCo: max of the two)
 };
 
+// q's layout: the root's kRootDofs coordinates (slide x, slide z, hinge y), then the hinge of each
+// non-root body b in pre-order, which is also Bullet link b (world.cpp).
+inline constexpr int kRootDofs = 3;
+// q index of the hinge of non-root body (Bullet link) b >= 1.
+constexpr int link_dof(int b) {
+  return b + kRootDofs - 1;
+}
+// The body (Bullet link) whose hinge is q[d], for a non-root hinge d >= kRootDofs.
+constexpr int dof_link(int d) {
+  return d - (kRootDofs - 1);
+}
+// q index of body b's hinge, the root's (its hinge y, q[2]) included.
+constexpr int hinge_dof(int b) {
+  return b == 0 ? kRootDofs - 1 : link_dof(b);
+}
+
 struct Model {
   std::string name;    // morphology name
   std::string family;  // cheetah / walker / humanoid / hopper / custom
   Rules rules;         // timestep, frame skip, reward, termination, reset noise
 
   int nbody = 0;            // bodies, pre-order; body 0 is the root
-  int nq = 0;               // generalised coordinates = nbody + 2
+  int nq = 0;               // generalised coordinates = kRootDofs + nbody - 1
   int nu = 0;               // motors = action size
   Eigen::Vector3d gravity;  // (3) m/s^2
 
@@ -75,6 +91,13 @@ struct Model {
 
   double root_axis_sign = 1;  // +1 if rooty turns about +y, -1 about -y
 };
+
+// The world frames of every body at the model pose (q = qpos0).
+struct ModelPose {
+  std::vector<Eigen::Quaterniond> quat;  // (nbody) body frame orientation in the world
+  std::vector<Eigen::Vector3d> pos;      // (nbody) body frame origin in the world
+};
+ModelPose model_pose(const Model& m);
 
 // Compiles a morphology; throws std::invalid_argument naming the morphology and the body or
 // joint when it is outside what the planar simulator supports.

@@ -20,7 +20,7 @@ void observe(const Model& m, std::span<const BodyKinematics> kin, std::span<cons
   const double rad2deg = 180 / std::numbers::pi;
   const double torso_x = kin[0].pos.x();
   for (int b = 0; b < m.nbody; ++b) {
-    double* o = out.data() + kObsPerBody * b;
+    double* o = out.data() + morph::kObsPerBody * b;
     const BodyKinematics& k = kin[b];
     o[0] = k.pos.x() - torso_x;
     o[1] = k.pos.y();
@@ -34,7 +34,7 @@ void observe(const Model& m, std::span<const BodyKinematics> kin, std::span<cons
       o[16] = o[17] = o[18] = 0;
       continue;
     }
-    const int d = b + 2;
+    const int d = link_dof(b);
     // An unlimited hinge is treated as ranging over the full turn.
     const double lo = m.limited[d] ? m.range_lo[d] * rad2deg : -180.0;
     const double hi = m.limited[d] ? m.range_hi[d] * rad2deg : 180.0;

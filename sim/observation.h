@@ -5,12 +5,12 @@
 #include <Eigen/Geometry>
 #include <span>
 
+#include "morphologies/tokens.h"
 #include "sim/model.h"
 #include "sim/world.h"
 
 namespace anymorph::sim {
 
-inline constexpr int kObsPerBody = 19;
 inline constexpr double kVelocityClip = 10;  // linear velocity entries clip to [-10, 10]
 
 // Axis x angle of a rotation, angle in [0, pi] (q and -q give the same value).

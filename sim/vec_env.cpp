@@ -4,15 +4,12 @@
 #include <stdexcept>
 #include <string>
 
+#include "core/rng.h"
+
 namespace anymorph::sim {
 namespace {
 
-uint64_t splitmix64(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
+using core::splitmix64;
 
 // Runs f(i) for i in [0, n) on `threads` threads; rethrows the exception of the lowest i.
 template <class F>

@@ -342,55 +342,58 @@ struct World::Bullet {
     if (body) world.removeMultiBody(body.get());
     world.removeCollisionObject(&floor);
   }
+
+  // The stages of World::World, in order.
+  void add_floor(const Model& m);
+  void choose_contact_rows(const Model& m, const ModelPose& pose, bool bullet_pipeline);
+  void build_body(const Model& m, const ModelPose& pose);
+  void add_colliders(const Model& m);
+  void find_contacts_directly();
+  void add_hinge_limits(const Model& m);
+  void size_state(const Model& m);
 };
 
-World::World(const Model& model, WorldOptions options)
-    : model_(model), bt_(std::make_unique<Bullet>()) {
-  Bullet& b = *bt_;
-  const Model& m = model_;
-  const int nb = m.nbody;
-  const double h = m.rules.timestep;
-  b.world.setGravity(bt(m.gravity));
-  b.world.getSolverInfo().m_numIterations = m.rules.solver_iterations;
-
-  b.floor.setCollisionShape(&b.floor_shape);
+// Gravity, solver iterations and the floor plane.
+void World::Bullet::add_floor(const Model& m) {
+  world.setGravity(bt(m.gravity));
+  world.getSolverInfo().m_numIterations = m.rules.solver_iterations;
+  floor.setCollisionShape(&floor_shape);
   // Bullet multiplies the two friction coefficients: the robot's colliders carry the combined
   // value, so the floor's is 1.
-  b.floor.setFriction(1);
-  b.floor.setRestitution(0);
-  b.world.addCollisionObject(&b.floor, kFloorGroup, kRobotGroup);
+  floor.setFriction(1);
+  floor.setRestitution(0);
+  world.addCollisionObject(&floor, kFloorGroup, kRobotGroup);
+}
 
-  // Model-pose world frames.
-  std::vector<Eigen::Quaterniond> wq(nb);
-  std::vector<Eigen::Vector3d> wp(nb);
-  for (int i = 0; i < nb; ++i) {
-    const int p = m.parent[i];
-    wq[i] = p < 0 ? m.body_quat[i] : wq[p] * m.body_quat[i];
-    wp[i] = p < 0 ? m.body_pos[i] : wp[p] + wq[p] * m.body_pos[i];
-  }
+// Every hinge about world y (the root's always is): contacts need one friction row.
+void World::Bullet::choose_contact_rows(const Model& m, const ModelPose& pose,
+                                        bool bullet_pipeline) {
+  bool planar = !bullet_pipeline;
+  for (int i = 0; i < m.nbody; ++i)
+    planar = planar && std::abs(std::abs((pose.quat[i] * m.joint_axis[i]).y()) - 1) < 1e-12;
+  solver.set_planar(planar);
+  if (planar) world.getSolverInfo().m_solverMode &= ~SOLVER_USE_2_FRICTION_DIRECTIONS;
+}
 
-  // Every hinge about world y (the root's always is): contacts need one friction row.
-  bool planar = !options.bullet_pipeline;
-  for (int i = 0; i < nb; ++i)
-    planar = planar && std::abs(std::abs((wq[i] * m.joint_axis[i]).y()) - 1) < 1e-12;
-  b.solver.set_planar(planar);
-  if (planar) b.world.getSolverInfo().m_solverMode &= ~SOLVER_USE_2_FRICTION_DIRECTIONS;
-
-  // Link 0: the planar root about the torso COM; the base is fixed at that COM's model pose.
-  b.body = std::make_unique<btMultiBody>(nb, 0.0, btVector3(0, 0, 0), true, false);
-  btMultiBody& mb = *b.body;
+// The multibody: link 0 the planar root about the torso COM on a base fixed at that COM's model
+// pose, link i > 0 body i's hinge.
+void World::Bullet::build_body(const Model& m, const ModelPose& pose) {
+  const int nb = m.nbody;
+  const std::vector<Eigen::Quaterniond>& wq = pose.quat;
+  body = std::make_unique<btMultiBody>(nb, 0.0, btVector3(0, 0, 0), true, false);
+  btMultiBody& mb = *body;
   const LinkFrame& root = m.link[0];
   const Eigen::Quaterniond root_link_q = wq[0] * root.principal;
-  const Eigen::Vector3d root_com = wp[0] + wq[0] * root.com;
-  b.base_pos = bt(root_com);
-  mb.setBasePos(b.base_pos);
+  const Eigen::Vector3d root_com = pose.pos[0] + wq[0] * root.com;
+  base_pos = bt(root_com);
+  mb.setBasePos(base_pos);
   mb.setWorldToBaseRot(btQuaternion(0, 0, 0, 1));
   const btQuaternion Z = bt(root_link_q.conjugate());
   const btVector3 n_this = quatRotate(Z, btVector3(0, 1, 0));
   mb.setupPlanar(0, root.mass, bt(root.inertia), -1, Z, n_this, btVector3(0, 0, 0), true);
-  b.r0 = wq[0] * (root.com - m.joint_anchor[0]);
-  b.B1 = eig(quatRotate(Z.inverse(), mb.getLink(0).getAxisBottom(1)));
-  b.B2 = eig(quatRotate(Z.inverse(), mb.getLink(0).getAxisBottom(2)));
+  r0 = wq[0] * (root.com - m.joint_anchor[0]);
+  B1 = eig(quatRotate(Z.inverse(), mb.getLink(0).getAxisBottom(1)));
+  B2 = eig(quatRotate(Z.inverse(), mb.getLink(0).getAxisBottom(2)));
 
   for (int i = 1; i < nb; ++i) {
     const int p = m.parent[i];
@@ -422,23 +425,27 @@ World::World(const Model& model, WorldOptions options)
   mb.setUseGyroTerm(!y_principal);
   mb.setHasSelfCollision(false);
   mb.setCanSleep(false);
-  b.world.addMultiBody(&mb, kRobotGroup, kFloorGroup);
+  world.addMultiBody(&mb, kRobotGroup, kFloorGroup);
 
-  b.origin_in_link.resize(nb);
-  b.link_to_body.resize(nb);
+  origin_in_link.resize(nb);
+  link_to_body.resize(nb);
   for (int i = 0; i < nb; ++i) {
     const Eigen::Quaterniond inv = m.link[i].principal.conjugate();
-    b.origin_in_link[i] = bt(Eigen::Vector3d(inv * (-m.link[i].com)));
-    b.link_to_body[i] = bt(inv);
+    origin_in_link[i] = bt(Eigen::Vector3d(inv * (-m.link[i].com)));
+    link_to_body[i] = bt(inv);
   }
+}
 
-  // Colliders, floor contacts only: per body, its geom itself when it sits at the link frame's
-  // origin along one of its axes (one geom of uniform density always does: the COM frame is
-  // the geom's own), otherwise a compound of its geoms in the link frame. Bullet's compound
-  // path costs a child dispatch per contact query; the result is the same shape.
-  b.world_to_local.resize(nb + 1);
-  b.local_origin.resize(nb + 1);
-  mb.forwardKinematics(b.world_to_local, b.local_origin);
+// Colliders, floor contacts only: per body, its geom itself when it sits at the link frame's
+// origin along one of its axes (one geom of uniform density always does: the COM frame is the
+// geom's own), otherwise a compound of its geoms in the link frame. Bullet's compound path costs
+// a child dispatch per contact query; the result is the same shape.
+void World::Bullet::add_colliders(const Model& m) {
+  const int nb = m.nbody;
+  btMultiBody& mb = *body;
+  world_to_local.resize(nb + 1);
+  local_origin.resize(nb + 1);
+  mb.forwardKinematics(world_to_local, local_origin);
   for (int i = 0; i < nb; ++i) {
     if (m.geoms[i].empty()) continue;
     const Eigen::Quaterniond inv = m.link[i].principal.conjugate();
@@ -454,8 +461,8 @@ World::World(const Model& model, WorldOptions options)
         if (std::abs(std::abs(axis[k]) - 1) < 1e-12) along = k;
       if (offset.norm() < 1e-12 * (1 + g.radius) &&
           (g.type == morph::GeomType::Sphere || along >= 0)) {
-        b.shapes.push_back(geom_shape(g, along));
-        shape = b.shapes.back().get();
+        shapes.push_back(geom_shape(g, along));
+        shape = shapes.back().get();
       }
     }
     if (!shape) {
@@ -463,11 +470,11 @@ World::World(const Model& model, WorldOptions options)
       for (const ColliderGeom& g : m.geoms[i]) {
         btTransform local(bt(Eigen::Quaterniond(inv * g.quat)),
                           bt(Eigen::Vector3d(inv * (g.pos - m.link[i].com))));
-        b.shapes.push_back(geom_shape(g, 2));
-        compound->addChildShape(local, b.shapes.back().get());
+        shapes.push_back(geom_shape(g, 2));
+        compound->addChildShape(local, shapes.back().get());
       }
       shape = compound.get();
-      b.compounds.push_back(std::move(compound));
+      compounds.push_back(std::move(compound));
     }
     // Bullet has one friction per collider: the body's largest (they agree in practice).
     auto col = std::make_unique<btMultiBodyLinkCollider>(&mb, i);
@@ -476,40 +483,62 @@ World::World(const Model& model, WorldOptions options)
     col->setFriction(friction);
     col->setRestitution(0);
     col->setActivationState(DISABLE_DEACTIVATION);
-    b.world.addCollisionObject(col.get(), kRobotGroup, kFloorGroup);
+    world.addCollisionObject(col.get(), kRobotGroup, kFloorGroup);
     mb.getLink(i).m_collider = col.get();
-    b.colliders.push_back(std::move(col));
+    colliders.push_back(std::move(col));
   }
+}
 
-  if (!options.bullet_pipeline) {
-    b.contacts = std::make_unique<FloorContacts>(b.dispatcher, b.floor, b.floor_shape);
-    for (const auto& c : b.colliders) b.contacts->add(*c);
-    b.world.floor_contacts = b.contacts.get();
-    // Without a collider there is no island for Bullet to solve the limits in; keep its way.
-    std::vector<btCollisionObject*> island;
-    for (const auto& c : b.colliders) island.push_back(c.get());
-    b.world.set_one_island(std::move(island));
-  }
+// Floor contacts found directly, in one island (WorldOptions::bullet_pipeline false).
+void World::Bullet::find_contacts_directly() {
+  contacts = std::make_unique<FloorContacts>(dispatcher, floor, floor_shape);
+  for (const auto& c : colliders) contacts->add(*c);
+  world.floor_contacts = contacts.get();
+  // Without a collider there is no island for Bullet to solve the limits in; keep its way.
+  std::vector<btCollisionObject*> island;
+  for (const auto& c : colliders) island.push_back(c.get());
+  world.set_one_island(std::move(island));
+}
 
-  for (int i = 1; i < nb; ++i) {
-    const int d = i + 2;
+// One constraint per limited hinge.
+void World::Bullet::add_hinge_limits(const Model& m) {
+  btMultiBody& mb = *body;
+  for (int i = 1; i < m.nbody; ++i) {
+    const int d = link_dof(i);
     if (!m.limited[d]) continue;
     auto c =
         std::make_unique<HingeLimit>(&mb, i, m.range_lo[d] - m.qpos0[d], m.range_hi[d] - m.qpos0[d],
-                                     b.colliders.empty() ? nullptr : b.colliders[0].get());
+                                     colliders.empty() ? nullptr : colliders[0].get());
     c->setMaxAppliedImpulse(1e6);
-    b.world.addMultiBodyConstraint(c.get());
-    b.limits.push_back(std::move(c));
+    world.addMultiBodyConstraint(c.get());
+    limits.push_back(std::move(c));
   }
+}
 
-  b.damping_eff.resize(m.nq);
+// The implicitly corrected damping per dof, d / (1 + h d / I), and the scratch of a step.
+void World::Bullet::size_state(const Model& m) {
+  const double h = m.rules.timestep;
+  damping_eff.resize(m.nq);
   for (int d = 0; d < m.nq; ++d) {
     const double I = m.dof_inertia[d];
-    b.damping_eff[d] = I > 0 ? m.damping[d] / (1 + h * m.damping[d] / I) : m.damping[d];
+    damping_eff[d] = I > 0 ? m.damping[d] / (1 + h * m.damping[d] / I) : m.damping[d];
   }
-  b.omega.resize(nb + 1);
-  b.vel.resize(nb + 1);
+  omega.resize(m.nbody + 1);
+  vel.resize(m.nbody + 1);
+}
 
+World::World(const Model& model, WorldOptions options)
+    : model_(model), bt_(std::make_unique<Bullet>()) {
+  Bullet& b = *bt_;
+  const Model& m = model_;
+  const ModelPose pose = model_pose(m);
+  b.add_floor(m);
+  b.choose_contact_rows(m, pose, options.bullet_pipeline);
+  b.build_body(m, pose);
+  b.add_colliders(m);
+  if (!options.bullet_pipeline) b.find_contacts_directly();
+  b.add_hinge_limits(m);
+  b.size_state(m);
   std::vector<double> qvel(m.nq, 0.0);
   set_state(m.qpos0, qvel);
 }
@@ -541,8 +570,9 @@ void World::set_state(std::span<const double> q, std::span<const double> qdot) {
   mb.setJointPosMultiDof(0, rp);
   mb.setJointVelMultiDof(0, rv);
   for (int i = 1; i < m.nbody; ++i) {
-    mb.setJointPos(i, q[i + 2] - m.qpos0[i + 2]);
-    mb.setJointVel(i, qdot[i + 2]);
+    const int d = link_dof(i);
+    mb.setJointPos(i, q[d] - m.qpos0[d]);
+    mb.setJointVel(i, qdot[d]);
   }
   mb.clearForcesAndTorques();
   mb.clearConstraintForces();
@@ -583,8 +613,9 @@ void World::get_state(std::span<double> q, std::span<double> qdot) const {
   qdot[1] = dd.z();
   qdot[2] = s * thd;
   for (int i = 1; i < m.nbody; ++i) {
-    q[i + 2] = m.qpos0[i + 2] + mb.getJointPos(i);
-    qdot[i + 2] = mb.getJointVel(i);
+    const int d = link_dof(i);
+    q[d] = m.qpos0[d] + mb.getJointPos(i);
+    qdot[d] = mb.getJointVel(i);
   }
 }
 
@@ -595,12 +626,12 @@ bool World::step(std::span<const double> ctrl) {
   // Passive forces (MuJoCo: spring to qpos 0, viscous damper) on the hinges; Bullet clears joint
   // torques after every internal step, so they are set anew each call.
   for (int i = 1; i < m.nbody; ++i) {
-    const int d = i + 2;
+    const int d = link_dof(i);
     const double q = mb.getJointPos(i) + m.qpos0[d];
     const double qd = mb.getJointVel(i);
     mb.addJointTorque(i, -m.stiffness[d] * q - b.damping_eff[d] * qd);
   }
-  for (int u = 0; u < m.nu; ++u) mb.addJointTorque(m.motor_dof[u] - 2, m.gear[u] * ctrl[u]);
+  for (int u = 0; u < m.nu; ++u) mb.addJointTorque(dof_link(m.motor_dof[u]), m.gear[u] * ctrl[u]);
   b.world.single_step(m.rules.timestep);
 
   bool finite = true;

@@ -10,8 +10,8 @@
 #include <omp.h>
 
 #include "commands.h"
-#include "policy/bench.h"
-#include "policy/check.h"
+#include "tools/bench_policy.h"
+#include "tools/policy_check.h"
 
 namespace anymorph::tools {
 

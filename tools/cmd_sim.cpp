@@ -3,12 +3,12 @@
 #include <chrono>
 #include <cstdio>
 #include <memory>
-#include <random>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "commands.h"
+#include "core/rng.h"
 #include "morphologies/library.h"
 #include "sim/env.h"
 
@@ -17,10 +17,10 @@ namespace {
 
 // Uniform actions in [-1, 1]: the same stream on every platform.
 struct UniformActions {
-  std::mt19937_64 rng;
+  core::Rng rng;
   explicit UniformActions(uint64_t seed) : rng(seed) {}
   void fill(std::vector<double>& a) {
-    for (double& x : a) x = 2 * (static_cast<double>(rng() >> 11) * 0x1.0p-53) - 1;
+    for (double& x : a) x = rng.symmetric(1);
   }
 };
 

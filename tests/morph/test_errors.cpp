@@ -5,7 +5,6 @@
 #include <sstream>
 
 #include "morphologies/library.h"
-#include "morphologies/mjcf.h"
 
 using namespace anymorph::morph;
 

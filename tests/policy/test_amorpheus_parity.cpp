@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "policy/amorpheus.h"
-#include "policy/safetensors.h"
+#include "policy/io/safetensors.h"
+#include "policy/models/amorpheus.h"
 
 using namespace anymorph::policy;
 

@@ -8,7 +8,7 @@
 #include <numeric>
 
 #include "fd.h"
-#include "policy/networks.h"
+#include "policy/models/families.h"
 
 using namespace anymorph::policy;
 using namespace anymorph::policy::test;

@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
-#include "policy/gemm.h"
-#include "policy/safetensors.h"
+#include "policy/io/safetensors.h"
+#include "policy/kernels/gemm.h"
 
 #include "cli_run.h"
 

@@ -1,8 +1,8 @@
-// policy/gemm.h: the float kernel (AVX-512 where compiled for it) against a double-accumulated
-// reference on every operand layout the layers use, with row and column tails, K beyond one
-// packed block, accumulation, bias and alpha; the bfloat16 kernel (MatmulPrecision::medium)
-// against the same reference on operands rounded to bfloat16, and B packed once (PackedB) giving
-// the same bits as B packed per call; and the double path (Eigen).
+// policy/kernels/gemm.h: the float kernel (AVX-512 where compiled for it) against a
+// double-accumulated reference on every operand layout the layers use, with row and column tails, K
+// beyond one packed block, accumulation, bias and alpha; the bfloat16 kernel
+// (MatmulPrecision::medium) against the same reference on operands rounded to bfloat16, and B
+// packed once (PackedB) giving the same bits as B packed per call; and the double path (Eigen).
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdint>
@@ -11,7 +11,7 @@
 #include <type_traits>
 #include <vector>
 
-#include "policy/gemm.h"
+#include "policy/kernels/gemm.h"
 
 using anymorph::policy::bf16_matmul_available;
 using anymorph::policy::gemm;

@@ -7,15 +7,15 @@
 #include <catch2/catch.hpp>
 
 #include "fd.h"
-#include "policy/activation.h"
-#include "policy/attention.h"
-#include "policy/check.h"
-#include "policy/embedding.h"
-#include "policy/features.h"
-#include "policy/layernorm.h"
-#include "policy/linear.h"
-#include "policy/model.h"
-#include "policy/transformer.h"
+#include "policy/models/anymorph.h"
+#include "policy/nn/activation.h"
+#include "policy/nn/attention.h"
+#include "policy/nn/embedding.h"
+#include "policy/nn/features.h"
+#include "policy/nn/layernorm.h"
+#include "policy/nn/linear.h"
+#include "policy/nn/transformer.h"
+#include "tools/policy_check.h"
 
 using namespace anymorph::policy;
 using namespace anymorph::policy::test;
@@ -684,8 +684,8 @@ TEST_CASE("a team's forward gives the same bits however its rows are split", "[m
 }
 
 TEST_CASE("a SpinBarrier releases its team together and says when", "[model]") {
-  // The cuts' rates count the time up to the team's last release (model.cpp): it must fall
-  // between the first arrival and the end of the region, and every thread must have passed it.
+  // The cuts' rates count the time up to the team's last release (exec/slices.h run_team): it must
+  // fall between the first arrival and the end of the region, and every thread must have passed it.
   SpinBarrier barrier;
   std::vector<double> waited(2, 0.0);
   barrier.init(2, waited.data());

@@ -6,7 +6,7 @@
 #include <random>
 #include <vector>
 
-#include "policy/optim.h"
+#include "policy/nn/optim.h"
 
 using namespace anymorph::policy;
 

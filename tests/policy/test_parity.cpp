@@ -4,8 +4,8 @@
 #include <catch2/catch.hpp>
 #include <cstdio>
 
-#include "policy/bench.h"
-#include "policy/check.h"
+#include "tools/bench_policy.h"
+#include "tools/policy_check.h"
 
 using namespace anymorph::policy;
 

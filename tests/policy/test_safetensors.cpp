@@ -7,7 +7,7 @@
 #include <fstream>
 #include <random>
 
-#include "policy/safetensors.h"
+#include "policy/io/safetensors.h"
 
 using namespace anymorph::policy;
 

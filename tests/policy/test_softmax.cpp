@@ -1,4 +1,4 @@
-// policy/softmax.h: the float softmax (AVX-512 exp where compiled for it) against a double
+// policy/kernels/softmax.h: the float softmax (AVX-512 exp where compiled for it) against a double
 // reference on row lengths with and without a tail, scores up to +-80, and rows whose smallest
 // weights underflow.
 #include <catch2/catch.hpp>
@@ -6,7 +6,7 @@
 #include <random>
 #include <vector>
 
-#include "policy/softmax.h"
+#include "policy/kernels/softmax.h"
 
 using anymorph::policy::softmax_rows;
 

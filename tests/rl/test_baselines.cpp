@@ -9,12 +9,12 @@
 #include "cli_run.h"
 #include "morphologies/library.h"
 #include "morphologies/tasks.h"
-#include "policy/bench.h"
 #include "rl/run_io.h"
 #include "rl/trainer.h"
 #include "sim/env.h"
 #include "test_dirs.h"
 #include "tiny_run.h"
+#include "tools/bench_policy.h"
 
 namespace fs = std::filesystem;
 using namespace anymorph;

@@ -13,7 +13,7 @@
 #include <thread>
 
 #include "morphologies/library.h"
-#include "policy/safetensors.h"
+#include "policy/io/safetensors.h"
 #include "rl/checkpoint.h"
 #include "rl/run_io.h"
 #include "rl/trainer.h"

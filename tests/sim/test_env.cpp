@@ -6,7 +6,7 @@
 
 #include "helpers.h"
 #include "morphologies/geometry.h"
-#include "morphologies/mjcf.h"
+#include "morphologies/library.h"
 #include "sim/observation.h"
 #include "sim/vec_env.h"
 

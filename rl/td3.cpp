@@ -239,9 +239,13 @@ void Td3Learner::train(const MorphSpec& spec, const ReplayBuffer& buffer, int64_
   check_buffer(spec, buffer);
   for (int64_t it = 0; it < n; ++it) {
     buffer.sample(cfg_.batch_size, sample_rng_, batch_);
-    critic_update(spec, batch_, stats);
-    if (critic_updates_ % cfg_.policy_freq == 0) actor_update(spec, batch_, stats);
+    update(spec, batch_, stats);
   }
+}
+
+void Td3Learner::update(const MorphSpec& spec, const Batch& b, UpdateStats& stats) {
+  critic_update(spec, b, stats);
+  if (critic_updates_ % cfg_.policy_freq == 0) actor_update(spec, b, stats);
 }
 
 void Td3Learner::train_interleaved(std::span<const MorphSpec> specs,

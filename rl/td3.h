@@ -141,6 +141,10 @@ class Td3Learner {
   // critic update (counted over the whole run) is followed by an actor update and the Polyak
   // update of all three targets.
   void train(const MorphSpec& spec, const ReplayBuffer& buffer, int64_t n, UpdateStats& stats);
+  // One TD3 update on the minibatch `b` of morphology `spec`: the critic update, then the actor
+  // and target update when it is a policy_freq-th one. train() runs it on sampled minibatches;
+  // `anymorph bench policy` times it on a fixed one.
+  void update(const MorphSpec& spec, const Batch& b, UpdateStats& stats);
   // `n` rounds of one update per morphology, in order (update_order = interleaved). In every
   // policy_freq-th round each morphology's critic update is followed by its actor update, so
   // every body trains the actor whatever the number of bodies.

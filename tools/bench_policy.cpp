@@ -12,7 +12,7 @@
 #include "core/rng.h"
 #include "morphologies/tokens.h"
 #include "policy/exec/slices.h"
-#include "policy/nn/optim.h"
+#include "rl/td3.h"
 
 namespace anymorph::policy {
 
@@ -87,114 +87,63 @@ double median_ms(int reps, const std::function<void()>& f) {
   return ts[ts.size() / 2];
 }
 
-// torch_ref.py td3_timing: actor, actor_t, q1, q2, q1t, q2t; Adam(lr 5e-5) on the actor and on
-// q1+q2 together; clip 0.1; tau 0.046; discount 0.99; policy noise 0.2 clipped to 0.5.
+// torch_ref.py td3_timing, the anchor the PyTorch ratio compares with: two critic updates and
+// one actor update of rl::Td3Learner's own code (Td3Learner::update) on one minibatch of random
+// states, actions and rewards, filled once. The anchor's settings are pinned here rather than
+// taken from Td3Config's defaults: the model's own critic (AnyMorph: the token critic), Adam
+// lr 5e-5 on the actor and on q1+q2 together, gradient clip 0.1, tau 0.046, discount 0.99,
+// policy noise 0.2 clipped to 0.5, an actor update every second critic update.
+rl::Td3Config anchor_config(const std::string& family, int B, MatmulPrecision mm) {
+  rl::Td3Config c;
+  c.model = family;
+  c.critic = "";
+  c.seed = 0;
+  c.batch_size = B;
+  c.discount = 0.99;
+  c.tau = 0.046;
+  c.policy_noise = 0.2;
+  c.noise_clip = 0.5;
+  c.policy_freq = 2;
+  c.lr = 5e-5;
+  c.grad_clip = 0.1;
+  c.matmul_precision = matmul_precision_name(mm);
+  return c;
+}
+
 struct Td3Unit {
   Td3Unit(const NetworkSpec& spec, int B, int Ns, int Na, const std::vector<int>& parent,
           const std::vector<int>& motor_body, MatmulPrecision mm)
-      : actor_p(make_network<float>(spec, Kind::Actor)),
-        actor_tp(make_network<float>(spec, Kind::Actor)),
-        q1p(make_network<float>(spec, Kind::Critic)),
-        q2p(make_network<float>(spec, Kind::Critic)),
-        q1tp(make_network<float>(spec, Kind::Critic)),
-        q2tp(make_network<float>(spec, Kind::Critic)),
-        actor(*actor_p),
-        actor_t(*actor_tp),
-        q1(*q1p),
-        q2(*q2p),
-        q1t(*q1tp),
-        q2t(*q2tp),
-        opt_a(actor.params().size(), AdamConfig{5e-5}),
-        opt_c(q1.params().size() + q2.params().size(), AdamConfig{5e-5}),
-        ws_a(actor.make_workspace()),
-        ws_at(actor.make_workspace()),
-        ws_q1(q1.make_workspace()),
-        ws_q2(q1.make_workspace()),
-        ws_q1t(q1.make_workspace()),
-        ws_q2t(q1.make_workspace()),
-        B(B),
-        Ns(Ns),
-        Na(Na),
-        parent(parent),
-        motor_body(motor_body),
-        rng(7) {
-    uint64_t seed = 1;
-    for (Network<float>* m : {&actor, &actor_t, &q1, &q2, &q1t, &q2t}) {
-      m->init(seed++);
-      m->set_matmul_precision(mm);
-    }
-    obs.resize(Ns);
-    act.resize(Na);
-    std::iota(obs.begin(), obs.end(), 0);
-    std::iota(act.begin(), act.end(), 0);
+      : learner(anchor_config(spec.family, B, mm), spec) {
+    morph.name = "bench";
+    morph.obs_ids.resize(Ns);
+    morph.act_ids.resize(Na);
+    std::iota(morph.obs_ids.begin(), morph.obs_ids.end(), 0);
+    std::iota(morph.act_ids.begin(), morph.act_ids.end(), 0);
+    morph.parent = parent;
+    morph.motor_body = motor_body;
+    core::Rng rng(7);
     auto fill = [&](std::vector<float>& v, std::size_t n, bool uniform) {
       v.resize(n);
       for (float& x : v) x = static_cast<float>(uniform ? rng.uniform(-1, 1) : rng.normal());
     };
-    fill(s, static_cast<std::size_t>(B) * Ns, false);
-    fill(s2, static_cast<std::size_t>(B) * Ns, false);
-    fill(a, static_cast<std::size_t>(B) * Na, true);
-    fill(r, B, false);
-    const std::size_t n = static_cast<std::size_t>(B) * Na;
-    for (auto* v : {&a2, &y, &q1v, &q2v, &qt1, &qt2, &dq1, &dq2, &api, &da}) v->resize(n);
+    batch.size = B;
+    fill(batch.obs, static_cast<std::size_t>(B) * Ns, false);
+    fill(batch.next_obs, static_cast<std::size_t>(B) * Ns, false);
+    fill(batch.act, static_cast<std::size_t>(B) * Na, true);
+    fill(batch.reward, B, false);
+    batch.not_done.assign(B, 1.f);  // as the anchor: no terminal states
   }
 
-  NetInputs<float> in(const std::vector<float>& st, const float* action) const {
-    return {obs, act, {parent, motor_body}, st.data(), action, B};
+  // critic; critic, actor and targets (the learner's update counter starts even)
+  void run() {
+    learner.update(morph, batch, stats);
+    learner.update(morph, batch, stats);
   }
 
-  void critic_step() {
-    const std::size_t n = y.size();
-    // target: y = r + 0.99 min(q1t, q2t)(s2, clip(actor_t(s2) + clip(noise)))
-    actor_t.forward(*ws_at, in(s2, nullptr), a2.data());
-    for (std::size_t i = 0; i < n; ++i) {
-      const float noise = std::clamp(0.2f * static_cast<float>(rng.normal()), -0.5f, 0.5f);
-      a2[i] = std::clamp(a2[i] + noise, -1.f, 1.f);
-    }
-    q1t.forward(*ws_q1t, in(s2, a2.data()), qt1.data());
-    q2t.forward(*ws_q2t, in(s2, a2.data()), qt2.data());
-    for (std::size_t i = 0; i < n; ++i) y[i] = r[i / Na] + 0.99f * std::min(qt1[i], qt2[i]);
-    // loss = mean((q1 - y)^2) + mean((q2 - y)^2)
-    q1.forward(*ws_q1, in(s, a.data()), q1v.data());
-    q2.forward(*ws_q2, in(s, a.data()), q2v.data());
-    for (std::size_t i = 0; i < n; ++i) {
-      dq1[i] = 2.f * (q1v[i] - y[i]) / static_cast<float>(n);
-      dq2[i] = 2.f * (q2v[i] - y[i]) / static_cast<float>(n);
-    }
-    q1.zero_grad();
-    q2.zero_grad();
-    q1.backward(*ws_q1, dq1.data(), {});
-    q2.backward(*ws_q2, dq2.data(), {});
-    clip_grad_norm<float>({q1.grads(), q2.grads()}, 0.1);
-    opt_c.step({{q1.params(), q1.grads()}, {q2.params(), q2.grads()}});
-  }
-
-  void actor_step() {
-    // loss = -mean(q1(s, actor(s))): q1's backward gives d(action) only (no q1 weight
-    // gradients, no pass through q1's encoder, which never sees the action).
-    actor.forward(*ws_a, in(s, nullptr), api.data());
-    q1.forward(*ws_q1, in(s, api.data()), q1v.data());
-    std::fill(dq1.begin(), dq1.end(), -1.f / static_cast<float>(dq1.size()));
-    std::fill(da.begin(), da.end(), 0.f);
-    q1.backward(*ws_q1, dq1.data(), {false, nullptr, da.data()});
-    actor.zero_grad();
-    actor.backward(*ws_a, da.data(), {});
-    clip_grad_norm<float>({actor.grads()}, 0.1);
-    opt_a.step({{actor.params(), actor.grads()}});
-    polyak_update<float>(actor_t.params(), actor.params(), 0.046);
-    polyak_update<float>(q1t.params(), q1.params(), 0.046);
-    polyak_update<float>(q2t.params(), q2.params(), 0.046);
-  }
-
-  std::unique_ptr<Network<float>> actor_p, actor_tp, q1p, q2p, q1tp, q2tp;
-  Network<float>&actor, &actor_t, &q1, &q2, &q1t, &q2t;
-  Adam<float> opt_a, opt_c;
-  std::unique_ptr<NetWorkspace> ws_a, ws_at, ws_q1, ws_q2, ws_q1t, ws_q2t;
-  int B, Ns, Na;
-  std::vector<int> parent, motor_body;
-  core::Rng rng;
-  std::vector<int64_t> obs, act;
-  std::vector<float> s, s2, a, r, a2, y, q1v, q2v, qt1, qt2, dq1, dq2, api, da;
+  rl::Td3Learner learner;
+  rl::MorphSpec morph;
+  rl::Batch batch;
+  rl::UpdateStats stats;
 };
 
 }  // namespace
@@ -285,11 +234,7 @@ PolicyBenchResult run_policy_bench(const PolicyBenchOptions& o) {
   }
   if (o.td3) {
     Td3Unit td3(spec, B, Ns, Na, parent, motor_body, o.matmul);
-    res.td3_unit_ms = median_ms(std::max(3, o.reps / 2), [&] {
-      td3.critic_step();
-      td3.critic_step();
-      td3.actor_step();
-    });
+    res.td3_unit_ms = median_ms(std::max(3, o.reps / 2), [&] { td3.run(); });
   }
   return res;
 }

@@ -1,7 +1,7 @@
 // `anymorph bench policy`: timings of the actor and of one TD3 unit of work (two critic updates
-// and one actor update, as torch_ref.py's td3 timing) at a given size, for any model family. The
-// baselines run on cheetah_7_full's body tree (7 bodies, 6 motors) at the default sizes, on a
-// chain of N_S / 19 bodies otherwise.
+// and one actor update of rl::Td3Learner, as torch_ref.py's td3 timing) at a given size, for any
+// model family. The baselines run on cheetah_7_full's body tree (7 bodies, 6 motors) at the
+// default sizes, on a chain of N_S / 19 bodies otherwise.
 #pragma once
 #include <string>
 #include <vector>

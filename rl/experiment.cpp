@@ -9,7 +9,7 @@
 #include <sstream>
 
 #include "morphologies/tasks.h"
-#include "policy/networks.h"
+#include "policy/models/families.h"
 #include "rl/plots_data.h"
 #include "rl/run_io.h"
 

@@ -3,11 +3,13 @@
 
 #include <array>
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <string>
 
 #include "cli_run.h"
+#include "rl/run_io.h"
 #include "test_dirs.h"
 
 using anymorph::test::run;
@@ -48,8 +50,10 @@ TEST_CASE("train then evaluate then act on a body made after training") {
 
   // Exported weights on a task's held-out bodies, beside the random and zero policies.
   const std::string weights = runp + "/actor.safetensors";
-  Run all = run("eval --weights " + weights + " --task cheetahs --split test --policy all "
-                "--episodes 2 --max-episode-steps 30 --out " + (dir / "all.json").string());
+  Run all = run("eval --weights " + weights +
+                " --task cheetahs --split test --policy all "
+                "--episodes 2 --max-episode-steps 30 --out " +
+                (dir / "all.json").string());
   INFO(all.out);
   REQUIRE(all.code == 0);
   for (const char* m : {"cheetah_3_balanced", "cheetah_5_back", "cheetah_6_front", "all episodes"})
@@ -101,5 +105,35 @@ TEST_CASE("eval and resume fail clearly on missing or incomplete run directories
   Run d = run("train --task no_such_task --steps 10 --out " + (dir / "x").string());
   CHECK(d.code != 0);
   CHECK_THAT(d.out, Catch::Contains("no_such_task"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("the training defaults run, resume and keep finite losses on one body") {
+  // Every setting at its default (small preset, limb critic, interleaved, lr 3e-4) except the
+  // budget and the episode limit, so that the run has rounds to resume between.
+  const fs::path dir = anymorph::test::fresh_dir("cli_defaults");
+  const std::string runp = (dir / "run").string();
+  Run t =
+      run("train --morphs cheetah_7_full --steps 200 --max-episode-steps 100 --threads 1 "
+          "--quiet --out " +
+          runp);
+  INFO(t.out);
+  REQUIRE(t.code == 0);
+  const std::string cfg = anymorph::test::slurp(dir / "run" / "config.toml");
+  CHECK_THAT(cfg, Catch::Contains("critic = \"auto\""));
+  CHECK_THAT(cfg, Catch::Contains("preset = \"small\""));
+  Run r = run("train --resume --steps 300 --quiet --out " + runp);
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("trained 300 environment steps"));
+  const anymorph::rl::LogTable log = anymorph::rl::read_log((dir / "run" / "log.csv").string());
+  const int loss = log.column("critic_loss");
+  REQUIRE(loss >= 0);
+  for (const auto& row : log.rows) {
+    CHECK(std::isfinite(row[loss]));
+    CHECK(row[loss] > 0);
+  }
+  const int rows = int(log.rows.size());
+  CHECK(rows == 3);
   fs::remove_all(dir);
 }

@@ -90,10 +90,14 @@ std::string fmt_duration(double s) {
   return buf;
 }
 
-}  // namespace
+using Clock = std::chrono::steady_clock;
 
-TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
-  Td3Config cfg = cfg_in;
+double seconds_since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// Rejects a config the run cannot start with, naming the flag.
+void check_config(const Td3Config& cfg, const TrainOptions& opt) {
   policy::check_family(cfg.model, "--model");
   if (cfg.total_steps <= 0) throw std::invalid_argument("--steps must be positive");
   if (cfg.threads < 1) throw std::invalid_argument("--threads must be at least 1");
@@ -103,240 +107,330 @@ TrainSummary train(const Td3Config& cfg_in, const TrainOptions& opt) {
     throw std::invalid_argument("--update-order must be sequential or interleaved, not '" +
                                 cfg.update_order + "'");
   if (opt.out_dir.empty()) throw std::invalid_argument("--out is required");
-  omp_set_num_threads(cfg.threads);
+}
 
-  // --- environments, one per training morphology ---
-  const std::vector<morph::Morphology> morphs = training_morphologies(cfg);
-  const int K = int(morphs.size());
+std::vector<sim::Env> make_envs(const std::vector<morph::Morphology>& morphs) {
+  std::vector<sim::Env> envs;
+  for (const auto& m : morphs) envs.emplace_back(m);
+  return envs;
+}
+
+std::vector<MorphSpec> make_specs(const std::vector<sim::Env>& envs,
+                                  const std::vector<morph::Morphology>& morphs) {
+  std::vector<MorphSpec> specs;
+  for (std::size_t k = 0; k < morphs.size(); ++k) specs.push_back(spec_of(envs[k], morphs[k]));
+  return specs;
+}
+
+std::vector<ReplayBuffer> make_buffers(int64_t capacity, const std::vector<MorphSpec>& specs) {
+  std::vector<ReplayBuffer> buffers;
+  for (const auto& s : specs) buffers.emplace_back(std::size_t(capacity), s.obs_dim(), s.act_dim());
+  return buffers;
+}
+
+// Replay capacity per morphology: replay_total / K, never more than this run can fill.
+int64_t replay_capacity(const Td3Config& cfg, int K) {
+  return std::max<int64_t>(
+      1, std::min(cfg.replay_total / K, cfg.total_steps / K + cfg.max_episode_steps));
+}
+
+// What a run holds between rounds: one env, spec and replay buffer per training morphology, the
+// learner and the counters.
+struct Run {
+  Run(const Td3Config& c, const TrainOptions& o)
+      : cfg(c),
+        opt(o),
+        morphs(training_morphologies(cfg)),
+        K(int(morphs.size())),
+        envs(make_envs(morphs)),
+        specs(make_specs(envs, morphs)),
+        buffers(make_buffers(replay_capacity(cfg, K), specs)),
+        // SMP's message slots come from the training bodies; the checkpoint and the exported
+        // actor record them, so held-out bodies are run with the same number.
+        learner(cfg, network_spec_for(cfg, morph::max_children(morphs))),
+        network_record(policy::spec_to_string(learner.spec())),
+        ckpt_path(opt.out_dir + "/checkpoint.bin"),
+        log_path(opt.out_dir + "/log.csv") {}
+
+  const Td3Config cfg;
+  const TrainOptions& opt;
+  const std::vector<morph::Morphology> morphs;
+  const int K;
   std::vector<sim::Env> envs;
   std::vector<MorphSpec> specs;
-  for (const auto& m : morphs) {
-    envs.emplace_back(m);
-    specs.push_back(spec_of(envs.back(), m));
-  }
-
-  // --- replay: capacity = replay_total / K, never more than this run can fill ---
-  const int64_t per_morph = std::max<int64_t>(
-      1, std::min(cfg.replay_total / K, cfg.total_steps / K + cfg.max_episode_steps));
   std::vector<ReplayBuffer> buffers;
-  for (int k = 0; k < K; ++k)
-    buffers.emplace_back(per_morph, specs[k].obs_dim(), specs[k].act_dim());
-
-  // SMP's message slots come from the training bodies; the checkpoint and the exported actor
-  // record them, so held-out bodies are run with the same number.
-  Td3Learner learner(cfg, network_spec_for(cfg, morph::max_children(morphs)));
-  const std::string network_record = policy::spec_to_string(learner.spec());
+  Td3Learner learner;
+  const std::string network_record;  // policy::spec_to_string of the learner's networks
+  const std::string ckpt_path, log_path;
   Counters ctr;
+};
 
-  // --- run directory: config files, log, checkpoint ---
-  fs::create_directories(opt.out_dir);
-  const std::string ckpt_path = opt.out_dir + "/checkpoint.bin";
-  const std::string log_path = opt.out_dir + "/log.csv";
-  if (opt.resume) {
-    if (!fs::exists(ckpt_path))
-      throw std::runtime_error("cannot resume: " + ckpt_path + " does not exist");
-    const Checkpoint ck = Checkpoint::load(ckpt_path);
-    const std::string saved = ck.get("config");
-    Td3Config saved_cfg = parse_config_toml(saved, ckpt_path);
-    if (saved_cfg.model != cfg.model)
-      throw std::runtime_error("cannot resume " + opt.out_dir + ": its checkpoint holds a " +
-                               saved_cfg.model + " run, not " + cfg.model);
-    // Only the step budget may change on resume; anything else would be another experiment.
-    saved_cfg.total_steps = cfg.total_steps;
-    if (config_to_toml(saved_cfg) != config_to_toml(cfg))
-      throw std::runtime_error("cannot resume " + opt.out_dir +
-                               ": the checkpoint was written with another configuration (see " +
-                               opt.out_dir + "/config.toml); only --steps may change on resume");
-    if (ck.has("network") && ck.get("network") != network_record)
-      throw std::runtime_error("cannot resume " + opt.out_dir +
-                               ": the checkpoint's network differs from this run's:\n" +
-                               ck.get("network") + "versus\n" + network_record);
-    ctr = counters_from_string(ck.get("counters"));
-    learner.deserialize(ck.get("learner"));
-    if (ck.has("replay_capacity")) {
-      // A run resumed with a larger --steps keeps the buffers it was started with (their size
-      // follows the step budget, which may change on resume).
-      const int64_t cap = std::stoll(ck.get("replay_capacity"));
-      buffers.clear();
-      for (int k = 0; k < K; ++k)
-        buffers.emplace_back(std::size_t(cap), specs[k].obs_dim(), specs[k].act_dim());
+// Restores learner, counters and replay from out_dir/checkpoint.bin after checking that it holds
+// this run, and cuts the log back to the checkpoint's step.
+void resume_from_checkpoint(Run& run) {
+  const Td3Config& cfg = run.cfg;
+  const std::string& dir = run.opt.out_dir;
+  if (!fs::exists(run.ckpt_path))
+    throw std::runtime_error("cannot resume: " + run.ckpt_path + " does not exist");
+  const Checkpoint ck = Checkpoint::load(run.ckpt_path);
+  Td3Config saved_cfg = parse_config_toml(ck.get("config"), run.ckpt_path);
+  if (saved_cfg.model != cfg.model)
+    throw std::runtime_error("cannot resume " + dir + ": its checkpoint holds a " +
+                             saved_cfg.model + " run, not " + cfg.model);
+  // Only the step budget may change on resume; anything else would be another experiment.
+  saved_cfg.total_steps = cfg.total_steps;
+  if (config_to_toml(saved_cfg) != config_to_toml(cfg))
+    throw std::runtime_error("cannot resume " + dir +
+                             ": the checkpoint was written with another configuration (see " + dir +
+                             "/config.toml); only --steps may change on resume");
+  if (ck.has("network") && ck.get("network") != run.network_record)
+    throw std::runtime_error("cannot resume " + dir +
+                             ": the checkpoint's network differs from this run's:\n" +
+                             ck.get("network") + "versus\n" + run.network_record);
+  run.ctr = counters_from_string(ck.get("counters"));
+  run.learner.deserialize(ck.get("learner"));
+  // A run resumed with a larger --steps keeps the buffers it was started with (their size
+  // follows the step budget, which may change on resume).
+  if (ck.has("replay_capacity")) {
+    run.buffers.clear();
+    run.buffers = make_buffers(std::stoll(ck.get("replay_capacity")), run.specs);
+  }
+  if (ck.has("replay.0")) {
+    for (int k = 0; k < run.K; ++k) {
+      std::istringstream is(ck.get("replay." + std::to_string(k)), std::ios::binary);
+      run.buffers[k].read(is);
     }
-    if (ck.has("replay.0")) {
-      for (int k = 0; k < K; ++k) {
-        std::istringstream is(ck.get("replay." + std::to_string(k)), std::ios::binary);
-        buffers[k].read(is);
-      }
-    } else if (cfg.save_replay) {
-      throw std::runtime_error("checkpoint " + ckpt_path + " has no replay buffers");
-    }
-    truncate_log(log_path, ctr.env_steps);
-  } else if (fs::exists(ckpt_path)) {
-    throw std::runtime_error(opt.out_dir +
+  } else if (cfg.save_replay) {
+    throw std::runtime_error("checkpoint " + run.ckpt_path + " has no replay buffers");
+  }
+  truncate_log(run.log_path, run.ctr.env_steps);
+}
+
+// Creates or resumes the run directory and writes its config files.
+void open_run_dir(Run& run) {
+  fs::create_directories(run.opt.out_dir);
+  if (run.opt.resume)
+    resume_from_checkpoint(run);
+  else if (fs::exists(run.ckpt_path))
+    throw std::runtime_error(run.opt.out_dir +
                              " already holds a run (checkpoint.bin): pass --resume "
                              "to continue it, or choose another --out");
-  }
-  write_text_file(opt.out_dir + "/config.toml", config_to_toml(cfg));
-  write_text_file(opt.out_dir + "/config.json", config_to_json(cfg));
-  CsvLog log(log_path, specs, opt.resume);
+  write_text_file(run.opt.out_dir + "/config.toml", config_to_toml(run.cfg));
+  write_text_file(run.opt.out_dir + "/config.json", config_to_json(run.cfg));
+}
 
-  auto save_checkpoint = [&]() {
-    Checkpoint ck;
-    ck.put("config", config_to_toml(cfg));
-    ck.put("network", network_record);
-    ck.put("replay_capacity", std::to_string(buffers[0].capacity()));
-    ck.put("counters", counters_to_string(ctr));
-    ck.put("learner", learner.serialize());
-    if (cfg.save_replay)
-      for (int k = 0; k < K; ++k) {
-        std::ostringstream os(std::ios::binary);
-        buffers[k].write(os);
-        ck.put("replay." + std::to_string(k), os.str());
-      }
-    ck.save(ckpt_path);
-    save_actor(opt.out_dir, learner.actor(), morphs);
-    if (opt.on_checkpoint) opt.on_checkpoint(ctr.env_steps);
-  };
-
-  // Per-env collection state, reused every round.
-  std::vector<std::unique_ptr<policy::NetWorkspace>> ws(K);
-  for (auto& w : ws) w = learner.actor().make_workspace();
-  std::vector<std::vector<float>> obs_f(K), act_f(K);
-  std::vector<std::vector<double>> action(K), prev_obs(K);
-  std::vector<sim::StepResult> result(K);
-  std::vector<double> ep_return(K);
-  std::vector<int> ep_len(K);
-  std::vector<char> active(K);
-
-  if (!opt.quiet)
-    std::fprintf(
-        stderr, "[train] model %s (preset %s): lr %g, gradient clip %s\n", cfg.model.c_str(),
-        cfg.preset.c_str(), effective_lr(cfg),
-        effective_grad_clip(cfg) > 0 ? std::to_string(effective_grad_clip(cfg)).c_str() : "none");
-  TrainSummary summary;
-  const auto t_session = std::chrono::steady_clock::now();
-  const double wall_before = ctr.wall_s;
-  const int64_t steps_before = ctr.env_steps;
-
-  while (ctr.env_steps < cfg.total_steps) {
-    const auto t_round = std::chrono::steady_clock::now();
-    // --- collect: one episode per morphology, all in lockstep ---
-    for (int k = 0; k < K; ++k) {
-      envs[k].reset(mix_seed(cfg.seed, 1, uint64_t(ctr.rounds), uint64_t(k)));
-      ep_return[k] = 0;
-      ep_len[k] = 0;
-      active[k] = 1;
+void save_checkpoint(const Run& run) {
+  Checkpoint ck;
+  ck.put("config", config_to_toml(run.cfg));
+  ck.put("network", run.network_record);
+  ck.put("replay_capacity", std::to_string(run.buffers[0].capacity()));
+  ck.put("counters", counters_to_string(run.ctr));
+  ck.put("learner", run.learner.serialize());
+  if (run.cfg.save_replay)
+    for (int k = 0; k < run.K; ++k) {
+      std::ostringstream os(std::ios::binary);
+      run.buffers[k].write(os);
+      ck.put("replay." + std::to_string(k), os.str());
     }
-    int64_t round_steps = 0;
-    int n_active = K;
-    while (n_active > 0) {
-      const bool random_phase = ctr.env_steps + round_steps < cfg.start_steps;
-      // Out of budget: every running episode is cut short here (a truncation, not terminal).
-      const bool last_step = ctr.env_steps + round_steps + n_active >= cfg.total_steps;
+  ck.save(run.ckpt_path);
+  save_actor(run.opt.out_dir, run.learner.actor(), run.morphs);
+  if (run.opt.on_checkpoint) run.opt.on_checkpoint(run.ctr.env_steps);
+}
+
+// Per-env collection state, reused every round.
+struct Lockstep {
+  explicit Lockstep(Run& run)
+      : ws(run.K),
+        obs_f(run.K),
+        act_f(run.K),
+        action(run.K),
+        prev_obs(run.K),
+        result(run.K),
+        ep_return(run.K),
+        ep_len(run.K),
+        active(run.K) {
+    for (auto& w : ws) w = run.learner.actor().make_workspace();
+  }
+  std::vector<std::unique_ptr<policy::NetWorkspace>> ws;
+  std::vector<std::vector<float>> obs_f, act_f;
+  std::vector<std::vector<double>> action, prev_obs;
+  std::vector<sim::StepResult> result;
+  std::vector<double> ep_return;  // of this round's episode
+  std::vector<int> ep_len;
+  std::vector<char> active;  // episode still running
+};
+
+// One step of env k: uniform random actions in the warm-up, else the actor's plus Gaussian noise;
+// the transition goes into k's buffer. Returns whether k's episode goes on.
+bool collect_step(Run& run, Lockstep& ls, int k, bool random_phase, bool last_step) {
+  const Td3Config& cfg = run.cfg;
+  sim::Env& env = run.envs[k];
+  const int A = run.specs[k].act_dim();
+  // Each env's noise comes from its own stream of (round, step): thread-count independent.
+  core::Rng rng(
+      mix_seed(cfg.seed, 2, uint64_t(run.ctr.rounds), uint64_t(k) << 20 | uint64_t(ls.ep_len[k])));
+  ls.action[k].resize(A);
+  ls.prev_obs[k] = env.observation();
+  if (random_phase) {
+    for (int j = 0; j < A; ++j) ls.action[k][j] = rng.uniform(-1.0, 1.0);
+  } else {
+    ls.obs_f[k].assign(ls.prev_obs[k].begin(), ls.prev_obs[k].end());
+    ls.act_f[k].resize(A);
+    run.learner.actor().forward(*ls.ws[k], run.specs[k].inputs(ls.obs_f[k].data(), nullptr, 1),
+                                ls.act_f[k].data());
+    for (int j = 0; j < A; ++j)
+      ls.action[k][j] =
+          std::clamp(double(ls.act_f[k][j]) + cfg.expl_noise * rng.normal(), -1.0, 1.0);
+  }
+  sim::StepResult& r = ls.result[k];
+  env.step(ls.action[k], r);
+  ls.ep_return[k] += r.reward;
+  ++ls.ep_len[k];
+  // A NaN never reaches the buffer: a non-finite step ends the episode unrecorded.
+  if (!r.nonfinite) run.buffers[k].add(ls.prev_obs[k], ls.action[k], r.reward, r.obs, r.terminated);
+  return !(r.terminated || r.truncated || ls.ep_len[k] >= cfg.max_episode_steps || last_step);
+}
+
+// One episode per morphology, all in lockstep; returns the steps taken.
+int64_t collect_round(Run& run, Lockstep& ls) {
+  const Td3Config& cfg = run.cfg;
+  const int K = run.K;
+  for (int k = 0; k < K; ++k) {
+    run.envs[k].reset(mix_seed(cfg.seed, 1, uint64_t(run.ctr.rounds), uint64_t(k)));
+    ls.ep_return[k] = 0;
+    ls.ep_len[k] = 0;
+    ls.active[k] = 1;
+  }
+  int64_t round_steps = 0;
+  int n_active = K;
+  while (n_active > 0) {
+    const bool random_phase = run.ctr.env_steps + round_steps < cfg.start_steps;
+    // Out of budget: every running episode is cut short here (a truncation, not terminal).
+    const bool last_step = run.ctr.env_steps + round_steps + n_active >= cfg.total_steps;
 #pragma omp parallel for schedule(dynamic, 1) num_threads(cfg.threads)
-      for (int k = 0; k < K; ++k) {
-        if (!active[k]) continue;
-        sim::Env& env = envs[k];
-        const int A = specs[k].act_dim();
-        // Each env's noise comes from its own stream of (round, step): thread-count independent.
-        core::Rng rng(
-            mix_seed(cfg.seed, 2, uint64_t(ctr.rounds), uint64_t(k) << 20 | uint64_t(ep_len[k])));
-        action[k].resize(A);
-        prev_obs[k] = env.observation();
-        if (random_phase) {
-          for (int j = 0; j < A; ++j) action[k][j] = rng.uniform(-1.0, 1.0);
-        } else {
-          obs_f[k].assign(prev_obs[k].begin(), prev_obs[k].end());
-          act_f[k].resize(A);
-          learner.actor().forward(*ws[k], specs[k].inputs(obs_f[k].data(), nullptr, 1),
-                                  act_f[k].data());
-          for (int j = 0; j < A; ++j)
-            action[k][j] =
-                std::clamp(double(act_f[k][j]) + cfg.expl_noise * rng.normal(), -1.0, 1.0);
-        }
-        env.step(action[k], result[k]);
-        ep_return[k] += result[k].reward;
-        ++ep_len[k];
-        // A NaN never reaches the buffer: a non-finite step ends the episode unrecorded.
-        if (!result[k].nonfinite)
-          buffers[k].add(prev_obs[k], action[k], result[k].reward, result[k].obs,
-                         result[k].terminated);
-        if (result[k].terminated || result[k].truncated || ep_len[k] >= cfg.max_episode_steps ||
-            last_step)
-          active[k] = 0;
-      }
-      round_steps += n_active;
-      n_active = 0;
-      for (int k = 0; k < K; ++k) n_active += active[k];
-    }
-    ctr.env_steps += round_steps;
-    ++ctr.rounds;
-    const double collect_s =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_round).count();
-
-    // --- learn: round_steps / K updates on each morphology's buffer ---
-    const auto t_learn = std::chrono::steady_clock::now();
-    UpdateStats stats;
-    const int64_t per = round_steps / K;
-    if (cfg.update_order == "interleaved")
-      learner.train_interleaved(specs, buffers, per, stats);
-    else
-      for (int k = 0; k < K; ++k) learner.train(specs[k], buffers[k], per, stats);
-    ctr.updates += stats.critic_updates;
-    const double learn_s =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_learn).count();
-
-    ctr.wall_s =
-        wall_before +
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_session).count();
-    // --- log ---
-    LogRow row;
-    row.step = ctr.env_steps;
-    row.returns = ep_return;
-    row.lengths.assign(ep_len.begin(), ep_len.end());
-    row.critic_loss = stats.critic_updates ? stats.critic_loss / stats.critic_updates : NAN;
-    row.actor_loss = stats.actor_updates ? stats.actor_loss / stats.actor_updates : NAN;
-    row.q_mean = stats.critic_updates ? stats.q_mean / stats.critic_updates : NAN;
-    row.env_steps_per_s = round_steps / std::max(collect_s, 1e-9);
-    row.updates_per_s = stats.critic_updates / std::max(learn_s, 1e-9);
-    row.wall_s = ctr.wall_s;
-    log.write(row);
-    if (!std::isfinite(row.critic_loss) && stats.critic_updates > 0)
-      throw std::runtime_error("training diverged: non-finite critic loss at step " +
-                               std::to_string(ctr.env_steps));
-
-    if (!opt.quiet) {
-      double mean_ret = 0;
-      for (double r : ep_return) mean_ret += r / K;
-      const double rate =
-          double(ctr.env_steps - steps_before) / std::max(1e-9, ctr.wall_s - wall_before);
-      std::fprintf(stderr,
-                   "[train] step %lld/%lld (%.1f%%) | %.0f env steps/s | %.1f updates/s | ETA %s | "
-                   "mean return %.1f\n",
-                   (long long)ctr.env_steps, (long long)cfg.total_steps,
-                   100.0 * double(ctr.env_steps) / double(cfg.total_steps), rate, row.updates_per_s,
-                   fmt_duration((cfg.total_steps - ctr.env_steps) / rate).c_str(), mean_ret);
-    }
-    summary.last_returns = ep_return;
-
-    const bool out_of_time =
-        opt.max_minutes > 0 && (ctr.wall_s - wall_before) >= 60.0 * opt.max_minutes;
-    if (ctr.env_steps - ctr.last_checkpoint >= cfg.checkpoint_every ||
-        ctr.env_steps >= cfg.total_steps || out_of_time) {
-      ctr.last_checkpoint = ctr.env_steps;
-      save_checkpoint();
-    }
-    if (out_of_time) {
-      if (!opt.quiet)
-        std::fprintf(stderr,
-                     "[train] time limit of %.1f min reached at step %lld; resume with "
-                     "--resume to continue\n",
-                     opt.max_minutes, (long long)ctr.env_steps);
-      break;
-    }
+    for (int k = 0; k < K; ++k)
+      if (ls.active[k] && !collect_step(run, ls, k, random_phase, last_step)) ls.active[k] = 0;
+    round_steps += n_active;
+    n_active = 0;
+    for (int k = 0; k < K; ++k) n_active += ls.active[k];
   }
-  summary.env_steps = ctr.env_steps;
-  summary.updates = ctr.updates;
-  summary.rounds = ctr.rounds;
+  return round_steps;
+}
+
+// round_steps / K updates on each morphology's buffer, in the configured order.
+UpdateStats learn_round(Run& run, int64_t round_steps) {
+  UpdateStats stats;
+  const int64_t per = round_steps / run.K;
+  if (run.cfg.update_order == "interleaved")
+    run.learner.train_interleaved(run.specs, run.buffers, per, stats);
+  else
+    for (int k = 0; k < run.K; ++k) run.learner.train(run.specs[k], run.buffers[k], per, stats);
+  return stats;
+}
+
+// This session's start: rates and the time limit count from here.
+struct Session {
+  Clock::time_point start;
+  double wall_before;    // the run's wall time before this session
+  int64_t steps_before;  // the run's env steps before this session
+};
+
+// Writes the round's row of log.csv; a non-finite critic loss stops the run.
+LogRow log_round(CsvLog& log, const Run& run, const Lockstep& ls, const UpdateStats& stats,
+                 int64_t round_steps, double collect_s, double learn_s) {
+  LogRow row;
+  row.step = run.ctr.env_steps;
+  row.returns = ls.ep_return;
+  row.lengths.assign(ls.ep_len.begin(), ls.ep_len.end());
+  row.critic_loss = stats.critic_updates ? stats.critic_loss / stats.critic_updates : NAN;
+  row.actor_loss = stats.actor_updates ? stats.actor_loss / stats.actor_updates : NAN;
+  row.q_mean = stats.critic_updates ? stats.q_mean / stats.critic_updates : NAN;
+  row.env_steps_per_s = round_steps / std::max(collect_s, 1e-9);
+  row.updates_per_s = stats.critic_updates / std::max(learn_s, 1e-9);
+  row.wall_s = run.ctr.wall_s;
+  log.write(row);
+  if (!std::isfinite(row.critic_loss) && stats.critic_updates > 0)
+    throw std::runtime_error("training diverged: non-finite critic loss at step " +
+                             std::to_string(run.ctr.env_steps));
+  return row;
+}
+
+void print_header(const Td3Config& cfg) {
+  std::fprintf(
+      stderr, "[train] model %s (preset %s): lr %g, gradient clip %s\n", cfg.model.c_str(),
+      cfg.preset.c_str(), effective_lr(cfg),
+      effective_grad_clip(cfg) > 0 ? std::to_string(effective_grad_clip(cfg)).c_str() : "none");
+}
+
+void print_progress(const Run& run, const Session& session, const Lockstep& ls, const LogRow& row) {
+  const Counters& ctr = run.ctr;
+  const int64_t total = run.cfg.total_steps;
+  double mean_ret = 0;
+  for (double r : ls.ep_return) mean_ret += r / run.K;
+  const double rate = double(ctr.env_steps - session.steps_before) /
+                      std::max(1e-9, ctr.wall_s - session.wall_before);
+  std::fprintf(stderr,
+               "[train] step %lld/%lld (%.1f%%) | %.0f env steps/s | %.1f updates/s | ETA %s | "
+               "mean return %.1f\n",
+               (long long)ctr.env_steps, (long long)total,
+               100.0 * double(ctr.env_steps) / double(total), rate, row.updates_per_s,
+               fmt_duration((total - ctr.env_steps) / rate).c_str(), mean_ret);
+}
+
+// Checkpoints every checkpoint_every steps, at the end and when out of time; returns whether the
+// time limit stops the run here.
+bool checkpoint_and_check_time(Run& run, const Session& session) {
+  const TrainOptions& opt = run.opt;
+  Counters& ctr = run.ctr;
+  const bool out_of_time =
+      opt.max_minutes > 0 && (ctr.wall_s - session.wall_before) >= 60.0 * opt.max_minutes;
+  if (ctr.env_steps - ctr.last_checkpoint >= run.cfg.checkpoint_every ||
+      ctr.env_steps >= run.cfg.total_steps || out_of_time) {
+    ctr.last_checkpoint = ctr.env_steps;
+    save_checkpoint(run);
+  }
+  if (out_of_time && !opt.quiet)
+    std::fprintf(stderr,
+                 "[train] time limit of %.1f min reached at step %lld; resume with "
+                 "--resume to continue\n",
+                 opt.max_minutes, (long long)ctr.env_steps);
+  return out_of_time;
+}
+
+}  // namespace
+
+TrainSummary train(const Td3Config& cfg, const TrainOptions& opt) {
+  check_config(cfg, opt);
+  omp_set_num_threads(cfg.threads);
+  Run run(cfg, opt);
+  open_run_dir(run);
+  CsvLog log(run.log_path, run.specs, opt.resume);
+  Lockstep ls(run);
+  if (!opt.quiet) print_header(cfg);
+
+  TrainSummary summary;
+  const Session session{Clock::now(), run.ctr.wall_s, run.ctr.env_steps};
+  while (run.ctr.env_steps < cfg.total_steps) {
+    const auto t_round = Clock::now();
+    const int64_t round_steps = collect_round(run, ls);
+    run.ctr.env_steps += round_steps;
+    ++run.ctr.rounds;
+    const double collect_s = seconds_since(t_round);
+
+    const auto t_learn = Clock::now();
+    const UpdateStats stats = learn_round(run, round_steps);
+    run.ctr.updates += stats.critic_updates;
+    const double learn_s = seconds_since(t_learn);
+
+    run.ctr.wall_s = session.wall_before + seconds_since(session.start);
+    const LogRow row = log_round(log, run, ls, stats, round_steps, collect_s, learn_s);
+    if (!opt.quiet) print_progress(run, session, ls, row);
+    summary.last_returns = ls.ep_return;
+    if (checkpoint_and_check_time(run, session)) break;
+  }
+  summary.env_steps = run.ctr.env_steps;
+  summary.updates = run.ctr.updates;
+  summary.rounds = run.ctr.rounds;
   return summary;
 }
 

@@ -135,309 +135,325 @@ void print_robustness(const rl::RobustnessResult& r) {
   std::printf(" %9.1f\n", r.auc.mean);
 }
 
+// anymorph robustness: return against the fraction of the most attended sensors corrupted.
+void add_robustness_command(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand(
+      "robustness",
+      "Sensor-corruption experiment: return against the fraction of the most "
+      "attended sensors replaced by N(0,1) noise, and the area under that curve");
+  struct Args {
+    std::string run, split = "train", fractions, seeds = "0", out;
+    int threads = 2;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--run", a->run, "run directory")->required();
+  cmd->add_option("--split", a->split, "train or test morphologies")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"train", "test"}));
+  cmd->add_option("--fractions", a->fractions,
+                  "corruption fractions, increasing, from 0 "
+                  "(default 0,0.1,...,1)");
+  cmd->add_option("--seeds", a->seeds,
+                  "episode seeds: one deterministic episode per "
+                  "morphology per seed")
+      ->capture_default_str();
+  cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
+  cmd->add_option("--out", a->out, "output directory (default: the run directory)");
+  cmd->callback([a]() {
+    const rl::Td3Config cfg = rl::read_run_config(a->run);
+    const std::unique_ptr<policy::Network<float>> actor = rl::load_policy(a->run);
+    rl::RobustnessOptions opt;
+    if (!a->fractions.empty()) opt.fractions = rl::parse_fractions(a->fractions, "--fractions");
+    opt.seeds = parse_seeds(a->seeds, "--seeds");
+    opt.max_episode_steps = rl::kBenchmarkEpisodeSteps;
+    opt.threads = a->threads;
+    omp_set_num_threads(a->threads);
+    rl::RobustnessResult r = rl::robustness(*actor, rl::split_morphologies(cfg, a->split), opt);
+    if (r.order_by != "cross-attention")
+      std::printf("note: the %s model has no cross-attention: sensors corrupted in a %s order\n",
+                  cfg.model.c_str(), r.order_by.c_str());
+    r.split = a->split;
+    const std::string dir = a->out.empty() ? a->run : a->out;
+    fs::create_directories(dir);
+    const std::string base = dir + "/robustness_" + a->split;
+    rl::write_text_file(base + ".csv", rl::robustness_csv(r));
+    rl::write_text_file(base + ".json", rl::robustness_json(r) + "\n");
+    draw::plot_robustness(r,
+                          "Robustness to sensor corruption (" + a->split + " split, " +
+                              std::to_string(opt.seeds.size()) + " episode" +
+                              (opt.seeds.size() > 1 ? "s" : "") + " per body)",
+                          base + ".png");
+    print_robustness(r);
+    std::printf("wrote %s.csv, %s.json, %s.png\n", base.c_str(), base.c_str(), base.c_str());
+  });
+}
+
+// anymorph attention: the last decoder layer's cross-attention over one episode, as a heat map.
+void add_attention_command(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand(
+      "attention",
+      "Heat map of the maximum over one deterministic episode of the last decoder "
+      "layer's cross-attention, motors x sensors (+ the numbers as CSV)");
+  struct Args {
+    std::string run, morph, out;
+    uint64_t seed = 0;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--run", a->run, "run directory")->required();
+  cmd->add_option("--morph", a->morph, "morphology name or MJCF path")->required();
+  cmd->add_option("--out", a->out,
+                  "picture (default RUN/attention_<morph>.png); the CSV goes "
+                  "next to it");
+  cmd->add_option("--seed", a->seed, "episode seed")->capture_default_str();
+  cmd->callback([a]() {
+    const rl::Td3Config cfg = rl::read_run_config(a->run);
+    if (cfg.model != "anymorph")
+      throw std::invalid_argument("attention maps are AnyMorph's cross-attention: " + a->run +
+                                  " is a " + cfg.model + " run, which has none");
+    const policy::Model<float> actor = rl::load_actor(a->run);
+    const morph::Morphology m = morph::resolve_morphology(a->morph);
+    const std::string out = a->out.empty() ? a->run + "/attention_" + m.name + ".png" : a->out;
+    require_png(out, "--out");
+    make_parent(out);
+    const rl::AttentionMap am = rl::attention_map(actor, m, a->seed, rl::kBenchmarkEpisodeSteps);
+    rl::write_text_file(stem_of(out) + ".csv", rl::attention_csv(am));
+    draw::plot_attention(am, out);
+    std::printf("%s: %d motors x %d sensors, return %.1f over %d steps\nwrote %s and %s.csv\n",
+                am.morph.c_str(), am.n_a, am.n_s, am.ret, am.length, out.c_str(),
+                stem_of(out).c_str());
+  });
+}
+
+// anymorph plot: training curves and zero-shot bars of a user's runs.
+void add_plot_command(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand(
+      "plot",
+      "Training curves (95% band over seeds of runs sharing a config) and zero-shot "
+      "bars with 95% confidence intervals, as PNG");
+  struct Args {
+    std::vector<std::string> runs;
+    std::string out;
+    int episodes = 10, threads = 2;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--runs", a->runs, "run directories, comma-separated")
+      ->required()
+      ->delimiter(',');
+  cmd->add_option("--out", a->out, "output directory (default: FIRST_RUN/plots)");
+  cmd->add_option("--episodes", a->episodes,
+                  "zero-shot episodes per body for runs not yet "
+                  "evaluated")
+      ->capture_default_str();
+  cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
+  cmd->callback([a]() {
+    omp_set_num_threads(a->threads);
+    const std::string out = a->out.empty() ? a->runs.at(0) + "/plots" : a->out;
+    std::vector<std::string> notes;
+    for (const auto& f : draw::plot_runs(a->runs, out, a->episodes, a->threads, &notes))
+      std::printf("wrote %s\n", f.c_str());
+    for (const auto& n : notes) std::printf("note: %s\n", n.c_str());
+  });
+}
+
+// An animation is a convenience: made from out/frame_*.png when ffmpeg or ImageMagick is
+// installed, never required.
+void write_gif(const std::string& out, double fps) {
+  const std::string gif = out + "/episode.gif";
+  std::string c;
+  if (on_path("ffmpeg")) {
+    c = "ffmpeg -loglevel error -y -framerate " + std::to_string(fps) + " -i " +
+        shell_quote(out + "/frame_%04d.png") + " " + shell_quote(gif);
+  } else if (on_path("convert")) {
+    c = "convert -delay " + std::to_string(std::max(1, int(std::lround(100 / fps)))) + " -loop 0 " +
+        shell_quote(out) + "/frame_*.png " + shell_quote(gif);
+  }
+  if (c.empty()) {
+    std::printf("note: no ffmpeg or ImageMagick convert installed: no GIF\n");
+  } else if (std::system((c + " >/dev/null 2>&1").c_str()) == 0 && fs::exists(gif)) {
+    std::printf("wrote %s\n", gif.c_str());
+  } else {
+    std::printf("note: %s failed, no GIF; the PNG frames are in %s/\n",
+                c.substr(0, c.find(' ')).c_str(), out.c_str());
+  }
+}
+
+// anymorph render: a morphology's side view, or frames of an episode of an actor.
+void add_render_command(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand(
+      "render",
+      "Side view (x-z) of a morphology as simulated; with --run, frames of a "
+      "deterministic episode as a strip (FILE.png) or a directory of PNGs (+ GIF)");
+  struct Args {
+    std::string morph, run, weights, out;
+    bool names = false;
+    int frames = 8, cols = 4, every = 2;
+    uint64_t seed = 0;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--morph", a->morph, "morphology name or MJCF path")->required();
+  auto* run_opt = cmd->add_option("--run", a->run, "run directory: draw an episode of its actor");
+  cmd->add_option("--weights", a->weights, "actor safetensors: draw an episode of it")
+      ->excludes(run_opt);
+  cmd->add_option("--out", a->out,
+                  "FILE.png, or a directory for one PNG per frame "
+                  "(default <morph>.png)");
+  cmd->add_flag("--names", a->names, "write the body names on the bodies");
+  cmd->add_option("--frames", a->frames, "frames in a strip")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 64));
+  cmd->add_option("--cols", a->cols, "frames per row of a strip")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 16));
+  cmd->add_option("--every", a->every, "steps between frames in a directory")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
+  cmd->add_option("--seed", a->seed, "episode seed")->capture_default_str();
+  cmd->callback([a]() {
+    const morph::Morphology m = morph::resolve_morphology(a->morph);
+    const std::string out = a->out.empty() ? m.name + ".png" : a->out;
+    if (a->run.empty() && a->weights.empty()) {
+      require_png(out, "--out");
+      make_parent(out);
+      draw::save_scene(draw::robot_scene(m, draw::model_pose(m), a->names),
+                       m.name + " (model pose)", out);
+      std::printf("wrote %s\n", out.c_str());
+      return;
+    }
+    const policy::Kind want = policy::Kind::Actor;
+    const std::unique_ptr<policy::Network<float>> actor =
+        a->run.empty() ? policy::load_network(a->weights, &want) : rl::load_policy(a->run);
+    rl::EpisodeOptions eo;
+    eo.seed = a->seed;
+    eo.max_steps = rl::kBenchmarkEpisodeSteps;
+    eo.frame_every = 1;
+    const rl::EpisodeTrace tr = rl::run_episode(*actor, m, eo);
+    auto scene = [&](std::size_t i) {
+      draw::Scene s = draw::robot_scene(m, tr.frames[i], a->names);
+      char buf[64];
+      std::snprintf(buf, sizeof buf, "t = %.2f s", tr.frame_steps[i] * tr.dt);
+      s.caption = buf;
+      return s;
+    };
+    char title[256];
+    std::snprintf(title, sizeof title, "%s, seed %llu: return %.1f, %d steps (%s)", m.name.c_str(),
+                  (unsigned long long)a->seed, tr.ret, tr.length, tr.end_reason.c_str());
+    if (ends_with(out, ".png")) {
+      const int n = std::min<int>(a->frames, int(tr.frames.size()));
+      std::vector<draw::Scene> frames;
+      for (int k = 0; k < n; ++k)
+        frames.push_back(scene(n == 1 ? 0 : std::size_t(k) * (tr.frames.size() - 1) / (n - 1)));
+      make_parent(out);
+      draw::save_strip(frames, title, out, a->cols);
+      std::printf("wrote %s (%d frames of %d steps)\n", out.c_str(), n, tr.length);
+      return;
+    }
+    fs::create_directories(out);
+    std::vector<draw::Scene> frames;
+    for (std::size_t i = 0; i < tr.frames.size(); i += std::size_t(a->every))
+      frames.push_back(scene(i));
+    const auto files = draw::save_frames(frames, title, out);
+    std::printf("wrote %zu frames to %s/\n", files.size(), out.c_str());
+    write_gif(out, 1.0 / (tr.dt * a->every));
+  });
+}
+
+// The experiment's pictures of its finished cells, paths relative to opt.out_dir: training
+// curves, zero-shot bars and the robustness curves of every model.
+std::vector<std::string> experiment_pictures(const rl::ExperimentOptions& opt,
+                                             const rl::ExperimentResult& r) {
+  std::vector<std::string> runs;
+  for (const auto& c : r.runs)
+    if (c.finished) runs.push_back(c.dir);
+  if (runs.empty()) return std::vector<std::string>{};
+  const std::string dir = opt.out_dir + "/plots";
+  std::vector<std::string> notes;
+  std::vector<std::string> files =
+      draw::plot_runs(runs, dir, opt.eval_episodes, opt.base.threads, &notes);
+  std::vector<std::string> models;
+  std::vector<std::vector<rl::RobustnessResult>> robust;
+  for (const auto& c : r.runs) {
+    if (!c.finished || c.robust.morphs.empty()) continue;
+    auto it = std::find(models.begin(), models.end(), c.model);
+    if (it == models.end()) {
+      models.push_back(c.model);
+      robust.emplace_back();
+      it = models.end() - 1;
+    }
+    robust[std::size_t(it - models.begin())].push_back(c.robust);
+  }
+  if (!models.empty()) {
+    files.push_back(dir + "/robustness.png");
+    draw::plot_robustness_models(
+        models, robust, "Robustness to sensor corruption (training morphologies)", files.back());
+  }
+  std::vector<std::string> rel;
+  for (const auto& f : files) rel.push_back(fs::relative(f, opt.out_dir).string());
+  return rel;
+}
+
+// anymorph experiment: model x seed cells, their evaluation, plots and summary.md.
+void add_experiment_command(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand(
+      "experiment",
+      "Train (or resume) model x seed cells into OUT/<model>/seed<k>/, evaluate finished cells "
+      "on the training and held-out bodies beside the random and zero policies, plots, and "
+      "OUT/summary.md over every cell under OUT");
+  struct Args {
+    std::string out, seeds = "0,1,2,3", fractions;
+    std::vector<std::string> models{"anymorph"};
+    int episodes = 10;
+    double max_minutes = 0;
+    bool quiet = false, no_robustness = false;
+  };
+  auto a = std::make_shared<Args>();
+  auto flags = std::make_shared<PassThroughFlags>();
+  flags->add(*cmd);
+  cmd->add_option("--out", a->out, "experiment directory")->required();
+  cmd->add_option("--seeds", a->seeds, "training seeds")->capture_default_str();
+  cmd->add_option("--models", a->models,
+                  "policy families, comma-separated: anymorph, amorpheus, smp")
+      ->delimiter(',')
+      ->capture_default_str();
+  cmd->add_option("--episodes", a->episodes,
+                  "deterministic episodes per body, every split and policy")
+      ->capture_default_str();
+  cmd->add_option("--max-minutes", a->max_minutes,
+                  "wall-time limit of this invocation: the running cell is checkpointed and "
+                  "left unevaluated; the same command continues it")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--no-robustness", a->no_robustness, "skip the corruption experiment");
+  cmd->add_option("--fractions", a->fractions, "corruption fractions (default 0,0.1,...,1)");
+  cmd->add_flag("--quiet", a->quiet, "no progress lines");
+  cmd->callback([a, flags]() {
+    rl::ExperimentOptions opt;
+    opt.base = flags->resolve();
+    opt.models = a->models;
+    opt.seeds = parse_seeds(a->seeds, "--seeds");
+    opt.out_dir = a->out;
+    opt.eval_episodes = a->episodes;
+    opt.max_minutes = a->max_minutes;
+    opt.robustness = !a->no_robustness;
+    if (!a->fractions.empty()) opt.fractions = rl::parse_fractions(a->fractions, "--fractions");
+    opt.quiet = a->quiet;
+    omp_set_num_threads(opt.base.threads);
+    auto pictures = [&](const rl::ExperimentResult& r) { return experiment_pictures(opt, r); };
+    const rl::ExperimentResult r = rl::run_experiment(opt, pictures);
+    int finished = 0;
+    for (const auto& c : r.runs) finished += c.finished;
+    std::printf("%zu cells under %s (%d finished); wrote %s/summary.md and %zu pictures\n",
+                r.runs.size(), opt.out_dir.c_str(), finished, opt.out_dir.c_str(),
+                r.pictures.size());
+  });
+}
+
 }  // namespace
 
 void add_experiment_commands(CLI::App& app) {
-  // --- robustness ---
-  {
-    CLI::App* cmd = app.add_subcommand(
-        "robustness",
-        "Sensor-corruption experiment: return against the fraction of the most "
-        "attended sensors replaced by N(0,1) noise, and the area under that curve");
-    struct Args {
-      std::string run, split = "train", fractions, seeds = "0", out;
-      int threads = 2;
-    };
-    auto a = std::make_shared<Args>();
-    cmd->add_option("--run", a->run, "run directory")->required();
-    cmd->add_option("--split", a->split, "train or test morphologies")
-        ->capture_default_str()
-        ->check(CLI::IsMember({"train", "test"}));
-    cmd->add_option("--fractions", a->fractions,
-                    "corruption fractions, increasing, from 0 "
-                    "(default 0,0.1,...,1)");
-    cmd->add_option("--seeds", a->seeds,
-                    "episode seeds: one deterministic episode per "
-                    "morphology per seed")
-        ->capture_default_str();
-    cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
-    cmd->add_option("--out", a->out, "output directory (default: the run directory)");
-    cmd->callback([a]() {
-      const rl::Td3Config cfg = rl::read_run_config(a->run);
-      const std::unique_ptr<policy::Network<float>> actor = rl::load_policy(a->run);
-      rl::RobustnessOptions opt;
-      if (!a->fractions.empty()) opt.fractions = rl::parse_fractions(a->fractions, "--fractions");
-      opt.seeds = parse_seeds(a->seeds, "--seeds");
-      opt.max_episode_steps = rl::kBenchmarkEpisodeSteps;
-      opt.threads = a->threads;
-      omp_set_num_threads(a->threads);
-      rl::RobustnessResult r = rl::robustness(*actor, rl::split_morphologies(cfg, a->split), opt);
-      if (r.order_by != "cross-attention")
-        std::printf("note: the %s model has no cross-attention: sensors corrupted in a %s order\n",
-                    cfg.model.c_str(), r.order_by.c_str());
-      r.split = a->split;
-      const std::string dir = a->out.empty() ? a->run : a->out;
-      fs::create_directories(dir);
-      const std::string base = dir + "/robustness_" + a->split;
-      rl::write_text_file(base + ".csv", rl::robustness_csv(r));
-      rl::write_text_file(base + ".json", rl::robustness_json(r) + "\n");
-      draw::plot_robustness(r,
-                            "Robustness to sensor corruption (" + a->split + " split, " +
-                                std::to_string(opt.seeds.size()) + " episode" +
-                                (opt.seeds.size() > 1 ? "s" : "") + " per body)",
-                            base + ".png");
-      print_robustness(r);
-      std::printf("wrote %s.csv, %s.json, %s.png\n", base.c_str(), base.c_str(), base.c_str());
-    });
-  }
-  // --- attention ---
-  {
-    CLI::App* cmd = app.add_subcommand(
-        "attention",
-        "Heat map of the maximum over one deterministic episode of the last decoder "
-        "layer's cross-attention, motors x sensors (+ the numbers as CSV)");
-    struct Args {
-      std::string run, morph, out;
-      uint64_t seed = 0;
-    };
-    auto a = std::make_shared<Args>();
-    cmd->add_option("--run", a->run, "run directory")->required();
-    cmd->add_option("--morph", a->morph, "morphology name or MJCF path")->required();
-    cmd->add_option("--out", a->out,
-                    "picture (default RUN/attention_<morph>.png); the CSV goes "
-                    "next to it");
-    cmd->add_option("--seed", a->seed, "episode seed")->capture_default_str();
-    cmd->callback([a]() {
-      const rl::Td3Config cfg = rl::read_run_config(a->run);
-      if (cfg.model != "anymorph")
-        throw std::invalid_argument("attention maps are AnyMorph's cross-attention: " + a->run +
-                                    " is a " + cfg.model + " run, which has none");
-      const policy::Model<float> actor = rl::load_actor(a->run);
-      const morph::Morphology m = morph::resolve_morphology(a->morph);
-      const std::string out = a->out.empty() ? a->run + "/attention_" + m.name + ".png" : a->out;
-      require_png(out, "--out");
-      make_parent(out);
-      const rl::AttentionMap am = rl::attention_map(actor, m, a->seed, rl::kBenchmarkEpisodeSteps);
-      rl::write_text_file(stem_of(out) + ".csv", rl::attention_csv(am));
-      draw::plot_attention(am, out);
-      std::printf("%s: %d motors x %d sensors, return %.1f over %d steps\nwrote %s and %s.csv\n",
-                  am.morph.c_str(), am.n_a, am.n_s, am.ret, am.length, out.c_str(),
-                  stem_of(out).c_str());
-    });
-  }
-  // --- plot ---
-  {
-    CLI::App* cmd = app.add_subcommand(
-        "plot",
-        "Training curves (95% band over seeds of runs sharing a config) and zero-shot "
-        "bars with 95% confidence intervals, as PNG");
-    struct Args {
-      std::vector<std::string> runs;
-      std::string out;
-      int episodes = 10, threads = 2;
-    };
-    auto a = std::make_shared<Args>();
-    cmd->add_option("--runs", a->runs, "run directories, comma-separated")
-        ->required()
-        ->delimiter(',');
-    cmd->add_option("--out", a->out, "output directory (default: FIRST_RUN/plots)");
-    cmd->add_option("--episodes", a->episodes,
-                    "zero-shot episodes per body for runs not yet "
-                    "evaluated")
-        ->capture_default_str();
-    cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
-    cmd->callback([a]() {
-      omp_set_num_threads(a->threads);
-      const std::string out = a->out.empty() ? a->runs.at(0) + "/plots" : a->out;
-      std::vector<std::string> notes;
-      for (const auto& f : draw::plot_runs(a->runs, out, a->episodes, a->threads, &notes))
-        std::printf("wrote %s\n", f.c_str());
-      for (const auto& n : notes) std::printf("note: %s\n", n.c_str());
-    });
-  }
-  // --- render ---
-  {
-    CLI::App* cmd = app.add_subcommand(
-        "render",
-        "Side view (x-z) of a morphology as simulated; with --run, frames of a "
-        "deterministic episode as a strip (FILE.png) or a directory of PNGs (+ GIF)");
-    struct Args {
-      std::string morph, run, weights, out;
-      bool names = false;
-      int frames = 8, cols = 4, every = 2;
-      uint64_t seed = 0;
-    };
-    auto a = std::make_shared<Args>();
-    cmd->add_option("--morph", a->morph, "morphology name or MJCF path")->required();
-    auto* run_opt = cmd->add_option("--run", a->run, "run directory: draw an episode of its actor");
-    cmd->add_option("--weights", a->weights, "actor safetensors: draw an episode of it")
-        ->excludes(run_opt);
-    cmd->add_option("--out", a->out,
-                    "FILE.png, or a directory for one PNG per frame "
-                    "(default <morph>.png)");
-    cmd->add_flag("--names", a->names, "write the body names on the bodies");
-    cmd->add_option("--frames", a->frames, "frames in a strip")
-        ->capture_default_str()
-        ->check(CLI::Range(1, 64));
-    cmd->add_option("--cols", a->cols, "frames per row of a strip")
-        ->capture_default_str()
-        ->check(CLI::Range(1, 16));
-    cmd->add_option("--every", a->every, "steps between frames in a directory")
-        ->capture_default_str()
-        ->check(CLI::Range(1, 1000));
-    cmd->add_option("--seed", a->seed, "episode seed")->capture_default_str();
-    cmd->callback([a]() {
-      const morph::Morphology m = morph::resolve_morphology(a->morph);
-      const std::string out = a->out.empty() ? m.name + ".png" : a->out;
-      if (a->run.empty() && a->weights.empty()) {
-        require_png(out, "--out");
-        make_parent(out);
-        draw::save_scene(draw::robot_scene(m, draw::model_pose(m), a->names),
-                         m.name + " (model pose)", out);
-        std::printf("wrote %s\n", out.c_str());
-        return;
-      }
-      const policy::Kind want = policy::Kind::Actor;
-      const std::unique_ptr<policy::Network<float>> actor =
-          a->run.empty() ? policy::load_network(a->weights, &want) : rl::load_policy(a->run);
-      rl::EpisodeOptions eo;
-      eo.seed = a->seed;
-      eo.max_steps = rl::kBenchmarkEpisodeSteps;
-      eo.frame_every = 1;
-      const rl::EpisodeTrace tr = rl::run_episode(*actor, m, eo);
-      auto scene = [&](std::size_t i) {
-        draw::Scene s = draw::robot_scene(m, tr.frames[i], a->names);
-        char buf[64];
-        std::snprintf(buf, sizeof buf, "t = %.2f s", tr.frame_steps[i] * tr.dt);
-        s.caption = buf;
-        return s;
-      };
-      char title[256];
-      std::snprintf(title, sizeof title, "%s, seed %llu: return %.1f, %d steps (%s)",
-                    m.name.c_str(), (unsigned long long)a->seed, tr.ret, tr.length,
-                    tr.end_reason.c_str());
-      if (ends_with(out, ".png")) {
-        const int n = std::min<int>(a->frames, int(tr.frames.size()));
-        std::vector<draw::Scene> frames;
-        for (int k = 0; k < n; ++k)
-          frames.push_back(scene(n == 1 ? 0 : std::size_t(k) * (tr.frames.size() - 1) / (n - 1)));
-        make_parent(out);
-        draw::save_strip(frames, title, out, a->cols);
-        std::printf("wrote %s (%d frames of %d steps)\n", out.c_str(), n, tr.length);
-        return;
-      }
-      fs::create_directories(out);
-      std::vector<draw::Scene> frames;
-      for (std::size_t i = 0; i < tr.frames.size(); i += std::size_t(a->every))
-        frames.push_back(scene(i));
-      const auto files = draw::save_frames(frames, title, out);
-      std::printf("wrote %zu frames to %s/\n", files.size(), out.c_str());
-      // An animation is a convenience: made when ffmpeg or ImageMagick is installed, never
-      // required.
-      const std::string gif = out + "/episode.gif";
-      const double fps = 1.0 / (tr.dt * a->every);
-      std::string c;
-      if (on_path("ffmpeg")) {
-        c = "ffmpeg -loglevel error -y -framerate " + std::to_string(fps) + " -i " +
-            shell_quote(out + "/frame_%04d.png") + " " + shell_quote(gif);
-      } else if (on_path("convert")) {
-        c = "convert -delay " + std::to_string(std::max(1, int(std::lround(100 / fps)))) +
-            " -loop 0 " + shell_quote(out) + "/frame_*.png " + shell_quote(gif);
-      }
-      if (c.empty()) {
-        std::printf("note: no ffmpeg or ImageMagick convert installed: no GIF\n");
-      } else if (std::system((c + " >/dev/null 2>&1").c_str()) == 0 && fs::exists(gif)) {
-        std::printf("wrote %s\n", gif.c_str());
-      } else {
-        std::printf("note: %s failed, no GIF; the PNG frames are in %s/\n",
-                    c.substr(0, c.find(' ')).c_str(), out.c_str());
-      }
-    });
-  }
-  // --- experiment ---
-  {
-    CLI::App* cmd = app.add_subcommand(
-        "experiment",
-        "Train (or resume) model x seed cells into OUT/<model>/seed<k>/, evaluate finished cells "
-        "on the training and held-out bodies beside the random and zero policies, plots, and "
-        "OUT/summary.md over every cell under OUT");
-    struct Args {
-      std::string out, seeds = "0,1,2,3", fractions;
-      std::vector<std::string> models{"anymorph"};
-      int episodes = 10;
-      double max_minutes = 0;
-      bool quiet = false, no_robustness = false;
-    };
-    auto a = std::make_shared<Args>();
-    auto flags = std::make_shared<PassThroughFlags>();
-    flags->add(*cmd);
-    cmd->add_option("--out", a->out, "experiment directory")->required();
-    cmd->add_option("--seeds", a->seeds, "training seeds")->capture_default_str();
-    cmd->add_option("--models", a->models,
-                    "policy families, comma-separated: anymorph, amorpheus, smp")
-        ->delimiter(',')
-        ->capture_default_str();
-    cmd->add_option("--episodes", a->episodes,
-                    "deterministic episodes per body, every split and policy")
-        ->capture_default_str();
-    cmd->add_option("--max-minutes", a->max_minutes,
-                    "wall-time limit of this invocation: the running cell is checkpointed and "
-                    "left unevaluated; the same command continues it")
-        ->check(CLI::NonNegativeNumber);
-    cmd->add_flag("--no-robustness", a->no_robustness, "skip the corruption experiment");
-    cmd->add_option("--fractions", a->fractions, "corruption fractions (default 0,0.1,...,1)");
-    cmd->add_flag("--quiet", a->quiet, "no progress lines");
-    cmd->callback([a, flags]() {
-      rl::ExperimentOptions opt;
-      opt.base = flags->resolve();
-      opt.models = a->models;
-      opt.seeds = parse_seeds(a->seeds, "--seeds");
-      opt.out_dir = a->out;
-      opt.eval_episodes = a->episodes;
-      opt.max_minutes = a->max_minutes;
-      opt.robustness = !a->no_robustness;
-      if (!a->fractions.empty()) opt.fractions = rl::parse_fractions(a->fractions, "--fractions");
-      opt.quiet = a->quiet;
-      omp_set_num_threads(opt.base.threads);
-      auto pictures = [&](const rl::ExperimentResult& r) {
-        std::vector<std::string> runs;
-        for (const auto& c : r.runs)
-          if (c.finished) runs.push_back(c.dir);
-        if (runs.empty()) return std::vector<std::string>{};
-        const std::string dir = opt.out_dir + "/plots";
-        std::vector<std::string> notes;
-        std::vector<std::string> files =
-            draw::plot_runs(runs, dir, opt.eval_episodes, opt.base.threads, &notes);
-        std::vector<std::string> models;
-        std::vector<std::vector<rl::RobustnessResult>> robust;
-        for (const auto& c : r.runs) {
-          if (!c.finished || c.robust.morphs.empty()) continue;
-          auto it = std::find(models.begin(), models.end(), c.model);
-          if (it == models.end()) {
-            models.push_back(c.model);
-            robust.emplace_back();
-            it = models.end() - 1;
-          }
-          robust[std::size_t(it - models.begin())].push_back(c.robust);
-        }
-        if (!models.empty()) {
-          files.push_back(dir + "/robustness.png");
-          draw::plot_robustness_models(models, robust,
-                                       "Robustness to sensor corruption (training morphologies)",
-                                       files.back());
-        }
-        std::vector<std::string> rel;
-        for (const auto& f : files) rel.push_back(fs::relative(f, opt.out_dir).string());
-        return rel;
-      };
-      const rl::ExperimentResult r = rl::run_experiment(opt, pictures);
-      int finished = 0;
-      for (const auto& c : r.runs) finished += c.finished;
-      std::printf("%zu cells under %s (%d finished); wrote %s/summary.md and %zu pictures\n",
-                  r.runs.size(), opt.out_dir.c_str(), finished, opt.out_dir.c_str(),
-                  r.pictures.size());
-    });
-  }
+  add_robustness_command(app);
+  add_attention_command(app);
+  add_plot_command(app);
+  add_render_command(app);
+  add_experiment_command(app);
 }
 
 }  // namespace anymorph::tools

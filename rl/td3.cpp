@@ -31,6 +31,27 @@ double effective_grad_clip(const Td3Config& cfg) {
   return cfg.model == "smp" ? 0.0 : 0.1;  // SMP's released code does not clip
 }
 
+ResolvedTd3 resolve(const Td3Config& cfg) {
+  policy::check_family(cfg.model, "--model");
+  ResolvedTd3 r;
+  if (cfg.update_order == "sequential")
+    r.update_order = UpdateOrder::sequential;
+  else if (cfg.update_order == "interleaved")
+    r.update_order = UpdateOrder::interleaved;
+  else
+    throw std::invalid_argument("--update-order must be sequential or interleaved, not '" +
+                                cfg.update_order + "'");
+  try {
+    r.matmul_precision = policy::parse_matmul_precision(cfg.matmul_precision);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string("--matmul-precision: ") + e.what());
+  }
+  r.critic_family = effective_critic(cfg);
+  r.lr = effective_lr(cfg);
+  r.grad_clip = effective_grad_clip(cfg);
+  return r;
+}
+
 namespace {
 policy::ModelConfig preset_config(const std::string& preset) {
   if (preset == "paper") return policy::ModelConfig::paper();
@@ -76,21 +97,21 @@ policy::NetworkSpec network_spec_for(const Td3Config& cfg, int max_children) {
 // each, initialised equal to it.
 Td3Learner::Td3Learner(const Td3Config& cfg, const policy::NetworkSpec& spec)
     : cfg_(cfg),
+      td3_(resolve(cfg)),
       spec_(spec),
       critic_spec_([&] {
         policy::NetworkSpec c = spec;
-        c.family = effective_critic(cfg);
+        c.family = td3_.critic_family;
         return c;
       }()),
-      grad_clip_(effective_grad_clip(cfg)),
       actor_(policy::make_network<float>(spec, Kind::Actor)),
       actor_target_(policy::make_network<float>(spec, Kind::Actor)),
       critic1_(policy::make_network<float>(critic_spec_, Kind::Critic)),
       critic2_(policy::make_network<float>(critic_spec_, Kind::Critic)),
       critic1_target_(policy::make_network<float>(critic_spec_, Kind::Critic)),
       critic2_target_(policy::make_network<float>(critic_spec_, Kind::Critic)),
-      actor_opt_(actor_->params().size(), {.lr = effective_lr(cfg)}),
-      critic_opt_(critic1_->params().size() + critic2_->params().size(), {.lr = effective_lr(cfg)}),
+      actor_opt_(actor_->params().size(), {.lr = td3_.lr}),
+      critic_opt_(critic1_->params().size() + critic2_->params().size(), {.lr = td3_.lr}),
       sample_rng_(core::stream_seed(cfg.seed, 11)),
       noise_rng_(core::stream_seed(cfg.seed, 12)),
       ws_actor_(actor_->make_workspace()),
@@ -102,10 +123,9 @@ Td3Learner::Td3Learner(const Td3Config& cfg, const policy::NetworkSpec& spec)
   if (spec.family != cfg.model)
     throw std::invalid_argument("Td3Learner: the config names model " + cfg.model +
                                 ", the network spec " + spec.family);
-  const policy::MatmulPrecision mm = policy::parse_matmul_precision(cfg.matmul_precision);
   for (policy::Network<float>* n : {actor_.get(), actor_target_.get(), critic1_.get(),
                                     critic2_.get(), critic1_target_.get(), critic2_target_.get()})
-    n->set_matmul_precision(mm);
+    n->set_matmul_precision(td3_.matmul_precision);
   actor_->init(cfg.seed * 4 + 1);
   critic1_->init(cfg.seed * 4 + 2);
   critic2_->init(cfg.seed * 4 + 3);
@@ -174,8 +194,8 @@ void Td3Learner::critic_update(const MorphSpec& spec, const Batch& b, UpdateStat
   critic1_->backward(*ws_q1_, dq1_.data(), {});
   critic2_->backward(*ws_q2_, dq2_.data(), {});
   // Both critics are one parameter group, as torch's clip_grad_norm_(q1 + q2) and one Adam.
-  if (grad_clip_ > 0)
-    policy::clip_grad_norm<float>({critic1_->grads(), critic2_->grads()}, grad_clip_);
+  if (td3_.grad_clip > 0)
+    policy::clip_grad_norm<float>({critic1_->grads(), critic2_->grads()}, td3_.grad_clip);
   critic_opt_.step(
       {{critic1_->params(), critic1_->grads()}, {critic2_->params(), critic2_->grads()}});
 
@@ -204,7 +224,7 @@ void Td3Learner::actor_update(const MorphSpec& spec, const Batch& b, UpdateStats
   critic1_->backward(*ws_q1_, dq1_.data(), {.param_grads = false, .d_action = dpi_.data()});
   actor_->zero_grad();
   actor_->backward(*ws_actor_, dpi_.data(), {});
-  if (grad_clip_ > 0) policy::clip_grad_norm<float>({actor_->grads()}, grad_clip_);
+  if (td3_.grad_clip > 0) policy::clip_grad_norm<float>({actor_->grads()}, td3_.grad_clip);
   actor_opt_.step({{actor_->params(), actor_->grads()}});
 
   policy::polyak_update<float>(actor_target_->params(), actor_->params(), cfg_.tau);

@@ -61,9 +61,23 @@ struct Td3Config {
   std::string matmul_precision = "highest";
 };
 
-// The critic family a run trains (see Td3Config::critic); throws on an unknown name.
-std::string effective_critic(const Td3Config& cfg);
-// The learning rate and gradient clip a run uses (see Td3Config::lr).
+enum class UpdateOrder { sequential, interleaved };  // see Td3Config::update_order
+
+// A Td3Config's string and defaulted settings, interpreted once: what the learner and the trainer
+// read instead of the strings.
+struct ResolvedTd3 {
+  UpdateOrder update_order = UpdateOrder::interleaved;
+  policy::MatmulPrecision matmul_precision = policy::MatmulPrecision::highest;
+  std::string critic_family;  // anymorph, amorpheus or smp (Td3Config::critic resolved)
+  double lr = 0;              // Adam learning rate (Td3Config::lr resolved)
+  double grad_clip = 0;       // gradient-norm clip, 0: none (Td3Config::grad_clip resolved)
+};
+// Checks model, critic, update_order and matmul_precision and resolves them with lr and
+// grad_clip; throws an error naming the flag of the first bad field.
+ResolvedTd3 resolve(const Td3Config& cfg);
+
+// Single fields of resolve(), for callers that need only one.
+std::string effective_critic(const Td3Config& cfg);  // throws on an unknown name
 double effective_lr(const Td3Config& cfg);
 double effective_grad_clip(const Td3Config& cfg);  // 0: no clipping
 
@@ -183,9 +197,9 @@ class Td3Learner {
   std::vector<policy::Network<float>*> networks();  // the six, in checkpoint order
 
   Td3Config cfg_;
+  ResolvedTd3 td3_;  // resolve(cfg_)
   policy::NetworkSpec spec_;
   policy::NetworkSpec critic_spec_;  // spec_ with the critic's family
-  double grad_clip_ = 0;             // effective_grad_clip(cfg_)
   std::unique_ptr<policy::Network<float>> actor_, actor_target_;
   std::unique_ptr<policy::Network<float>> critic1_, critic2_, critic1_target_, critic2_target_;
   policy::Adam<float> actor_opt_, critic_opt_;

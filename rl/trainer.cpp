@@ -96,17 +96,15 @@ double seconds_since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-// Rejects a config the run cannot start with, naming the flag.
-void check_config(const Td3Config& cfg, const TrainOptions& opt) {
-  policy::check_family(cfg.model, "--model");
+// Rejects a config the run cannot start with, naming the flag; returns its resolved settings.
+ResolvedTd3 check_config(const Td3Config& cfg, const TrainOptions& opt) {
+  ResolvedTd3 td3 = resolve(cfg);
   if (cfg.total_steps <= 0) throw std::invalid_argument("--steps must be positive");
   if (cfg.threads < 1) throw std::invalid_argument("--threads must be at least 1");
   if (cfg.batch_size < 1 || cfg.policy_freq < 1 || cfg.max_episode_steps < 1)
     throw std::invalid_argument("batch_size, policy_freq and max_episode_steps must be positive");
-  if (cfg.update_order != "sequential" && cfg.update_order != "interleaved")
-    throw std::invalid_argument("--update-order must be sequential or interleaved, not '" +
-                                cfg.update_order + "'");
   if (opt.out_dir.empty()) throw std::invalid_argument("--out is required");
+  return td3;
 }
 
 std::vector<sim::Env> make_envs(const std::vector<morph::Morphology>& morphs) {
@@ -137,8 +135,9 @@ int64_t replay_capacity(const Td3Config& cfg, int K) {
 // What a run holds between rounds: one env, spec and replay buffer per training morphology, the
 // learner and the counters.
 struct Run {
-  Run(const Td3Config& c, const TrainOptions& o)
+  Run(const Td3Config& c, const ResolvedTd3& r, const TrainOptions& o)
       : cfg(c),
+        td3(r),
         opt(o),
         morphs(training_morphologies(cfg)),
         K(int(morphs.size())),
@@ -153,6 +152,7 @@ struct Run {
         log_path(opt.out_dir + "/log.csv") {}
 
   const Td3Config cfg;
+  const ResolvedTd3 td3;  // resolve(cfg)
   const TrainOptions& opt;
   const std::vector<morph::Morphology> morphs;
   const int K;
@@ -321,7 +321,7 @@ int64_t collect_round(Run& run, Lockstep& ls) {
 UpdateStats learn_round(Run& run, int64_t round_steps) {
   UpdateStats stats;
   const int64_t per = round_steps / run.K;
-  if (run.cfg.update_order == "interleaved")
+  if (run.td3.update_order == UpdateOrder::interleaved)
     run.learner.train_interleaved(run.specs, run.buffers, per, stats);
   else
     for (int k = 0; k < run.K; ++k) run.learner.train(run.specs[k], run.buffers[k], per, stats);
@@ -355,11 +355,10 @@ LogRow log_round(CsvLog& log, const Run& run, const Lockstep& ls, const UpdateSt
   return row;
 }
 
-void print_header(const Td3Config& cfg) {
-  std::fprintf(
-      stderr, "[train] model %s (preset %s): lr %g, gradient clip %s\n", cfg.model.c_str(),
-      cfg.preset.c_str(), effective_lr(cfg),
-      effective_grad_clip(cfg) > 0 ? std::to_string(effective_grad_clip(cfg)).c_str() : "none");
+void print_header(const Td3Config& cfg, const ResolvedTd3& td3) {
+  std::fprintf(stderr, "[train] model %s (preset %s): lr %g, gradient clip %s\n", cfg.model.c_str(),
+               cfg.preset.c_str(), td3.lr,
+               td3.grad_clip > 0 ? std::to_string(td3.grad_clip).c_str() : "none");
 }
 
 void print_progress(const Run& run, const Session& session, const Lockstep& ls, const LogRow& row) {
@@ -400,13 +399,13 @@ bool checkpoint_and_check_time(Run& run, const Session& session) {
 }  // namespace
 
 TrainSummary train(const Td3Config& cfg, const TrainOptions& opt) {
-  check_config(cfg, opt);
+  const ResolvedTd3 td3 = check_config(cfg, opt);
   omp_set_num_threads(cfg.threads);
-  Run run(cfg, opt);
+  Run run(cfg, td3, opt);
   open_run_dir(run);
   CsvLog log(run.log_path, run.specs, opt.resume);
   Lockstep ls(run);
-  if (!opt.quiet) print_header(cfg);
+  if (!opt.quiet) print_header(cfg, td3);
 
   TrainSummary summary;
   const Session session{Clock::now(), run.ctr.wall_s, run.ctr.env_steps};

@@ -142,6 +142,32 @@ TEST_CASE("per-model learning rate and clipping unless given explicitly") {
   CHECK(rl::effective_grad_clip(c) == 0.5);
 }
 
+TEST_CASE("resolve reads a config's strings and defaults once, naming the flag of a bad field") {
+  rl::Td3Config c;
+  c.model = "smp";
+  c.lr = -1;
+  c.update_order = "sequential";
+  c.matmul_precision = "medium";
+  const rl::ResolvedTd3 r = rl::resolve(c);
+  CHECK(r.update_order == rl::UpdateOrder::sequential);
+  CHECK(r.matmul_precision == policy::MatmulPrecision::medium);
+  CHECK(r.critic_family == "smp");
+  CHECK(r.lr == rl::effective_lr(c));
+  CHECK(r.grad_clip == rl::effective_grad_clip(c));
+  rl::Td3Config bad = c;
+  bad.update_order = "random";
+  CHECK_THROWS_WITH(rl::resolve(bad), Catch::Contains("--update-order"));
+  bad = c;
+  bad.matmul_precision = "fast";
+  CHECK_THROWS_WITH(rl::resolve(bad), Catch::Contains("--matmul-precision"));
+  bad = c;
+  bad.critic = "mlp";
+  CHECK_THROWS_WITH(rl::resolve(bad), Catch::Contains("--critic"));
+  bad = c;
+  bad.model = "mlp";
+  CHECK_THROWS_WITH(rl::resolve(bad), Catch::Contains("--model"));
+}
+
 TEST_CASE("the training defaults are the settings that learned (docs/defaults.md)") {
   const rl::Td3Config c;
   CHECK(c.critic == "auto");

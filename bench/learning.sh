@@ -30,10 +30,13 @@ if [ "${1:-}" = collect ]; then
       [ -f "$cell/config.toml" ] || continue
       d="$DEST/$task/${cell#"$OUT/$task/"}"
       mkdir -p "$d"
-      for f in config.toml config.json log.csv actor.safetensors eval_train_actor.json \
-               eval_test_actor.json robustness_train.csv; do
+      for f in config.toml config.json log.csv eval_train_actor.json eval_test_actor.json \
+               robustness_train.csv; do
         [ -f "$cell/$f" ] && cp "$cell/$f" "$d/"
       done
+      # The actor of a finished (evaluated) cell; an unfinished one changes at the next sitting.
+      [ -f "$cell/eval_train_actor.json" ] && cp "$cell/actor.safetensors" "$d/"
+      true
     done
     echo "collected $OUT/$task -> $DEST/$task"
   done

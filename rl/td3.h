@@ -56,7 +56,7 @@ struct Td3Config {
   // SMP lr 1e-4, no clipping. An explicit value applies to any model.
   double lr = 3e-4;       // Adam, actor and critics
   double grad_clip = -1;  // gradient-norm clip (actor and critics separately); 0 disables it
-  // Float products of every network (policy/gemm.h): "highest" (float) or "medium" (bfloat16
+  // Float products of every network (policy/kernels/gemm.h): "highest" (float) or "medium" (bfloat16
   // operands, float accumulation: faster at the paper's size, ~1e-2 error).
   std::string matmul_precision = "highest";
 };

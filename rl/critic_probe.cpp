@@ -66,7 +66,7 @@ CriticProbeResult probe_critic(const std::string& run_dir, const CriticProbeOpti
     const MorphSpec spec = spec_of(env, morphs[k]);
     const int B = opt.states, A = spec.act_dim();
     const std::vector<float> s = visited_states(learner, cfg, env, spec, B, opt.seed + k);
-    std::vector<float> a(std::size_t(B) * A), g(a.size()), scratch(a.size()), ap(a.size());
+    std::vector<float> a(std::size_t(B) * A), g(a.size()), ap(a.size());
     std::vector<float> qp(B), qm(B), q0(B);
     learner.act(spec, s.data(), B, a.data());
     learner.critic_value_and_grad(spec, s.data(), a.data(), B, q0.data(), g.data());
@@ -77,7 +77,7 @@ CriticProbeResult probe_critic(const std::string& run_dir, const CriticProbeOpti
           ap = a;
           for (int i = 0; i < B; ++i) ap[std::size_t(i) * A + j] += float(sign * h);
           learner.critic_value_and_grad(spec, s.data(), ap.data(), B,
-                                        sign > 0 ? qp.data() : qm.data(), scratch.data());
+                                        sign > 0 ? qp.data() : qm.data(), nullptr);
         }
         for (int i = 0; i < B; ++i)
           fd[std::size_t(i) * A + j] = (double(qp[i]) - double(qm[i])) / (2 * h);

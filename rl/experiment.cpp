@@ -56,11 +56,6 @@ Td3Config cell_config(const ExperimentOptions& opt, const std::string& model, ui
   return cfg;
 }
 
-bool has_split(const Td3Config& cfg, const std::string& split) {
-  if (split == "train") return true;
-  return cfg.morphs.empty() && !morph::find_task(cfg.task).test.empty();
-}
-
 void evaluate_to(const policy::Network<float>* actor, const Td3Config& cfg,
                  const std::string& split, const std::string& policy, int episodes,
                  const std::string& path) {
@@ -79,7 +74,7 @@ void evaluate_cell(const ExperimentOptions& opt, const Td3Config& cfg, const std
   const std::unique_ptr<policy::Network<float>> actor = load_policy(dir);
   for (const std::string split : {"train", "test"}) {
     const std::string path = dir + "/eval_" + split + "_actor.json";
-    if (has_split(cfg, split) && !fs::exists(path))
+    if ((split == "train" || has_test_split(cfg)) && !fs::exists(path))
       evaluate_to(actor.get(), cfg, split, "actor", opt.eval_episodes, path);
   }
   if (opt.robustness && !fs::exists(dir + "/robustness_train.csv")) {
@@ -101,7 +96,7 @@ void evaluate_baselines(const ExperimentOptions& opt) {
   for (const std::string split : {"train", "test"})
     for (const std::string policy : {"random", "zero"}) {
       const std::string path = dir + "/eval_" + split + "_" + policy + ".json";
-      if (has_split(opt.base, split) && !fs::exists(path))
+      if ((split == "train" || has_test_split(opt.base)) && !fs::exists(path))
         evaluate_to(nullptr, opt.base, split, policy, opt.eval_episodes, path);
     }
 }

@@ -224,6 +224,11 @@ std::string actor_path(const std::string& run_dir) {
 }
 }  // namespace
 
+std::unique_ptr<policy::Network<float>> load_actor_weights(const std::string& path) {
+  const policy::Kind actor = policy::Kind::Actor;
+  return policy::load_network(path, &actor);
+}
+
 std::unique_ptr<policy::Network<float>> load_policy(const std::string& run_dir) {
   const std::string path = actor_path(run_dir);
   const policy::Kind actor = policy::Kind::Actor;

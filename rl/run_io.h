@@ -37,6 +37,8 @@ void save_actor(const std::string& run_dir, const policy::Network<float>& actor,
 // Loads `run_dir`/actor.safetensors, of any family, into a network of the sizes its metadata
 // gives; an error when the run's config names another model than the file.
 std::unique_ptr<policy::Network<float>> load_policy(const std::string& run_dir);
+// An exported actor file of any family (the metadata names it; none: AnyMorph).
+std::unique_ptr<policy::Network<float>> load_actor_weights(const std::string& path);
 // The same for an AnyMorph run only (what the attention tools need): a baseline run is an error
 // that says so.
 policy::Model<float> load_actor(const std::string& run_dir);

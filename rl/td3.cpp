@@ -246,6 +246,7 @@ void Td3Learner::critic_value_and_grad(const MorphSpec& spec, const float* state
     for (int j = 0; j < A; ++j) sum += q1_[std::size_t(i) * A + j];
     q[i] = float(sum / A);
   }
+  if (!dq_da) return;
   std::fill(dq1_.begin(), dq1_.end(), float(1.0 / A));
   std::fill(dq_da, dq_da + n, 0.f);
   critic1_->backward(*ws_q1_, dq1_.data(), {.param_grads = false, .d_action = dq_da});

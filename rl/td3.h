@@ -56,8 +56,8 @@ struct Td3Config {
   // SMP lr 1e-4, no clipping. An explicit value applies to any model.
   double lr = 3e-4;       // Adam, actor and critics
   double grad_clip = -1;  // gradient-norm clip (actor and critics separately); 0 disables it
-  // Float products of every network (policy/kernels/gemm.h): "highest" (float) or "medium" (bfloat16
-  // operands, float accumulation: faster at the paper's size, ~1e-2 error).
+  // Float products of every network (policy/kernels/gemm.h): "highest" (float) or "medium"
+  // (bfloat16 operands, float accumulation: faster at the paper's size, ~1e-2 error).
   std::string matmul_precision = "highest";
 };
 
@@ -175,7 +175,8 @@ class Td3Learner {
   void act(const MorphSpec& spec, const float* state, int batch, float* action);
 
   // J(s, a) = mean over motors of Q1(s, a) for each of `batch` samples, and dJ/da: state
-  // [B, N_S], action [B, N_A] -> q [B], dq_da [B, N_A] (the signal the actor update follows).
+  // [B, N_S], action [B, N_A] -> q [B], dq_da [B, N_A] (the signal the actor update follows);
+  // a null dq_da skips the backward pass.
   void critic_value_and_grad(const MorphSpec& spec, const float* state, const float* action,
                              int batch, float* q, float* dq_da);
 

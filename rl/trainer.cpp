@@ -35,6 +35,10 @@ std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg) {
   return out;
 }
 
+bool has_test_split(const Td3Config& cfg) {
+  return cfg.morphs.empty() && !morph::find_task(cfg.task).test.empty();
+}
+
 std::vector<morph::Morphology> split_morphologies(const rl::Td3Config& cfg,
                                                   const std::string& split) {
   if (split == "train") return rl::training_morphologies(cfg);
@@ -43,7 +47,7 @@ std::vector<morph::Morphology> split_morphologies(const rl::Td3Config& cfg,
   if (!cfg.morphs.empty())
     throw std::invalid_argument(
         "this run trained on --morphs, not a task: it has no test split "
-        "(use --morph-list to name held-out bodies)");
+        "(eval --morphs names bodies to evaluate)");
   const auto& task = morph::find_task(cfg.task);
   if (task.test.empty())
     throw std::invalid_argument("task " + cfg.task + " has no held-out morphologies");

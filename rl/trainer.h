@@ -17,6 +17,8 @@ namespace anymorph::rl {
 std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg);
 // "train" (as above) or "test" (the task's held-out bodies; an error for --morphs runs or tasks
 // without a test split).
+// Whether `split_morphologies(cfg, "test")` has bodies: a task with held-out ones, not --morphs.
+bool has_test_split(const Td3Config& cfg);
 std::vector<morph::Morphology> split_morphologies(const Td3Config& cfg, const std::string& split);
 
 struct TrainOptions {

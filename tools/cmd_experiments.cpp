@@ -319,9 +319,8 @@ void add_render_command(CLI::App& app) {
       std::printf("wrote %s\n", out.c_str());
       return;
     }
-    const policy::Kind want = policy::Kind::Actor;
     const std::unique_ptr<policy::Network<float>> actor =
-        a->run.empty() ? policy::load_network(a->weights, &want) : rl::load_policy(a->run);
+        a->run.empty() ? rl::load_actor_weights(a->weights) : rl::load_policy(a->run);
     rl::EpisodeOptions eo;
     eo.seed = a->seed;
     eo.max_steps = rl::kBenchmarkEpisodeSteps;

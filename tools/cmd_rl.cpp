@@ -176,15 +176,12 @@ void add_rl_commands(CLI::App& app) {
       std::unique_ptr<policy::Network<float>> actor;
       const bool need_actor = a->policy == "actor" || a->policy == "all";
       if (need_actor && !a->run.empty()) actor = rl::load_policy(a->run);
-      if (need_actor && !a->weights.empty()) {
-        const policy::Kind want = policy::Kind::Actor;
-        actor = policy::load_network(a->weights, &want);
-      }
+      if (need_actor && !a->weights.empty()) actor = rl::load_actor_weights(a->weights);
       const std::vector<std::string> policies =
           a->policy == "all" ? std::vector<std::string>{"actor", "random", "zero"}
                              : std::vector<std::string>{a->policy};
-      std::string jsons, summary;
       std::vector<rl::EvalResult> results;
+      std::string policies_json, summary_json;
       for (const std::string& pol : policies) {
         rl::EvalOptions opt;
         opt.policy = pol;
@@ -197,17 +194,18 @@ void add_rl_commands(CLI::App& app) {
         const std::string json = rl::eval_json(r);
         if (!a->run.empty() && a->morphs.empty())
           rl::write_text_file(a->run + "/eval_" + a->split + "_" + pol + ".json", json + "\n");
-        jsons += (jsons.empty() ? "" : ",") + ("\"" + pol + "\":" + json);
         char buf[128];
         std::snprintf(buf, sizeof buf, "\"%s\":{\"mean\":%.6g,\"ci95\":%.6g}", pol.c_str(),
                       r.episodes.mean, r.episodes.half_width);
-        summary += (summary.empty() ? "" : ",") + std::string(buf);
+        const char* sep = results.empty() ? "" : ",";
+        policies_json.append(sep).append("\"" + pol + "\":").append(json);
+        summary_json.append(sep).append(buf);
         results.push_back(std::move(r));
       }
       // --policy all: also the mean over every episode of every body, with its 95% CI.
-      const std::string json = a->policy == "all"
-                                   ? "{\"policies\":{" + jsons + "},\"summary\":{" + summary + "}}"
-                                   : jsons.substr(jsons.find(':') + 1);
+      const std::string json = a->policy == "all" ? "{\"policies\":{" + policies_json +
+                                                        "},\"summary\":{" + summary_json + "}}"
+                                                  : rl::eval_json(results[0]);
       if (!a->out.empty()) rl::write_text_file(a->out, json + "\n");
       const std::string source = a->run.empty() ? a->weights : a->run;
       if (a->json) {
@@ -272,14 +270,8 @@ void add_rl_commands(CLI::App& app) {
       if (a->weights.empty() && a->run.empty())
         throw std::invalid_argument("act needs --weights FILE or --run DIR");
       omp_set_num_threads(a->threads);
-      std::unique_ptr<policy::Network<float>> actor;
-      if (!a->run.empty()) {
-        actor = rl::load_policy(a->run);
-      } else {
-        // Any family: the file's metadata names it (no "model" key: AnyMorph).
-        const policy::Kind want = policy::Kind::Actor;
-        actor = policy::load_network(a->weights, &want);
-      }
+      const std::unique_ptr<policy::Network<float>> actor =
+          a->run.empty() ? rl::load_actor_weights(a->weights) : rl::load_policy(a->run);
       rl::EvalOptions opt;
       opt.episodes = a->episodes;
       opt.threads = a->threads;

@@ -45,6 +45,8 @@ add_subdirectory(sim)
 add_subdirectory(policy)
 add_subdirectory(rl)
 add_subdirectory(tools)
+# The Python module (python/README.md); after the libraries it links, before the tests that run it.
+add_subdirectory(python)
 
 if(ANYMORPH_BUILD_TESTS)
   enable_testing()

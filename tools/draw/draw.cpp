@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <limits>
 #include <memory>
@@ -49,6 +50,13 @@ class Canvas {
   cairo_t* cr() const { return cr_.get(); }
   int width() const { return w_; }
   int height() const { return h_; }
+  // Pixel (x, y) as cairo stores RGB24: one native-endian 32-bit word, 0x00RRGGBB.
+  uint32_t pixel(int x, int y) const {
+    const unsigned char* row =
+        cairo_image_surface_get_data(surf_.get()) + y * cairo_image_surface_get_stride(surf_.get());
+    return reinterpret_cast<const uint32_t*>(row)[x];
+  }
+  void flush() const { cairo_surface_flush(surf_.get()); }
   void save(const std::string& path) const {
     cairo_surface_flush(surf_.get());
     const cairo_status_t st = cairo_surface_write_to_png(surf_.get(), path.c_str());
@@ -764,6 +772,28 @@ std::vector<std::string> save_frames(const std::vector<Scene>& frames, const std
     cv.save(paths.back());
   }
   return paths;
+}
+
+Camera fit_camera(const std::vector<Scene>& frames, int width, int height) {
+  if (frames.empty()) throw std::invalid_argument("fit_camera: no scenes");
+  const SharedScale sc = shared_scale(frames, width, height);
+  return {sc.scale, sc.ground_px};
+}
+
+void render_rgb(const Scene& s, const Camera& cam, int width, int height, unsigned char* rgb) {
+  Canvas cv(width, height);
+  const Extent e = scene_extent(s);
+  draw_scene(cv.cr(), s, {0, 0, double(width), double(height)}, cam.scale, (e.x0 + e.x1) / 2,
+             cam.ground_px);
+  cv.flush();
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      const uint32_t p = cv.pixel(x, y);
+      unsigned char* o = rgb + (std::size_t(y) * width + x) * 3;
+      o[0] = (p >> 16) & 0xff;
+      o[1] = (p >> 8) & 0xff;
+      o[2] = p & 0xff;
+    }
 }
 
 }  // namespace anymorph::draw

@@ -85,6 +85,18 @@ void save_strip(const std::vector<Scene>& frames, const std::string& title, cons
 std::vector<std::string> save_frames(const std::vector<Scene>& frames, const std::string& title,
                                      const std::string& dir, int width = 640, int height = 420);
 
+// A fixed camera for frames drawn into memory: pixels per metre, and the pixel row of the ground.
+struct Camera {
+  double scale = 0;
+  double ground_px = 0;
+};
+// The camera under which every scene of `frames` fits a width x height frame, as save_frames
+// scales an episode (the robot's size stays the same from frame to frame).
+Camera fit_camera(const std::vector<Scene>& frames, int width, int height);
+// `s` through `cam`, centred horizontally on its robot, into `rgb` (height, width, 3): 8-bit
+// R, G, B, rows top to bottom (an environment's rgb_array frame).
+void render_rgb(const Scene& s, const Camera& cam, int width, int height, unsigned char* rgb);
+
 // Axis ticks: "nice" round values covering [lo, hi], about `target` of them.
 std::vector<double> nice_ticks(double lo, double hi, int target = 6);
 std::string tick_label(double v, double step);

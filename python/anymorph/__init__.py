@@ -1,0 +1,26 @@
+"""anymorph: agent-agnostic RL (AnyMorph, ICML 2022) from Python.
+
+    import anymorph
+    env = anymorph.make("cheetah_7_full")                 # or an MJCF path
+    obs, info = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    actor = anymorph.load_actor("pretrained/cheetahs/actor.safetensors")
+    action = actor.act(env, obs)
+
+Environments (make, make_vec), morphologies (morphologies, morphology, generate, random),
+policies (load_actor) and training (train, evaluate); python/README.md says where to read on.
+"""
+
+from . import _core
+from ._core import (Actor, Morphology, MorphologyError, load_actor, morphologies, morphology,
+                    parse_mjcf, physics_choices, tasks, templates, train_flags)
+from .envs import Env, VectorEnv, make, make_vec
+from .spaces import Box
+from .training import evaluate, train
+from .variants import generate, random
+
+__all__ = [
+    "Actor", "Box", "Env", "Morphology", "MorphologyError", "VectorEnv", "evaluate", "generate",
+    "load_actor", "make", "make_vec", "morphologies", "morphology", "parse_mjcf",
+    "physics_choices", "random", "tasks", "templates", "train", "train_flags",
+]

@@ -8,6 +8,11 @@ if(NOT ANYMORPH_PYTHON)
   return()
 endif()
 
+# Debian's python3-numpy and pybind11 serve /usr/bin/python3: prefer it to whatever python3 is first
+# on PATH (a pyenv or venv without numpy), unless -DPython_EXECUTABLE says otherwise.
+if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3)
+endif()
 find_package(Python 3.8 COMPONENTS Interpreter Development.Module QUIET)
 set(why "")
 if(NOT Python_FOUND)

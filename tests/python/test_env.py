@@ -88,7 +88,7 @@ def test_same_seed_same_observations_other_seed_others():
 def test_episode_seeds_follow_the_cli():
     """reset(seed=s) then reset(): episodes seeded s, s+1, ... as `anymorph sim run --seed s`
     seeds them; returns, lengths and reasons equal the CLI's, which steps the C++ Env itself."""
-    out = cli("sim", "run", "--morph", "walker_7_main", "--steps", 400, "--policy", "zero",
+    out = cli("sim", "run", "--morph", "walker_7_main", "--steps", 600, "--policy", "zero",
               "--seed", 11)
     episodes = re.findall(r"episode (\d+): return (-?[\d.]+), length (\d+), (\w+): (.*)", out)
     assert len(episodes) >= 2

@@ -27,15 +27,20 @@ namespace anymorph::python {
 namespace py = pybind11;
 
 // A parsed morphology, shared (never changed) by the Python objects built from it, with the
-// network inputs (tokens, limb view) computed once when a policy first needs them.
-struct MorphHandle {
-  MorphHandle() = default;
-  MorphHandle(std::shared_ptr<const morph::Morphology> morph) : m(std::move(morph)) {}
+// network inputs (tokens, limb view) computed when a policy first needs them and then shared by
+// every copy of the handle. The GIL serialises that first computation.
+class MorphHandle {
+ public:
+  MorphHandle(std::shared_ptr<const morph::Morphology> morph)
+      : m(std::move(morph)), cache_(std::make_shared<Cache>()) {}
   std::shared_ptr<const morph::Morphology> m;
   const rl::MorphSpec& spec() const;  // throws like sim::compile_model / morph::limb_view
 
  private:
-  mutable std::shared_ptr<const rl::MorphSpec> spec_;
+  struct Cache {
+    std::shared_ptr<const rl::MorphSpec> spec;
+  };
+  std::shared_ptr<Cache> cache_;
 };
 
 // A benchmark name, an MJCF path, or an anymorph.Morphology.

@@ -16,7 +16,7 @@ namespace anymorph::python {
 namespace mo = anymorph::morph;
 
 const rl::MorphSpec& MorphHandle::spec() const {
-  if (!spec_) {
+  if (!cache_->spec) {
     // Tokens as sim::Env orders them (actions in the simulator's motor order), the limb view as
     // rl::spec_of checks it, without building a Bullet world.
     const sim::Model md = sim::compile_model(*m);
@@ -34,9 +34,9 @@ const rl::MorphSpec& MorphHandle::spec() const {
     if (!same)
       throw std::logic_error("morphology '" + md.name +
                              "': its limb view does not match its simulation model");
-    spec_ = std::move(s);
+    cache_->spec = std::move(s);
   }
-  return *spec_;
+  return *cache_->spec;
 }
 
 MorphHandle resolve(const std::string& name_or_path) {

@@ -12,8 +12,9 @@ policies (load_actor) and training (train, evaluate); python/README.md says wher
 """
 
 from . import _core
-from ._core import (Actor, Morphology, MorphologyError, load_actor, morphologies, morphology,
-                    parse_mjcf, physics_choices, tasks, templates, train_flags)
+from ._core import (Actor, Morphology, MorphologyError, load_actor, max_threads, morphologies,
+                    morphology, parse_mjcf, physics_choices, set_threads, tasks, templates,
+                    train_flags)
 from .envs import Env, VectorEnv, make, make_vec
 from .spaces import Box
 from .training import evaluate, train
@@ -21,6 +22,6 @@ from .variants import generate, random
 
 __all__ = [
     "Actor", "Box", "Env", "Morphology", "MorphologyError", "VectorEnv", "evaluate", "generate",
-    "load_actor", "make", "make_vec", "morphologies", "morphology", "parse_mjcf",
-    "physics_choices", "random", "tasks", "templates", "train", "train_flags",
+    "load_actor", "make", "make_vec", "max_threads", "morphologies", "morphology", "parse_mjcf",
+    "physics_choices", "random", "set_threads", "tasks", "templates", "train", "train_flags",
 ]

@@ -13,8 +13,8 @@ namespace anymorph::python {
 PhysicsChoice parse_physics(const std::string& name) {
   PhysicsChoice p;
 #ifdef ANYMORPH_PY_HAS_PHYSICS
-  p.options.physics = sim::parse_physics(name);  // std::invalid_argument -> ValueError
-  sim::require_physics(p.options.physics);       // not compiled in -> RuntimeError
+  // std::invalid_argument -> ValueError; a backend this build lacks throws when the env is made.
+  p.options.physics = sim::parse_physics(name);
   p.name = sim::physics_name(p.options.physics);
 #else
   if (name != "bullet")
@@ -34,7 +34,10 @@ sim::Env make_sim_env(const morph::Morphology& m, const PhysicsChoice& p) {
 
 std::vector<std::string> physics_choices() {
 #ifdef ANYMORPH_PY_HAS_PHYSICS
-  return sim::available_physics();
+  std::vector<std::string> names;
+  for (sim::Physics p : {sim::Physics::bullet, sim::Physics::mujoco})
+    names.push_back(sim::physics_name(p));
+  return names;
 #else
   return {"bullet"};
 #endif
@@ -83,7 +86,8 @@ PYBIND11_MODULE(_core, m) {
 
   py::register_exception<anymorph::morph::Error>(m, "MorphologyError", PyExc_ValueError);
 
-  m.def("physics_choices", &physics_choices, "physics backends this build can run");
+  m.def("physics_choices", &physics_choices,
+        "the physics= names this build knows (one it was built without fails when an env is made)");
   m.def(
       "max_threads", [] { return omp_get_max_threads(); }, "OpenMP threads a policy uses");
   m.def(

@@ -150,8 +150,18 @@ def test_bad_arguments_raise():
 def test_physics_argument_passes_through():
     assert "bullet" in anymorph.physics_choices()
     assert anymorph.make("hopper_5", physics="bullet").physics == "bullet"
+    for name in anymorph.physics_choices():
+        try:
+            env = anymorph.make("hopper_5", physics=name, seed=0)
+        except (ValueError, RuntimeError) as e:  # a backend this build was compiled without
+            assert name in str(e).lower()
+            continue
+        assert env.physics == name
+        obs, _ = env.reset()
+        obs, *_ = env.step(np.zeros(env.action_space.shape, np.float32))
+        assert obs.shape == env.observation_space.shape
     if "mujoco" not in anymorph.physics_choices():
-        with pytest.raises((ValueError, RuntimeError), match="mujoco|physics"):
+        with pytest.raises(ValueError, match="physics 'mujoco'.*bullet"):
             anymorph.make("hopper_5", physics="mujoco")
 
 

@@ -15,7 +15,10 @@ if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
 endif()
 find_package(Python 3.8 COMPONENTS Interpreter Development.Module QUIET)
 set(why "")
-if(NOT Python_FOUND)
+if(ANYMORPH_SANITIZE)
+  # An AddressSanitizer module cannot be loaded into an interpreter built without it.
+  set(why "ANYMORPH_SANITIZE builds cannot be imported by an uninstrumented Python")
+elseif(NOT Python_FOUND)
   set(why "no Python 3 interpreter with its headers (python3-dev)")
 else()
   set(PYBIND11_FINDPYTHON ON)
@@ -41,7 +44,8 @@ set(ANYMORPH_PYTHON_EXECUTABLE ${Python_EXECUTABLE} PARENT_SCOPE)
 
 # A shared module links the static libraries: they are compiled position-independent (Debian's
 # GCC makes PIE executables anyway; -fno-semantic-interposition keeps calls within a library
-# direct and inlinable, as they are in the executable).
+# direct and inlinable, as they are in the executable). Measured on the CLI: `bench sim` 1-3%
+# and `bench policy` 0-3% slower than without, within the VM's noise.
 set(ANYMORPH_PIC_TARGETS anymorph_morph anymorph_sim anymorph_policy anymorph_rl anymorph_draw
     anymorph_figures)
 set_target_properties(${ANYMORPH_PIC_TARGETS} PROPERTIES POSITION_INDEPENDENT_CODE ON)

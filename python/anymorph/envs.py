@@ -210,7 +210,8 @@ class VectorEnv:
         return self._core.act_tokens(i)
 
     def close(self):
-        pass
+        """Frees every body's physics world; the vector env cannot step afterwards."""
+        self._core.close()
 
     @property
     def unwrapped(self):

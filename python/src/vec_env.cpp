@@ -68,6 +68,15 @@ class CoreVecEnv {
   }
 
   int size() const { return int(envs_.size()); }
+  int num_envs() const { return int(morphs_.size()); }
+  // Frees every body's physics world; the vector env cannot step afterwards.
+  void close() {
+    envs_.clear();
+    closed_ = true;
+  }
+  void check_open() const {
+    if (closed_) throw std::runtime_error("vector env is closed");
+  }
   const sim::Env& env(int i) const { return envs_.at(i); }
   const MorphHandle& morph(int i) const { return morphs_.at(i); }
   uint64_t seed() const { return seed_; }
@@ -75,6 +84,7 @@ class CoreVecEnv {
 
   // Starts a new episode in every env; a seed restarts the episode counters (episode 0 of each).
   py::list reset(std::optional<uint64_t> seed) {
+    check_open();
     if (seed) {
       seed_ = *seed;
       episodes_.assign(size(), 0);
@@ -97,6 +107,7 @@ class CoreVecEnv {
   // (obs list, rewards, terminated, truncated, ended, final obs list (None where not ended),
   //  final infos list (None where not ended))
   py::tuple step(const py::sequence& actions) {
+    check_open();
     const int n = size();
     if (py::len(actions) != std::size_t(n))
       throw py::value_error("vector env step: " + std::to_string(py::len(actions)) +
@@ -189,7 +200,7 @@ class CoreVecEnv {
   std::vector<sim::Env> envs_;
   std::vector<std::size_t> offset_;  // (n + 1) start of each body's observation in a step's buffer
   uint64_t seed_ = 0;
-  bool started_ = false;
+  bool started_ = false, closed_ = false;
   std::vector<uint64_t> episodes_;  // episodes each env has started
   std::vector<double> ep_return_;
   std::vector<int> ep_length_;
@@ -215,7 +226,8 @@ void init_vec_env(py::module_& m) {
            py::arg("threads") = 2)
       .def("reset", &CoreVecEnv::reset, py::arg("seed") = py::none())
       .def("step", &CoreVecEnv::step, py::arg("actions"))
-      .def_property_readonly("num_envs", &CoreVecEnv::size)
+      .def("close", &CoreVecEnv::close)
+      .def_property_readonly("num_envs", [](const CoreVecEnv& v) { return v.num_envs(); })
       .def_property_readonly("seed", &CoreVecEnv::seed)
       .def("episodes", &CoreVecEnv::episodes, py::arg("i"), "episodes env i has started")
       .def("morphology", &CoreVecEnv::morph, py::arg("i"))

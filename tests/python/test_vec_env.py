@@ -146,3 +146,7 @@ def test_make_vec_arguments():
         anymorph.make_vec(task="no_such_task")
     with pytest.raises(ValueError, match="physics"):
         anymorph.make_vec(BODIES, physics="havok")
+    with anymorph.make_vec(BODIES, seed=0) as vec:
+        vec.reset()
+    with pytest.raises(RuntimeError, match="closed"):
+        vec.step(vec.sample_actions())

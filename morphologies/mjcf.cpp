@@ -94,6 +94,9 @@ class Parser {
                   const std::string& childclass, Morphology& m);
   Joint parse_joint(const XMLElement* el, const std::string& cls, const Pose& world);
   Geom parse_geom(const XMLElement* el, const std::string& cls, const Pose& world);
+  // condim, margin, solref and solimp of a geom (a body's or the floor).
+  void parse_contact(const XMLElement* el, const std::string& tag, const std::string& cls,
+                     int& condim, double& margin, Vec2& solref, Vec5& solimp) const;
   void parse_inertial(const XMLElement* el, const Pose& world, Body& b);
   void parse_actuator(const XMLElement* el, Morphology& m);
 
@@ -400,6 +403,8 @@ Joint Parser::parse_joint(const XMLElement* el, const std::string& cls, const Po
   j.ref = scalar(el, tag, cls, "ref", 0) * ang;
   if (j.stiffness < 0 || j.damping < 0 || j.armature < 0)
     fail(el, "stiffness, damping and armature must be non-negative");
+  vec_partial(el, tag, cls, "solreflimit", j.solreflimit.data(), 2);
+  vec_partial(el, tag, cls, "solimplimit", j.solimplimit.data(), 5);
   if (auto sr = attr(el, tag, cls, "springref")) {
     if (numbers(*sr, "springref", 1, 1)[0] * ang != j.ref)
       fail(sr->el, "springref different from ref is not supported");
@@ -455,7 +460,20 @@ Geom Parser::parse_geom(const XMLElement* el, const std::string& cls, const Pose
   vec_partial(el, tag, cls, "friction", g.friction.data(), 3);
   g.contype = integer(el, tag, cls, "contype", 1);
   g.conaffinity = integer(el, tag, cls, "conaffinity", 1);
+  parse_contact(el, tag, cls, g.condim, g.margin, g.solref, g.solimp);
   return g;
+}
+
+void Parser::parse_contact(const XMLElement* el, const std::string& tag, const std::string& cls,
+                           int& condim, double& margin, Vec2& solref, Vec5& solimp) const {
+  condim = integer(el, tag, cls, "condim", 3);
+  if (condim != 1 && condim != 3 && condim != 4 && condim != 6)
+    fail(attr(el, tag, cls, "condim")->el,
+         "condim=\"" + std::to_string(condim) + "\": expected 1, 3, 4 or 6");
+  margin = scalar(el, tag, cls, "margin", 0);
+  if (margin < 0) fail(el, "margin must be non-negative");
+  vec_partial(el, tag, cls, "solref", solref.data(), 2);
+  vec_partial(el, tag, cls, "solimp", solimp.data(), 5);
 }
 
 void Parser::parse_inertial(const XMLElement* el, const Pose& world, Body& b) {
@@ -592,6 +610,7 @@ void Parser::parse_worldbody(const XMLElement* el, Morphology& m) {
       vec_partial(c, "geom", cls, "friction", m.floor.friction.data(), 3);
       m.floor.contype = integer(c, "geom", cls, "contype", 1);
       m.floor.conaffinity = integer(c, "geom", cls, "conaffinity", 1);
+      parse_contact(c, "geom", cls, m.floor.condim, m.floor.margin, m.floor.solref, m.floor.solimp);
     } else if (tag == "body") {
       if (have_body) fail(c, "a second root body (the model must be one tree rooted at the torso)");
       have_body = true;
@@ -706,6 +725,12 @@ std::string xml_escape(const std::string& s) {
   return out;
 }
 
+// Closes the attribute before it and writes condim, margin, solref and solimp.
+std::string contact_attrs(int condim, double margin, const Vec2& solref, const Vec5& solimp) {
+  return "\" condim=\"" + std::to_string(condim) + "\" margin=\"" + num(margin) + "\" solref=\"" +
+         nums(solref) + "\" solimp=\"" + nums(solimp) + "\"";
+}
+
 void write_body(std::ostringstream& o, const Morphology& m, int bi, int depth) {
   const Body& b = m.bodies[static_cast<size_t>(bi)];
   const std::string ind(static_cast<size_t>(2 * depth), ' ');
@@ -719,6 +744,7 @@ void write_body(std::ostringstream& o, const Morphology& m, int bi, int depth) {
       << (j.limited ? "true" : "false") << "\" range=\"" << num(j.range_lo) << " "
       << num(j.range_hi) << "\" stiffness=\"" << num(j.stiffness) << "\" damping=\""
       << num(j.damping) << "\" armature=\"" << num(j.armature) << "\" ref=\"" << num(j.ref)
+      << "\" solreflimit=\"" << nums(j.solreflimit) << "\" solimplimit=\"" << nums(j.solimplimit)
       << "\"/>\n";
   }
   for (const Geom& g : b.geoms) {
@@ -728,7 +754,8 @@ void write_body(std::ostringstream& o, const Morphology& m, int bi, int depth) {
       << nums(g.pos) << "\" quat=\"" << nums(g.quat) << "\" size=\"" << num(g.radius);
     if (g.type == GeomType::Capsule) o << " " << num(g.half_length);
     o << "\" density=\"" << num(g.density) << "\" friction=\"" << nums(g.friction)
-      << "\" contype=\"" << g.contype << "\" conaffinity=\"" << g.conaffinity << "\"/>\n";
+      << "\" contype=\"" << g.contype << "\" conaffinity=\"" << g.conaffinity
+      << contact_attrs(g.condim, g.margin, g.solref, g.solimp) << "/>\n";
   }
   for (size_t c = 0; c < m.bodies.size(); ++c)
     if (m.bodies[c].parent == bi) write_body(o, m, static_cast<int>(c), depth + 1);
@@ -756,7 +783,8 @@ std::string write_mjcf(const Morphology& m) {
   o << "  <worldbody>\n";
   o << "    <geom name=\"floor\" type=\"plane\" pos=\"0 0 0\" size=\"40 40 40\" friction=\""
     << nums(m.floor.friction) << "\" contype=\"" << m.floor.contype << "\" conaffinity=\""
-    << m.floor.conaffinity << "\"/>\n";
+    << m.floor.conaffinity
+    << contact_attrs(m.floor.condim, m.floor.margin, m.floor.solref, m.floor.solimp) << "/>\n";
   for (size_t i = 0; i < m.bodies.size(); ++i)
     if (m.bodies[i].parent < 0) write_body(o, m, static_cast<int>(i), 2);
   o << "  </worldbody>\n";

@@ -15,6 +15,8 @@ namespace anymorph::morph {
 using Vec3 = std::array<double, 3>;
 using Quat = std::array<double, 4>;  // (w, x, y, z), unit norm
 using Mat3 = std::array<double, 9>;  // row-major 3x3
+using Vec2 = std::array<double, 2>;
+using Vec5 = std::array<double, 5>;
 
 enum class GeomType { Capsule, Sphere };
 enum class JointType { Hinge, Slide };
@@ -31,7 +33,12 @@ struct Geom {
   Vec3 friction{1, 0.005, 0.0001};  // sliding, torsional, rolling (MuJoCo order)
   int contype = 1;
   int conaffinity = 1;
-  double mass = 0;  // derived: density x volume
+  // Contact softness, as MuJoCo reads it (sim/README.md says what Bullet makes of it).
+  int condim = 3;                         // 1: frictionless, 3: sliding friction
+  double margin = 0;                      // m, contacts become active this far apart
+  Vec2 solref{0.02, 1};                   // time constant (s), damping ratio
+  Vec5 solimp{0.9, 0.95, 0.001, 0.5, 2};  // impedance dmin, dmax, width (m), midpoint, power
+  double mass = 0;                        // derived: density x volume
 };
 
 struct Joint {
@@ -46,6 +53,9 @@ struct Joint {
   double damping = 0;    // N m s / rad
   double armature = 0;   // rotor inertia added to the joint's diagonal of the mass matrix
   double ref = 0;        // reference position: the joint's value in the model's initial pose
+  // Softness of the joint-limit constraint, as MuJoCo reads it.
+  Vec2 solreflimit{0.02, 1};
+  Vec5 solimplimit{0.9, 0.95, 0.001, 0.5, 2};
 };
 
 struct Motor {
@@ -85,6 +95,10 @@ struct Floor {
   Vec3 friction{1, 0.005, 0.0001};
   int contype = 1;
   int conaffinity = 1;
+  int condim = 3;
+  double margin = 0;
+  Vec2 solref{0.02, 1};
+  Vec5 solimp{0.9, 0.95, 0.001, 0.5, 2};
 };
 
 // A whole robot. `bodies` is in pre-order of the tree (parents before children, children in file

@@ -31,13 +31,14 @@ EvalResult evaluate(const policy::Network<float>* actor,
   for (std::size_t mi = 0; mi < morphs.size(); ++mi) {
     const int E = opt.episodes;
     std::vector<sim::Env> envs;
-    for (int e = 0; e < E; ++e) envs.emplace_back(morphs[mi]);
+    for (int e = 0; e < E; ++e) envs.emplace_back(morphs[mi], sim::EnvOptions{opt.physics});
     const MorphSpec spec = spec_of(envs[0], morphs[mi]);
     const int S = spec.obs_dim(), A = spec.act_dim();
     MorphEval me;
     me.name = envs[0].name();
     me.returns.assign(E, 0.0);
     me.lengths.assign(E, 0);
+    me.reasons.assign(E, "");
     std::vector<char> alive(E, 1);
     for (int e = 0; e < E; ++e) envs[e].reset(opt.seed + 7919 * mi + e);
     std::vector<int> idx;
@@ -72,8 +73,10 @@ EvalResult evaluate(const policy::Network<float>* actor,
         envs[e].step(action[e], out[e]);
         me.returns[e] += out[e].reward;
         ++me.lengths[e];
-        if (out[e].terminated || out[e].truncated || me.lengths[e] >= opt.max_episode_steps)
+        if (out[e].terminated || out[e].truncated || me.lengths[e] >= opt.max_episode_steps) {
           alive[e] = 0;
+          me.reasons[e] = out[e].reason.empty() ? "time limit" : out[e].reason;
+        }
       }
     }
     me.ret = mean_ci95(me.returns);

@@ -10,6 +10,7 @@
 #include "policy/models/anymorph.h"
 #include "policy/models/network.h"
 #include "rl/stats.h"
+#include "sim/physics.h"
 
 namespace anymorph::rl {
 
@@ -23,12 +24,14 @@ struct EvalOptions {
   uint64_t seed = 1'000'003;     // episode seeds: distinct from any training seed stream
   int threads = 2;
   int max_episode_steps = kBenchmarkEpisodeSteps;
+  sim::Physics physics = sim::Physics::bullet;
 };
 
 struct MorphEval {
   std::string name;
   std::vector<double> returns;  // per episode
   std::vector<int> lengths;
+  std::vector<std::string> reasons;  // why each episode ended ("time limit" at the limit)
   MeanCI ret;
 };
 

@@ -10,9 +10,10 @@
 
 namespace anymorph::sim {
 
-Env::Env(const morph::Morphology& m)
+Env::Env(const morph::Morphology& m, EnvOptions options)
     : model_(std::make_unique<Model>(compile_model(m))),
-      world_(std::make_unique<World>(*model_)),
+      world_(make_engine(*model_, m, options.physics)),
+      physics_(options.physics),
       obs_tokens_(morph::observation_tokens(m)) {
   const Model& md = *model_;
   const std::vector<int> act = morph::action_tokens(m);

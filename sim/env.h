@@ -10,8 +10,9 @@
 #include <vector>
 
 #include "morphologies/morphology.h"
+#include "sim/engine.h"
 #include "sim/model.h"
-#include "sim/world.h"
+#include "sim/physics.h"
 
 namespace anymorph::sim {
 
@@ -24,15 +25,20 @@ struct StepResult {
   std::string reason;       // why the episode ended ("" while it goes on)
 };
 
+struct EnvOptions {
+  Physics physics = Physics::bullet;
+};
+
 class Env {
  public:
-  explicit Env(const morph::Morphology& m);
+  explicit Env(const morph::Morphology& m, EnvOptions options = {});
   Env(Env&&) noexcept;
   Env& operator=(Env&&) noexcept;
   ~Env();
 
   const Model& model() const { return *model_; }
   const std::string& name() const { return model_->name; }
+  Physics physics() const { return physics_; }
   int obs_size() const { return static_cast<int>(obs_.size()); }
   int act_size() const { return model_->nu; }
   // One token per observation value (19 per body) and per action value (template order).
@@ -62,7 +68,8 @@ class Env {
   void refresh();
 
   std::unique_ptr<Model> model_;  // heap-held so the world's reference survives a move
-  std::unique_ptr<World> world_;
+  std::unique_ptr<Engine> world_;
+  Physics physics_ = Physics::bullet;
   std::vector<int> obs_tokens_, act_tokens_;
   // State.
   std::vector<double> q_, qdot_;     // (nq)

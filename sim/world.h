@@ -8,17 +8,10 @@
 #include <span>
 #include <vector>
 
+#include "sim/engine.h"
 #include "sim/model.h"
 
 namespace anymorph::sim {
-
-// World-frame kinematics of one body frame (the MJCF body frame, not the link's COM frame).
-struct BodyKinematics {
-  Eigen::Vector3d pos;      // (3) frame origin, world
-  Eigen::Vector3d linvel;   // (3) velocity of that origin, world
-  Eigen::Vector3d angvel;   // (3) angular velocity, world
-  Eigen::Quaterniond quat;  // frame orientation, world
-};
 
 struct WorldOptions {
   // false: three shortcuts through Bullet's per-step pipeline, each giving the very steps
@@ -30,27 +23,27 @@ struct WorldOptions {
   bool bullet_pipeline = false;
 };
 
-class World {
+class World final : public Engine {
  public:
   // `model` must outlive the world.
   explicit World(const Model& model, WorldOptions options = {});
-  ~World();
+  ~World() override;
   World(const World&) = delete;
   World& operator=(const World&) = delete;
 
   // q, qdot: (nq) in MuJoCo coordinates (root x, z, angle, then hinges, refs included).
-  void set_state(std::span<const double> q, std::span<const double> qdot);
-  void get_state(std::span<double> q, std::span<double> qdot) const;
+  void set_state(std::span<const double> q, std::span<const double> qdot) override;
+  void get_state(std::span<double> q, std::span<double> qdot) const override;
 
   // One physics step of rules.timestep: spring, damper and motor torques (ctrl: (nu), already
   // clipped to ctrlrange) act for the whole step. Returns false if the state became non-finite.
-  bool step(std::span<const double> ctrl);
+  bool step(std::span<const double> ctrl) override;
 
   // out: (nbody) kinematics of the current state.
-  void kinematics(std::vector<BodyKinematics>& out);
+  void kinematics(std::vector<BodyKinematics>& out) override;
 
   // Contact points currently touching the floor (for tests and diagnostics).
-  int num_contacts() const;
+  int num_contacts() const override;
   // Whether contacts use the one-row planar friction (see WorldOptions).
   bool planar_friction() const;
 

@@ -1,4 +1,5 @@
 // `anymorph sim run`: roll out a zero or random policy and report episodes.
+// `anymorph sim compare`: Bullet against MuJoCo, body by body.
 // `anymorph bench sim`: environment steps per second, one thread, per morphology.
 #include <chrono>
 #include <cstdio>
@@ -10,6 +11,7 @@
 #include "commands.h"
 #include "core/rng.h"
 #include "morphologies/library.h"
+#include "rl/physics_compare.h"
 #include "sim/env.h"
 
 namespace anymorph::tools {
@@ -29,16 +31,18 @@ struct RunOptions {
   long steps = 1000;
   std::string policy = "zero";
   uint64_t seed = 0;
+  std::string physics = "bullet";
 };
 
 void sim_run(const RunOptions& o) {
   if (o.steps < 1)
     throw std::invalid_argument("--steps must be >= 1, got " + std::to_string(o.steps));
-  sim::Env env(morph::resolve_morphology(o.morph));
+  sim::Env env(morph::resolve_morphology(o.morph), {sim::parse_physics(o.physics)});
   const sim::Model& md = env.model();
-  std::printf("morph %s (%s): obs %d, act %d, dt %g s (timestep %g x %d), limits: %s\n",
-              md.name.c_str(), md.family.c_str(), env.obs_size(), env.act_size(), md.rules.dt(),
-              md.rules.timestep, md.rules.frame_skip, md.rules.limits_source.c_str());
+  std::printf("morph %s (%s) on %s: obs %d, act %d, dt %g s (timestep %g x %d), limits: %s\n",
+              md.name.c_str(), md.family.c_str(), o.physics.c_str(), env.obs_size(), env.act_size(),
+              md.rules.dt(), md.rules.timestep, md.rules.frame_skip,
+              md.rules.limits_source.c_str());
   UniformActions policy(o.seed);
   std::vector<double> a(env.act_size(), 0.0);
   sim::StepResult r;
@@ -76,6 +80,7 @@ struct BenchOptions {
   bool all = false;
   long steps = 4000;
   bool json = false;
+  std::string physics = "bullet";
 };
 
 void bench_sim(const BenchOptions& o) {
@@ -92,7 +97,7 @@ void bench_sim(const BenchOptions& o) {
   if (!o.json)
     std::printf("%-28s %10s %14s %16s\n", "morph", "timestep", "env_steps/s", "physics_steps/s");
   for (const std::string& name : names) {
-    sim::Env env(morph::resolve_morphology(name));
+    sim::Env env(morph::resolve_morphology(name), {sim::parse_physics(o.physics)});
     UniformActions policy(1);
     std::vector<double> a(env.act_size());
     sim::StepResult r;
@@ -117,9 +122,9 @@ void bench_sim(const BenchOptions& o) {
       std::printf(
           "{\"morph\":\"%s\",\"family\":\"%s\",\"env_steps_per_s\":%.1f,"
           "\"physics_steps_per_s\":%.1f,\"timestep\":%g,\"frame_skip\":%d,\"steps\":%ld,"
-          "\"threads\":1}\n",
+          "\"threads\":1,\"physics\":\"%s\"}\n",
           env.name().c_str(), env.model().family.c_str(), eps, pps, env.model().rules.timestep,
-          env.model().rules.frame_skip, o.steps);
+          env.model().rules.frame_skip, o.steps, o.physics.c_str());
     else
       std::printf("%-28s %10g %14.0f %16.0f\n", env.name().c_str(), env.model().rules.timestep, eps,
                   pps);
@@ -127,7 +132,50 @@ void bench_sim(const BenchOptions& o) {
   }
 }
 
+struct CompareOptions {
+  std::string morph;
+  std::string policy = "both";
+  rl::PhysicsCompareOptions cmp;
+  bool json = false;
+  std::string out;
+};
+
+void sim_compare(const CompareOptions& o) {
+  std::vector<morph::Morphology> morphs;
+  if (o.morph == "all")
+    for (const std::string& n : morph::benchmark_names())
+      morphs.push_back(morph::make_benchmark(n));
+  else
+    morphs.push_back(morph::resolve_morphology(o.morph));
+  rl::PhysicsCompareOptions cmp = o.cmp;
+  if (o.policy != "both") cmp.policies = {o.policy};
+  const std::vector<rl::BodyCompare> rows = rl::compare_physics(morphs, cmp);
+  const std::string json = rl::compare_json(rows, cmp);
+  if (!o.out.empty()) {
+    std::FILE* f = std::fopen(o.out.c_str(), "w");
+    if (!f) throw std::runtime_error("cannot write '" + o.out + "'");
+    std::fprintf(f, "%s\n", json.c_str());
+    std::fclose(f);
+  }
+  std::printf("%s\n", o.json ? json.c_str() : rl::compare_table(rows).c_str());
+}
+
 }  // namespace
+
+CLI::Option* add_physics_option(CLI::App* cmd, std::string& target, const std::string& what) {
+  return cmd
+      ->add_option(
+          "--physics", target,
+          "physics engine, bullet or mujoco (" + what + "; this build has " +
+              [] {
+                std::string s;
+                for (const std::string& p : sim::available_physics())
+                  s += (s.empty() ? "" : ", ") + p;
+                return s;
+              }() +
+              ")")
+      ->check(CLI::IsMember({"bullet", "mujoco"}));
+}
 
 void add_sim_commands(CLI::App& app, CLI::App& bench) {
   CLI::App* sim = app.add_subcommand("sim", "Simulate morphologies");
@@ -140,7 +188,28 @@ void add_sim_commands(CLI::App& app, CLI::App& bench) {
       ->check(CLI::IsMember({"zero", "random"}))
       ->capture_default_str();
   run->add_option("--seed", run_opt->seed, "reset and policy seed")->capture_default_str();
+  add_physics_option(run, run_opt->physics, "default bullet");
   run->callback([run_opt] { sim_run(*run_opt); });
+
+  auto cmp_opt = std::make_shared<CompareOptions>();
+  CLI::App* cmp = sim->add_subcommand(
+      "compare", "Bullet against MuJoCo: returns, lengths, endings and drift, body by body");
+  cmp->add_option("--morph", cmp_opt->morph, "benchmark name, MJCF path, or all (the 32 bodies)")
+      ->required();
+  cmp->add_option("--policy", cmp_opt->policy, "zero, random or both")
+      ->check(CLI::IsMember({"zero", "random", "both"}))
+      ->capture_default_str();
+  cmp->add_option("--episodes", cmp_opt->cmp.episodes, "episodes per body, policy and backend")
+      ->capture_default_str();
+  cmp->add_option("--seed", cmp_opt->cmp.seed, "episode seeds")->capture_default_str();
+  cmp->add_option("--threads", cmp_opt->cmp.threads, "bodies run side by side")
+      ->capture_default_str();
+  cmp->add_option("--drift-seconds", cmp_opt->cmp.drift_seconds,
+                  "simulated time of the zero-action drift")
+      ->capture_default_str();
+  cmp->add_flag("--json", cmp_opt->json, "print JSON instead of the table");
+  cmp->add_option("--out", cmp_opt->out, "also write the JSON to this file");
+  cmp->callback([cmp_opt] { sim_compare(*cmp_opt); });
 
   auto bench_opt = std::make_shared<BenchOptions>();
   CLI::App* b =
@@ -151,6 +220,7 @@ void add_sim_commands(CLI::App& app, CLI::App& bench) {
   b->add_option("--steps", bench_opt->steps, "timed environment steps per morphology")
       ->capture_default_str();
   b->add_flag("--json", bench_opt->json, "one JSON object per morphology");
+  add_physics_option(b, bench_opt->physics, "default bullet");
   b->callback([bench_opt] { bench_sim(*bench_opt); });
 }
 

@@ -1,6 +1,7 @@
 // Each folder contributes its subcommands to the one `anymorph` CLI through these functions.
 #pragma once
 #include <CLI/CLI.hpp>
+#include <string>
 
 namespace anymorph::tools {
 
@@ -10,5 +11,8 @@ void add_sim_commands(CLI::App& app, CLI::App& bench);
 void add_policy_commands(CLI::App& app, CLI::App& bench);
 void add_rl_commands(CLI::App& app);
 void add_experiment_commands(CLI::App& app);  // robustness, attention, plot, render, experiment
+
+// `--physics bullet|mujoco` into `target` (sim::parse_physics reads it); `what` ends the help.
+CLI::Option* add_physics_option(CLI::App* cmd, std::string& target, const std::string& what);
 
 }  // namespace anymorph::tools

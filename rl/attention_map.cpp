@@ -26,10 +26,11 @@ std::vector<std::string> motor_names(const sim::Model& m) {
 }
 
 AttentionMap attention_map(const policy::Model<float>& actor, const morph::Morphology& m,
-                           uint64_t seed, int max_episode_steps) {
+                           sim::Physics physics, uint64_t seed, int max_episode_steps) {
   EpisodeOptions eo;
   eo.seed = seed;
   eo.max_steps = max_episode_steps;
+  eo.physics = physics;
   eo.attention = true;
   EpisodeTrace tr = run_episode(actor, m, eo);
   const sim::Env env(m);

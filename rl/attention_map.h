@@ -10,6 +10,7 @@
 #include "morphologies/morphology.h"
 #include "policy/models/anymorph.h"
 #include "sim/model.h"
+#include "sim/physics.h"
 
 namespace anymorph::rl {
 
@@ -30,7 +31,7 @@ struct AttentionMap {
 };
 
 AttentionMap attention_map(const policy::Model<float>& actor, const morph::Morphology& m,
-                           uint64_t seed, int max_episode_steps);
+                           sim::Physics physics, uint64_t seed, int max_episode_steps);
 
 // One row per motor: motor, then one column per sensor (the maximum).
 std::string attention_csv(const AttentionMap& a);

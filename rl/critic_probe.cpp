@@ -62,7 +62,7 @@ CriticProbeResult probe_critic(const std::string& run_dir, const CriticProbeOpti
   out.critic = effective_critic(cfg);
   out.act_k_max = cfg.critic_act_k_max;
   for (std::size_t k = 0; k < morphs.size(); ++k) {
-    sim::Env env(morphs[k]);
+    sim::Env env(morphs[k], {resolve(cfg).physics});
     const MorphSpec spec = spec_of(env, morphs[k]);
     const int B = opt.states, A = spec.act_dim();
     const std::vector<float> s = visited_states(learner, cfg, env, spec, B, opt.seed + k);

@@ -18,7 +18,7 @@ EpisodeTrace run_episode(const policy::Model<float>& actor, const morph::Morphol
 EpisodeTrace run_episode(const policy::Network<float>& actor, const morph::Morphology& m,
                          const EpisodeOptions& opt) {
   if (opt.max_steps < 1) throw std::invalid_argument("episode time limit must be at least 1 step");
-  sim::Env env(m);
+  sim::Env env(m, {opt.physics});
   const MorphSpec spec = spec_of(env, m);
   const int S = spec.obs_dim(), A = spec.act_dim();
   if (!opt.corrupt.empty() && int(opt.corrupt.size()) != S)

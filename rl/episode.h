@@ -17,7 +17,8 @@
 namespace anymorph::rl {
 
 struct EpisodeOptions {
-  uint64_t seed = 0;          // environment reset seed
+  uint64_t seed = 0;  // environment reset seed
+  sim::Physics physics = sim::Physics::bullet;
   int max_steps = 1000;       // time limit
   std::vector<char> corrupt;  // [N_S] 1: the policy sees N(0,1) noise instead; empty: none
   uint64_t noise_seed = 0;    // stream of the corruption noise

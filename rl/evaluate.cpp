@@ -27,6 +27,7 @@ EvalResult evaluate(const policy::Network<float>* actor,
   if (opt.episodes < 1) throw std::invalid_argument("--episodes must be at least 1");
   EvalResult res;
   res.policy = opt.policy;
+  res.physics = sim::physics_name(opt.physics);
   const std::unique_ptr<policy::NetWorkspace> ws = actor ? actor->make_workspace() : nullptr;
   for (std::size_t mi = 0; mi < morphs.size(); ++mi) {
     const int E = opt.episodes;
@@ -139,7 +140,8 @@ std::string side_by_side_table(const std::vector<EvalResult>& rs) {
 }
 
 std::string eval_json(const EvalResult& r) {
-  std::string out = "{\"split\":\"" + r.split + "\",\"policy\":\"" + r.policy + "\",\"morphs\":[";
+  std::string out = "{\"split\":\"" + r.split + "\",\"policy\":\"" + r.policy +
+                    "\",\"physics\":\"" + r.physics + "\",\"morphs\":[";
   char buf[256];
   for (std::size_t i = 0; i < r.morphs.size(); ++i) {
     const auto& m = r.morphs[i];

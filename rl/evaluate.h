@@ -38,6 +38,7 @@ struct MorphEval {
 struct EvalResult {
   std::string split;
   std::string policy;
+  std::string physics;  // the engine the episodes ran on
   std::vector<MorphEval> morphs;
   MeanCI overall;   // mean over morphologies of their mean return; CI over those means
   MeanCI episodes;  // every episode of every morphology pooled; CI over those episodes

@@ -63,6 +63,7 @@ void evaluate_to(const policy::Network<float>* actor, const Td3Config& cfg,
   eo.policy = policy;
   eo.episodes = episodes;
   eo.threads = cfg.threads;
+  eo.physics = resolve(cfg).physics;
   EvalResult r = evaluate(actor, split_morphologies(cfg, split), eo);
   r.split = split;
   write_text_file(path, eval_json(r) + "\n");
@@ -82,6 +83,7 @@ void evaluate_cell(const ExperimentOptions& opt, const Td3Config& cfg, const std
     ro.fractions = opt.fractions;
     ro.seeds = {1'000'003 + cfg.seed};  // one deterministic episode per morphology per seed
     ro.threads = cfg.threads;
+    ro.physics = resolve(cfg).physics;
     RobustnessResult rr = robustness(*actor, training_morphologies(cfg), ro);
     rr.split = "train";
     write_text_file(dir + "/robustness_train.json", robustness_json(rr) + "\n");

@@ -155,20 +155,23 @@ EvalFile read_eval_json(const std::string& path) {
 }
 
 ZeroShot zero_shot(const std::vector<RunGroup>& groups, const std::string& split, int episodes,
-                   int threads) {
+                   int threads, const std::string& physics) {
   ZeroShot z;
   std::vector<std::map<std::string, std::vector<double>>> pooled(groups.size());
   for (std::size_t g = 0; g < groups.size(); ++g) {
     z.labels.push_back(groups[g].label);
     for (const std::string& run : groups[g].runs) {
-      const std::string path = run + "/eval_" + split + "_actor.json";
+      const Td3Config cfg = read_run_config(run);
+      const sim::Physics run_physics = resolve(cfg).physics;
+      const sim::Physics phys = choose_physics(physics, run);
+      const std::string path = run + "/" + eval_file_name(split, "actor", run_physics, phys);
       if (!fs::exists(path)) {
-        const Td3Config cfg = read_run_config(run);
         const std::unique_ptr<policy::Network<float>> actor = load_policy(run);
         EvalOptions opt;
         opt.episodes = episodes;
         opt.threads = threads;
         opt.max_episode_steps = kBenchmarkEpisodeSteps;
+        opt.physics = phys;
         EvalResult r = evaluate(actor.get(), split_morphologies(cfg, split), opt);
         r.split = split;
         write_text_file(path, eval_json(r) + "\n");

@@ -47,7 +47,8 @@ struct ZeroShot {
   std::vector<std::vector<MeanCI>> cells;  // [G][M]
   std::vector<MeanCI> overall;             // [G] mean over morphologies, CI over them
 };
+// physics: "" evaluates each run on its own physics, else on this one (cross-physics zero-shot).
 ZeroShot zero_shot(const std::vector<RunGroup>& groups, const std::string& split, int episodes,
-                   int threads);
+                   int threads, const std::string& physics = "");
 
 }  // namespace anymorph::rl

@@ -127,6 +127,7 @@ RobustnessResult robustness(const policy::Network<float>& actor,
       EpisodeOptions eo;
       eo.seed = seed;
       eo.max_steps = opt.max_episode_steps;
+      eo.physics = opt.physics;
       eo.attention = by_attention;
       const EpisodeTrace clean = run_episode(actor, morphs[mi], eo);
       mr.n_s = clean.n_s;
@@ -142,6 +143,7 @@ RobustnessResult robustness(const policy::Network<float>& actor,
           EpisodeOptions c;
           c.seed = seed;  // the same start as the clean episode: only the corruption differs
           c.max_steps = opt.max_episode_steps;
+          c.physics = opt.physics;
           c.corrupt = corruption_mask(order, opt.fractions[f]);
           c.noise_seed = core::kGoldenGamma ^ (seed * 1'000'003 + mi);
           rets[f] = run_episode(actor, morphs[mi], c).ret;

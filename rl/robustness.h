@@ -17,6 +17,7 @@
 #include "policy/models/anymorph.h"
 #include "policy/models/network.h"
 #include "rl/stats.h"
+#include "sim/physics.h"
 
 namespace anymorph::rl {
 
@@ -40,6 +41,7 @@ struct RobustnessOptions {
   std::vector<uint64_t> seeds{0};  // one episode per morphology per seed
   int max_episode_steps = 1000;
   int threads = 2;  // episodes of one morphology run in parallel
+  sim::Physics physics = sim::Physics::bullet;
 };
 
 struct MorphRobustness {

@@ -200,6 +200,23 @@ Td3Config read_run_config(const std::string& run_dir) {
   return parse_config_toml(ss.str(), path);
 }
 
+sim::Physics choose_physics(const std::string& flag, const std::string& run_dir) {
+  sim::Physics p = sim::Physics::bullet;
+  if (!flag.empty())
+    p = sim::parse_physics(flag);
+  else if (!run_dir.empty())
+    p = resolve(read_run_config(run_dir)).physics;
+  sim::require_physics(p);
+  return p;
+}
+
+std::string eval_file_name(const std::string& split, const std::string& policy,
+                           sim::Physics run_physics, sim::Physics physics) {
+  std::string name = "eval_" + split + "_" + policy;
+  if (physics != run_physics) name += std::string("_") + sim::physics_name(physics);
+  return name + ".json";
+}
+
 void write_text_file(const std::string& path, const std::string& text) {
   write_file_atomic(path, text);
 }

@@ -27,6 +27,13 @@ std::string config_flags(const Td3Config& cfg, const std::vector<std::string>& s
 Td3Config parse_config_toml(const std::string& text, const std::string& source);
 // `run_dir`/config.toml; a clear error when the directory or the file is missing.
 Td3Config read_run_config(const std::string& run_dir);
+// The physics a command runs on: `flag` when given (`--physics`), else the run's own when there is
+// a run, else Bullet. Throws when the choice is unknown or not built.
+sim::Physics choose_physics(const std::string& flag, const std::string& run_dir);
+// The name of a run's evaluation file: eval_<split>_<policy>.json on the physics the run trained
+// on, eval_<split>_<policy>_<physics>.json on the other (cross-physics zero-shot).
+std::string eval_file_name(const std::string& split, const std::string& policy,
+                           sim::Physics run_physics, sim::Physics physics);
 
 void write_text_file(const std::string& path, const std::string& text);  // atomic
 

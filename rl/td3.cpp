@@ -49,6 +49,12 @@ ResolvedTd3 resolve(const Td3Config& cfg) {
   r.critic_family = effective_critic(cfg);
   r.lr = effective_lr(cfg);
   r.grad_clip = effective_grad_clip(cfg);
+  try {
+    r.physics = sim::parse_physics(cfg.physics);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string("--physics: ") + e.what());
+  }
+  sim::require_physics(r.physics);
   return r;
 }
 

@@ -111,9 +111,10 @@ ResolvedTd3 check_config(const Td3Config& cfg, const TrainOptions& opt) {
   return td3;
 }
 
-std::vector<sim::Env> make_envs(const std::vector<morph::Morphology>& morphs) {
+std::vector<sim::Env> make_envs(const std::vector<morph::Morphology>& morphs,
+                                sim::Physics physics) {
   std::vector<sim::Env> envs;
-  for (const auto& m : morphs) envs.emplace_back(m);
+  for (const auto& m : morphs) envs.emplace_back(m, sim::EnvOptions{physics});
   return envs;
 }
 
@@ -145,7 +146,7 @@ struct Run {
         opt(o),
         morphs(training_morphologies(cfg)),
         K(int(morphs.size())),
-        envs(make_envs(morphs)),
+        envs(make_envs(morphs, td3.physics)),
         specs(make_specs(envs, morphs)),
         buffers(make_buffers(replay_capacity(cfg, K), specs)),
         // SMP's message slots come from the training bodies; the checkpoint and the exported

@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PKGS=(build-essential cmake pkg-config libbullet-dev libeigen3-dev libtinyxml2-dev libcli11-dev
-      catch2 libomp-dev libcairo2-dev)
+      catch2 libomp-dev libcairo2-dev libmujoco-dev)
 missing=()
 for p in "${PKGS[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then

@@ -172,8 +172,11 @@ void MujocoWorld::kinematics(std::vector<BodyKinematics>& out) {
     mj_objectVelocity(m, d, mjOBJ_BODY, id, vel, 0);
     BodyKinematics& k = out[b];
     k.pos = Eigen::Vector3d(d->xpos[3 * id], d->xpos[3 * id + 1], d->xpos[3 * id + 2]);
+    // mj_objectVelocity gives a body's velocity at its centre of mass; the observation wants it
+    // at the frame origin, as mujoco-py's xvelp (the body Jacobian at xpos) gave the benchmark.
+    const Eigen::Vector3d com(d->xipos[3 * id], d->xipos[3 * id + 1], d->xipos[3 * id + 2]);
     k.angvel = Eigen::Vector3d(vel[0], vel[1], vel[2]);
-    k.linvel = Eigen::Vector3d(vel[3], vel[4], vel[5]);
+    k.linvel = Eigen::Vector3d(vel[3], vel[4], vel[5]) + k.angvel.cross(k.pos - com);
     const mjtNum* x = d->xquat + 4 * id;
     k.quat = Eigen::Quaterniond(x[0], x[1], x[2], x[3]).normalized();
   }

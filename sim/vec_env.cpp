@@ -29,13 +29,14 @@ void parallel_for(int n, int threads, F&& f) {
 
 }  // namespace
 
-VecEnv::VecEnv(const std::vector<morph::Morphology>& morphs, int threads, uint64_t seed)
+VecEnv::VecEnv(const std::vector<morph::Morphology>& morphs, int threads, uint64_t seed,
+               EnvOptions options)
     : threads_(threads), seed_(seed) {
   if (threads < 1)
     throw std::invalid_argument("VecEnv: threads must be >= 1, got " + std::to_string(threads));
   if (morphs.empty()) throw std::invalid_argument("VecEnv: no morphologies");
   envs_.reserve(morphs.size());
-  for (const auto& m : morphs) envs_.emplace_back(m);
+  for (const auto& m : morphs) envs_.emplace_back(m, options);
   episodes_.assign(morphs.size(), 0);
   reset();
 }

@@ -1,5 +1,5 @@
 // Many environments (any mix of morphologies) stepped together on a thread pool. Each env owns
-// its Bullet world and its seeds follow from (seed, env index, episode number), so results
+// its physics world and its seeds follow from (seed, env index, episode number), so results
 // depend on the seed only, not on the thread count or on which thread ran which env.
 #pragma once
 
@@ -14,7 +14,8 @@ namespace anymorph::sim {
 class VecEnv {
  public:
   // threads >= 1: worker threads used by step() and reset().
-  VecEnv(const std::vector<morph::Morphology>& morphs, int threads, uint64_t seed);
+  VecEnv(const std::vector<morph::Morphology>& morphs, int threads, uint64_t seed,
+         EnvOptions options = {});
 
   int size() const { return static_cast<int>(envs_.size()); }
   int threads() const { return threads_; }

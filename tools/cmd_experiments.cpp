@@ -142,7 +142,7 @@ void add_robustness_command(CLI::App& app) {
       "Sensor-corruption experiment: return against the fraction of the most "
       "attended sensors replaced by N(0,1) noise, and the area under that curve");
   struct Args {
-    std::string run, split = "train", fractions, seeds = "0", out;
+    std::string run, split = "train", fractions, seeds = "0", out, physics;
     int threads = 2;
   };
   auto a = std::make_shared<Args>();
@@ -159,10 +159,12 @@ void add_robustness_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
   cmd->add_option("--out", a->out, "output directory (default: the run directory)");
+  add_physics_option(cmd, a->physics, "default: the run's");
   cmd->callback([a]() {
     const rl::Td3Config cfg = rl::read_run_config(a->run);
     const std::unique_ptr<policy::Network<float>> actor = rl::load_policy(a->run);
     rl::RobustnessOptions opt;
+    opt.physics = rl::choose_physics(a->physics, a->run);
     if (!a->fractions.empty()) opt.fractions = rl::parse_fractions(a->fractions, "--fractions");
     opt.seeds = parse_seeds(a->seeds, "--seeds");
     opt.max_episode_steps = rl::kBenchmarkEpisodeSteps;
@@ -195,7 +197,7 @@ void add_attention_command(CLI::App& app) {
       "Heat map of the maximum over one deterministic episode of the last decoder "
       "layer's cross-attention, motors x sensors (+ the numbers as CSV)");
   struct Args {
-    std::string run, morph, out;
+    std::string run, morph, out, physics;
     uint64_t seed = 0;
   };
   auto a = std::make_shared<Args>();
@@ -205,6 +207,7 @@ void add_attention_command(CLI::App& app) {
                   "picture (default RUN/attention_<morph>.png); the CSV goes "
                   "next to it");
   cmd->add_option("--seed", a->seed, "episode seed")->capture_default_str();
+  add_physics_option(cmd, a->physics, "default: the run's");
   cmd->callback([a]() {
     const rl::Td3Config cfg = rl::read_run_config(a->run);
     if (cfg.model != "anymorph")
@@ -215,7 +218,8 @@ void add_attention_command(CLI::App& app) {
     const std::string out = a->out.empty() ? a->run + "/attention_" + m.name + ".png" : a->out;
     require_png(out, "--out");
     make_parent(out);
-    const rl::AttentionMap am = rl::attention_map(actor, m, a->seed, rl::kBenchmarkEpisodeSteps);
+    const rl::AttentionMap am = rl::attention_map(actor, m, rl::choose_physics(a->physics, a->run),
+                                                  a->seed, rl::kBenchmarkEpisodeSteps);
     rl::write_text_file(stem_of(out) + ".csv", rl::attention_csv(am));
     draw::plot_attention(am, out);
     std::printf("%s: %d motors x %d sensors, return %.1f over %d steps\nwrote %s and %s.csv\n",
@@ -232,7 +236,7 @@ void add_plot_command(CLI::App& app) {
       "bars with 95% confidence intervals, as PNG");
   struct Args {
     std::vector<std::string> runs;
-    std::string out;
+    std::string out, physics;
     int episodes = 10, threads = 2;
   };
   auto a = std::make_shared<Args>();
@@ -245,11 +249,12 @@ void add_plot_command(CLI::App& app) {
                   "evaluated")
       ->capture_default_str();
   cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
+  add_physics_option(cmd, a->physics, "of the zero-shot bars; default: each run's own");
   cmd->callback([a]() {
     omp_set_num_threads(a->threads);
     const std::string out = a->out.empty() ? a->runs.at(0) + "/plots" : a->out;
     std::vector<std::string> notes;
-    for (const auto& f : draw::plot_runs(a->runs, out, a->episodes, a->threads, &notes))
+    for (const auto& f : draw::plot_runs(a->runs, out, a->episodes, a->threads, &notes, a->physics))
       std::printf("wrote %s\n", f.c_str());
     for (const auto& n : notes) std::printf("note: %s\n", n.c_str());
   });
@@ -284,7 +289,7 @@ void add_render_command(CLI::App& app) {
       "Side view (x-z) of a morphology as simulated; with --run, frames of a "
       "deterministic episode as a strip (FILE.png) or a directory of PNGs (+ GIF)");
   struct Args {
-    std::string morph, run, weights, out;
+    std::string morph, run, weights, out, physics;
     bool names = false;
     int frames = 8, cols = 4, every = 2;
     uint64_t seed = 0;
@@ -308,6 +313,7 @@ void add_render_command(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
   cmd->add_option("--seed", a->seed, "episode seed")->capture_default_str();
+  add_physics_option(cmd, a->physics, "of the episode; default: the run's, else bullet");
   cmd->callback([a]() {
     const morph::Morphology m = morph::resolve_morphology(a->morph);
     const std::string out = a->out.empty() ? m.name + ".png" : a->out;
@@ -325,6 +331,7 @@ void add_render_command(CLI::App& app) {
     eo.seed = a->seed;
     eo.max_steps = rl::kBenchmarkEpisodeSteps;
     eo.frame_every = 1;
+    eo.physics = rl::choose_physics(a->physics, a->run);
     const rl::EpisodeTrace tr = rl::run_episode(*actor, m, eo);
     auto scene = [&](std::size_t i) {
       draw::Scene s = draw::robot_scene(m, tr.frames[i], a->names);

@@ -124,7 +124,7 @@ void add_rl_commands(CLI::App& app) {
         "Evaluate a run or exported weights: deterministic episodes, mean return and 95% CI per "
         "morphology; --policy all puts the actor beside the random and zero policies");
     struct Args {
-      std::string run, weights, task, split = "test", policy = "actor", out;
+      std::string run, weights, task, split = "test", policy = "actor", out, physics;
       std::vector<std::string> morphs;
       int episodes = 10, threads = 2, max_episode_steps = rl::kBenchmarkEpisodeSteps;
       bool json = false;
@@ -154,9 +154,13 @@ void add_rl_commands(CLI::App& app) {
         ->check(CLI::PositiveNumber);
     cmd->add_flag("--json", a->json, "print JSON instead of the table");
     cmd->add_option("--out", a->out, "also write the JSON to this file");
+    add_physics_option(cmd, a->physics,
+                       "default: the run's; another one is a cross-physics zero-shot test");
     cmd->callback([a]() {
       if (a->run.empty() && a->weights.empty())
         throw std::invalid_argument("eval needs --run DIR or --weights FILE");
+      const sim::Physics physics = rl::choose_physics(a->physics, a->run);
+      const sim::Physics run_physics = a->run.empty() ? physics : rl::choose_physics("", a->run);
       omp_set_num_threads(a->threads);
       // The bodies: the run's split, a task's split, or an explicit list.
       std::vector<morph::Morphology> morphs;
@@ -189,11 +193,13 @@ void add_rl_commands(CLI::App& app) {
         opt.seed = a->seed;
         opt.threads = a->threads;
         opt.max_episode_steps = a->max_episode_steps;
+        opt.physics = physics;
         rl::EvalResult r = rl::evaluate(pol == "actor" ? actor.get() : nullptr, morphs, opt);
         r.split = a->morphs.empty() ? a->split : "morphs";
         const std::string json = rl::eval_json(r);
         if (!a->run.empty() && a->morphs.empty())
-          rl::write_text_file(a->run + "/eval_" + a->split + "_" + pol + ".json", json + "\n");
+          rl::write_text_file(
+              a->run + "/" + rl::eval_file_name(a->split, pol, run_physics, physics), json + "\n");
         char buf[128];
         std::snprintf(buf, sizeof buf, "\"%s\":{\"mean\":%.6g,\"ci95\":%.6g}", pol.c_str(),
                       r.episodes.mean, r.episodes.half_width);
@@ -211,12 +217,13 @@ void add_rl_commands(CLI::App& app) {
       if (a->json) {
         std::printf("%s\n", json.c_str());
       } else if (a->policy != "all") {
-        std::printf("%s split, %s policy, %d episodes each (%s)\n%s", results[0].split.c_str(),
-                    a->policy.c_str(), a->episodes, source.c_str(),
-                    rl::eval_table(results[0]).c_str());
+        std::printf("%s split, %s policy, %d episodes each on %s (%s)\n%s",
+                    results[0].split.c_str(), a->policy.c_str(), a->episodes,
+                    sim::physics_name(physics), source.c_str(), rl::eval_table(results[0]).c_str());
       } else {
-        std::printf("%s split, %d episodes of up to %d steps per body (%s)\n%s",
-                    results[0].split.c_str(), a->episodes, a->max_episode_steps, source.c_str(),
+        std::printf("%s split, %d episodes of up to %d steps per body on %s (%s)\n%s",
+                    results[0].split.c_str(), a->episodes, a->max_episode_steps,
+                    sim::physics_name(physics), source.c_str(),
                     rl::side_by_side_table(results).c_str());
       }
     });
@@ -254,7 +261,7 @@ void add_rl_commands(CLI::App& app) {
     CLI::App* cmd = app.add_subcommand(
         "act", "Run exported actor weights (safetensors) on any morphology, name or MJCF path");
     struct Args {
-      std::string weights, run, morph;
+      std::string weights, run, morph, physics;
       int episodes = 1, threads = 2;
       bool json = false;
     };
@@ -266,6 +273,7 @@ void add_rl_commands(CLI::App& app) {
     cmd->add_option("--episodes", a->episodes, "deterministic episodes")->capture_default_str();
     cmd->add_option("--threads", a->threads, "threads")->capture_default_str();
     cmd->add_flag("--json", a->json, "print JSON");
+    add_physics_option(cmd, a->physics, "default: the run's, else bullet");
     cmd->callback([a]() {
       if (a->weights.empty() && a->run.empty())
         throw std::invalid_argument("act needs --weights FILE or --run DIR");
@@ -275,6 +283,7 @@ void add_rl_commands(CLI::App& app) {
       rl::EvalOptions opt;
       opt.episodes = a->episodes;
       opt.threads = a->threads;
+      opt.physics = rl::choose_physics(a->physics, a->run);
       rl::EvalResult res = rl::evaluate(actor.get(), {morph::resolve_morphology(a->morph)}, opt);
       res.split = "act";
       if (a->json)

@@ -199,7 +199,7 @@ TEST_CASE("attention map: motors x sensors, named, max over time of distribution
   mc.D = 8, mc.M = 8, mc.d_model = 16, mc.heads = 2, mc.ff = 32, mc.layers = 1;
   policy::Model<float> actor(mc, policy::Kind::Actor);
   actor.init(2);
-  const rl::AttentionMap a = rl::attention_map(actor, body, 0, 25);
+  const rl::AttentionMap a = rl::attention_map(actor, body, sim::Physics::bullet, 0, 25);
   CHECK(a.n_a == 2);
   CHECK(a.n_s == 57);
   REQUIRE(a.max.size() == 2u * 57);

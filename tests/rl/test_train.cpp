@@ -81,11 +81,16 @@ TEST_CASE("training refuses to overwrite a run and rejects a changed config on r
   fs::remove_all(dir);
 }
 
-TEST_CASE("a run killed mid-way resumes from its checkpoint to the same weights") {
-  const auto a = fresh_dir("straight"), b = fresh_dir("killed");
+namespace {
+
+// Trains `body` straight and, separately, kills the same run after its first checkpoint and
+// resumes it: both must end bit for bit alike.
+void check_kill_and_resume(const std::string& body, const std::string& physics) {
+  const auto a = fresh_dir("straight_" + physics), b = fresh_dir("killed_" + physics);
   const std::string bin = ANYMORPH_BIN;
   const std::string common =
-      " --morphs cheetah_2_back --preset tiny --steps 600 --start-steps 100"
+      " --morphs " + body + " --physics " + physics +
+      " --preset tiny --steps 600 --start-steps 100"
       " --max-episode-steps 50 --checkpoint-every 100 --batch-size 16 --threads 1 --seed 5 --quiet";
   REQUIRE(std::system(
               (bin + " train" + common + " --out " + a.string() + " > /dev/null").c_str()) == 0);
@@ -136,8 +141,23 @@ TEST_CASE("a run killed mid-way resumes from its checkpoint to the same weights"
   CHECK(slurp(a / "actor.safetensors") == slurp(b / "actor.safetensors"));
   // The log has one row per round, none duplicated by the resume.
   CHECK(rl::read_log((b / "log.csv").string()).rows.size() == std::size_t(rounds_b));
+  CHECK(rl::read_run_config(b.string()).physics == physics);
   fs::remove_all(a);
   fs::remove_all(b);
+}
+
+}  // namespace
+
+TEST_CASE("a run killed mid-way resumes from its checkpoint to the same weights") {
+  check_kill_and_resume("cheetah_2_back", "bullet");
+}
+
+TEST_CASE("a MuJoCo run killed mid-way resumes from its checkpoint to the same weights") {
+  if (!sim::physics_available(sim::Physics::mujoco)) {
+    WARN("this build has no MuJoCo backend");
+    return;
+  }
+  check_kill_and_resume("walker_3_main", "mujoco");
 }
 
 TEST_CASE("interleaved updates: same count per body, every body trains the actor") {

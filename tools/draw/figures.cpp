@@ -131,7 +131,8 @@ void plot_zero_shot(const rl::ZeroShot& z, const std::string& title, const std::
 }
 
 std::vector<std::string> plot_runs(const std::vector<std::string>& runs, const std::string& out_dir,
-                                   int episodes, int threads, std::vector<std::string>* notes) {
+                                   int episodes, int threads, std::vector<std::string>* notes,
+                                   const std::string& physics) {
   const std::vector<rl::RunGroup> groups = rl::group_runs(runs);
   fs::create_directories(out_dir);
   std::vector<rl::TrainingCurve> curves;
@@ -141,7 +142,7 @@ std::vector<std::string> plot_runs(const std::vector<std::string>& runs, const s
   out.push_back(out_dir + "/training_curves.png");
   plot_training_curves(curves, "Training: " + task, out.back());
   try {
-    const rl::ZeroShot z = rl::zero_shot(groups, "test", episodes, threads);
+    const rl::ZeroShot z = rl::zero_shot(groups, "test", episodes, threads, physics);
     out.push_back(out_dir + "/zero_shot.png");
     plot_zero_shot(z, "Zero-shot return on held-out morphologies: " + task, out.back());
   } catch (const std::invalid_argument& e) {

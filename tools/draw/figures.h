@@ -29,6 +29,7 @@ void plot_zero_shot(const rl::ZeroShot& z, const std::string& title, const std::
 // `anymorph plot`: training_curves.png and, when the runs' task has held-out bodies,
 // zero_shot.png in out_dir. Returns the files written; `notes` gets why a picture was skipped.
 std::vector<std::string> plot_runs(const std::vector<std::string>& runs, const std::string& out_dir,
-                                   int episodes, int threads, std::vector<std::string>* notes);
+                                   int episodes, int threads, std::vector<std::string>* notes,
+                                   const std::string& physics = "");
 
 }  // namespace anymorph::draw

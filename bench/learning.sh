@@ -6,6 +6,7 @@
 # covers every cell of the task. `bench/learning.sh collect` then copies the small files that
 # results need (configs, logs, evaluations, actors, summaries, plots; never checkpoints) into
 # bench/results/learning/.
+# PHYSICS=mujoco trains and evaluates on MuJoCo (give each physics its own OUT).
 #   TASKS="cheetahs walkers" MODELS="anymorph smp" SEEDS="0 1 2" MINUTES=60 bench/learning.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,6 +18,7 @@ SEEDS=${SEEDS:-0 1 2}
 STEPS=${STEPS:-300000}
 MINUTES=${MINUTES:-60}
 JOBS=${JOBS:-2}
+PHYSICS=${PHYSICS:-bullet}
 DEST=${DEST:-bench/results/learning}
 
 if [ "${1:-}" = collect ]; then
@@ -51,6 +53,7 @@ printf '%s\n' "${cells[@]}" | xargs -P "$JOBS" -L 1 sh -c '
   task=$0 model=$1 seed=$2
   mkdir -p "'"$OUT"'/$task"
   "'"$BIN"'" experiment --task "$task" --models "$model" --seeds "$seed" --steps "'"$STEPS"'" \
+    --physics "'"$PHYSICS"'" \
     --threads 1 --max-minutes "'"$MINUTES"'" --no-robustness --quiet --out "'"$OUT"'/$task" \
     >> "'"$OUT"'/$task/$model.seed$seed.txt" 2>&1 || echo "cell $task $model $seed failed (see '"$OUT"'/$task/$model.seed$seed.txt)"'
 for task in $TASKS; do [ -f "$OUT/$task/summary.md" ] && echo "summary: $OUT/$task/summary.md"; done

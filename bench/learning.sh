@@ -19,7 +19,7 @@ STEPS=${STEPS:-300000}
 MINUTES=${MINUTES:-60}
 JOBS=${JOBS:-2}
 PHYSICS=${PHYSICS:-bullet}
-DEST=${DEST:-bench/results/learning}
+DEST=${DEST:-bench/results/learning/$PHYSICS}
 
 if [ "${1:-}" = collect ]; then
   for task in $TASKS; do

@@ -27,17 +27,19 @@ EvalResult evaluate(const policy::Network<float>* actor,
   if (opt.episodes < 1) throw std::invalid_argument("--episodes must be at least 1");
   EvalResult res;
   res.policy = opt.policy;
+  res.physics = sim::physics_name(opt.physics);
   const std::unique_ptr<policy::NetWorkspace> ws = actor ? actor->make_workspace() : nullptr;
   for (std::size_t mi = 0; mi < morphs.size(); ++mi) {
     const int E = opt.episodes;
     std::vector<sim::Env> envs;
-    for (int e = 0; e < E; ++e) envs.emplace_back(morphs[mi]);
+    for (int e = 0; e < E; ++e) envs.emplace_back(morphs[mi], sim::EnvOptions{opt.physics});
     const MorphSpec spec = spec_of(envs[0], morphs[mi]);
     const int S = spec.obs_dim(), A = spec.act_dim();
     MorphEval me;
     me.name = envs[0].name();
     me.returns.assign(E, 0.0);
     me.lengths.assign(E, 0);
+    me.reasons.assign(E, "");
     std::vector<char> alive(E, 1);
     for (int e = 0; e < E; ++e) envs[e].reset(opt.seed + 7919 * mi + e);
     std::vector<int> idx;
@@ -72,8 +74,10 @@ EvalResult evaluate(const policy::Network<float>* actor,
         envs[e].step(action[e], out[e]);
         me.returns[e] += out[e].reward;
         ++me.lengths[e];
-        if (out[e].terminated || out[e].truncated || me.lengths[e] >= opt.max_episode_steps)
+        if (out[e].terminated || out[e].truncated || me.lengths[e] >= opt.max_episode_steps) {
           alive[e] = 0;
+          me.reasons[e] = out[e].reason.empty() ? "time limit" : out[e].reason;
+        }
       }
     }
     me.ret = mean_ci95(me.returns);
@@ -136,7 +140,8 @@ std::string side_by_side_table(const std::vector<EvalResult>& rs) {
 }
 
 std::string eval_json(const EvalResult& r) {
-  std::string out = "{\"split\":\"" + r.split + "\",\"policy\":\"" + r.policy + "\",\"morphs\":[";
+  std::string out = "{\"split\":\"" + r.split + "\",\"policy\":\"" + r.policy +
+                    "\",\"physics\":\"" + r.physics + "\",\"morphs\":[";
   char buf[256];
   for (std::size_t i = 0; i < r.morphs.size(); ++i) {
     const auto& m = r.morphs[i];

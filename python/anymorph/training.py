@@ -22,14 +22,16 @@ def train(out, *, resume=False, quiet=True, max_minutes=0.0, config=None, **flag
 
 
 def evaluate(run=None, *, split="test", task=None, morphs=None, policy="actor", episodes=10,
-             seed=1_000_003, threads=2, max_episode_steps=1000):
+             seed=1_000_003, threads=2, max_episode_steps=1000, physics=None):
     """Deterministic evaluation, as `anymorph eval` runs it.
 
     run: a run directory, an actor .safetensors file, or an anymorph.Actor (None for the random
     and zero policies). The bodies: morphs=[names or paths], else task= and split=, else the
     run's own task and split ("train" or "test", held out). policy: actor, random, zero, or all
-    (a dict of the three). Returns {"split", "policy", "morphs": {body: {"mean", "ci95", "n",
-    "returns", "lengths"}}, "overall": mean over bodies, "episodes": every episode pooled}.
+    (a dict of the three). physics: the run's own by default (else bullet); another one is a
+    cross-physics zero-shot test. Returns {"split", "policy", "physics", "morphs": {body:
+    {"mean", "ci95", "n", "returns", "lengths"}}, "overall": mean over bodies, "episodes": every
+    episode pooled}.
     """
     if run is not None and isinstance(run, os.PathLike):
         run = os.fspath(run)
@@ -37,4 +39,4 @@ def evaluate(run=None, *, split="test", task=None, morphs=None, policy="actor", 
         morphs = morphs.split(",")
     morphs = [os.fspath(m) for m in morphs] if morphs else []
     return _core._evaluate(run, task or "", split, morphs, policy, episodes, seed, threads,
-                           max_episode_steps)
+                           max_episode_steps, physics or "")

@@ -16,11 +16,7 @@
 #include "policy/models/network.h"
 #include "rl/td3.h"
 #include "sim/env.h"
-
-#if __has_include("sim/physics.h")
 #include "sim/physics.h"
-#define ANYMORPH_PY_HAS_PHYSICS 1
-#endif
 
 namespace anymorph::python {
 
@@ -47,17 +43,13 @@ class MorphHandle {
 MorphHandle to_morph(const py::handle& obj);
 MorphHandle resolve(const std::string& name_or_path);
 
-// sim::Env construction options from the `physics=` string: "bullet", and "mujoco" once the
-// build has it (sim/physics.h); anything else is a ValueError naming the choices.
+// sim::Env construction options from the `physics=` string (sim/physics.h): an unknown name is
+// a ValueError naming the choices, a backend this build lacks a RuntimeError naming its package.
 struct PhysicsChoice {
   std::string name = "bullet";
-#ifdef ANYMORPH_PY_HAS_PHYSICS
   sim::EnvOptions options;
-#endif
 };
 PhysicsChoice parse_physics(const std::string& name);
-sim::Env make_sim_env(const morph::Morphology& m, const PhysicsChoice& p);
-std::vector<std::string> physics_choices();
 
 // A read-only numpy view of `n` values at `data`, kept alive by `owner`.
 template <class T>

@@ -20,7 +20,7 @@ class CoreEnv {
           "morphology '" + h_.m->name + "': max_episode_steps must be in [1, " +
           std::to_string(sim::Rules{}.max_steps) + "] (the benchmark's episodes), got " +
           std::to_string(max_episode_steps));
-    env_.emplace(make_sim_env(*h_.m, physics_));
+    env_.emplace(*h_.m, physics_.options);
     obs_tokens_ = to_int64(env_->obs_tokens());
     act_tokens_ = to_int64(env_->act_tokens());
   }

@@ -12,35 +12,10 @@ namespace anymorph::python {
 
 PhysicsChoice parse_physics(const std::string& name) {
   PhysicsChoice p;
-#ifdef ANYMORPH_PY_HAS_PHYSICS
-  // std::invalid_argument -> ValueError; a backend this build lacks throws when the env is made.
-  p.options.physics = sim::parse_physics(name);
+  p.options.physics = sim::parse_physics(name);  // std::invalid_argument -> ValueError
+  sim::require_physics(p.options.physics);       // not compiled in: std::runtime_error
   p.name = sim::physics_name(p.options.physics);
-#else
-  if (name != "bullet")
-    throw std::invalid_argument("physics '" + name + "': this build has only \"bullet\"");
-#endif
   return p;
-}
-
-sim::Env make_sim_env(const morph::Morphology& m, const PhysicsChoice& p) {
-#ifdef ANYMORPH_PY_HAS_PHYSICS
-  return sim::Env(m, p.options);
-#else
-  (void)p;
-  return sim::Env(m);
-#endif
-}
-
-std::vector<std::string> physics_choices() {
-#ifdef ANYMORPH_PY_HAS_PHYSICS
-  std::vector<std::string> names;
-  for (sim::Physics p : {sim::Physics::bullet, sim::Physics::mujoco})
-    names.push_back(sim::physics_name(p));
-  return names;
-#else
-  return {"bullet"};
-#endif
 }
 
 py::array_t<float> to_float32(const std::vector<double>& src) {
@@ -86,8 +61,8 @@ PYBIND11_MODULE(_core, m) {
 
   py::register_exception<anymorph::morph::Error>(m, "MorphologyError", PyExc_ValueError);
 
-  m.def("physics_choices", &physics_choices,
-        "the physics= names this build knows (one it was built without fails when an env is made)");
+  m.def("physics_choices", &anymorph::sim::available_physics,
+        "the physics= backends this build can run (bullet; mujoco when built with libmujoco-dev)");
   m.def(
       "max_threads", [] { return omp_get_max_threads(); }, "OpenMP threads a policy uses");
   m.def(

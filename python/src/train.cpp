@@ -129,6 +129,7 @@ py::dict eval_dict(const rl::EvalResult& r) {
   py::dict d, morphs;
   d["split"] = r.split;
   d["policy"] = r.policy;
+  d["physics"] = r.physics;
   for (const rl::MorphEval& m : r.morphs) {
     py::dict e = mean_ci(m.ret);
     e["returns"] = m.returns;
@@ -194,7 +195,8 @@ py::dict train(const std::string& out, const py::dict& flags, bool resume, bool 
 
 py::object evaluate(const py::handle& source, const std::string& task, const std::string& split,
                     const std::vector<std::string>& morph_names, const std::string& policy,
-                    int episodes, uint64_t seed, int threads, int max_episode_steps) {
+                    int episodes, uint64_t seed, int threads, int max_episode_steps,
+                    const std::string& physics_flag) {
   if (policy != "actor" && policy != "random" && policy != "zero" && policy != "all")
     throw std::invalid_argument("evaluate(policy='" + policy +
                                 "'): expected actor, random, zero or all");
@@ -219,6 +221,7 @@ py::object evaluate(const py::handle& source, const std::string& task, const std
   if (need_actor && !actor)
     throw std::invalid_argument("evaluate(policy='" + policy +
                                 "') needs a run directory, an actor file or an anymorph.Actor");
+  const bool has_config = !run.empty() && fs::exists(run + "/config.toml");
   // The bodies: a list, a task's split, or the run's split.
   std::vector<morph::Morphology> morphs;
   if (!morph_names.empty()) {
@@ -227,7 +230,7 @@ py::object evaluate(const py::handle& source, const std::string& task, const std
     rl::Td3Config cfg;
     if (!task.empty())
       cfg.task = task;
-    else if (!run.empty() && fs::exists(run + "/config.toml"))
+    else if (has_config)
       cfg = rl::read_run_config(run);
     else
       throw std::invalid_argument(
@@ -235,6 +238,9 @@ py::object evaluate(const py::handle& source, const std::string& task, const std
           "directory whose config names them");
     morphs = rl::split_morphologies(cfg, split);
   }
+  // The run's physics unless physics= names another (a cross-physics zero-shot test); bullet
+  // without a run.
+  const sim::Physics physics = rl::choose_physics(physics_flag, has_config ? run : "");
   const std::vector<std::string> policies =
       policy == "all" ? std::vector<std::string>{"actor", "random", "zero"}
                       : std::vector<std::string>{policy};
@@ -246,6 +252,7 @@ py::object evaluate(const py::handle& source, const std::string& task, const std
     opt.seed = seed;
     opt.threads = threads;
     opt.max_episode_steps = max_episode_steps;
+    opt.physics = physics;
     rl::EvalResult r;
     {
       OmpThreadsGuard guard;
@@ -267,7 +274,7 @@ void init_train(py::module_& m) {
   m.def("_evaluate", &evaluate, py::arg("source"), py::arg("task") = "", py::arg("split") = "test",
         py::arg("morphs") = std::vector<std::string>{}, py::arg("policy") = "actor",
         py::arg("episodes") = 10, py::arg("seed") = 1'000'003, py::arg("threads") = 2,
-        py::arg("max_episode_steps") = rl::kBenchmarkEpisodeSteps);
+        py::arg("max_episode_steps") = rl::kBenchmarkEpisodeSteps, py::arg("physics") = "");
   m.def(
       "train_flags",
       [] {

@@ -53,7 +53,7 @@ class CoreVecEnv {
                                   std::to_string(sim::Rules{}.max_steps) + "], got " +
                                   std::to_string(max_episode_steps));
     morphs_ = morphs;
-    for (const MorphHandle& h : morphs_) envs_.push_back(make_sim_env(*h.m, physics_));
+    for (const MorphHandle& h : morphs_) envs_.emplace_back(*h.m, physics_.options);
     const int n = size();
     offset_.assign(n + 1, 0);
     for (int i = 0; i < n; ++i) offset_[i + 1] = offset_[i] + envs_[i].obs_size();
@@ -246,12 +246,14 @@ void init_vec_env(py::module_& m) {
 
   // The C++ sim::VecEnv as it is, for tests and the speed comparison: list-of-lists actions.
   py::class_<sim::VecEnv>(m, "CppVecEnv", "sim::VecEnv bound as it is (tests, benchmarks)")
-      .def(py::init([](const py::sequence& morphs, int threads, uint64_t seed) {
+      .def(py::init([](const py::sequence& morphs, int threads, uint64_t seed,
+                       const std::string& physics) {
              std::vector<morph::Morphology> ms;
              for (const py::handle& h : morphs) ms.push_back(*to_morph(h).m);
-             return std::make_unique<sim::VecEnv>(ms, threads, seed);
+             return std::make_unique<sim::VecEnv>(ms, threads, seed,
+                                                  parse_physics(physics).options);
            }),
-           py::arg("morphs"), py::arg("threads"), py::arg("seed"))
+           py::arg("morphs"), py::arg("threads"), py::arg("seed"), py::arg("physics") = "bullet")
       .def("obs", [](const sim::VecEnv& v, int i) { return to_float32(v.obs(i)); })
       .def("episode_seed", &sim::VecEnv::episode_seed)
       .def(

@@ -151,18 +151,29 @@ def test_physics_argument_passes_through():
     assert "bullet" in anymorph.physics_choices()
     assert anymorph.make("hopper_5", physics="bullet").physics == "bullet"
     for name in anymorph.physics_choices():
-        try:
-            env = anymorph.make("hopper_5", physics=name, seed=0)
-        except (ValueError, RuntimeError) as e:  # a backend this build was compiled without
-            assert name in str(e).lower()
-            continue
+        env = anymorph.make("hopper_5", physics=name, seed=0)
         assert env.physics == name
         obs, _ = env.reset()
         obs, *_ = env.step(np.zeros(env.action_space.shape, np.float32))
         assert obs.shape == env.observation_space.shape
     if "mujoco" not in anymorph.physics_choices():
-        with pytest.raises(ValueError, match="physics 'mujoco'.*bullet"):
+        with pytest.raises(RuntimeError, match="mujoco"):
             anymorph.make("hopper_5", physics="mujoco")
+
+
+@pytest.mark.skipif("mujoco" not in anymorph.physics_choices(), reason="built without MuJoCo")
+def test_mujoco_episodes_equal_the_cli():
+    out = cli("sim", "run", "--morph", "walker_7_main", "--steps", 600, "--policy", "zero",
+              "--seed", 11, "--physics", "mujoco")
+    episodes = re.findall(r"episode (\d+): return (-?[\d.]+), length (\d+), (\w+): (.*)", out)
+    assert episodes
+    env = anymorph.make("walker_7_main", physics="mujoco")
+    for k, (_, ret, length, how, reason) in enumerate(episodes):
+        got = run_zero_episode(env, seed=11 if k == 0 else None)
+        assert abs(got[0] - float(ret)) < 1e-3 and got[1] == int(length)
+        assert got[4] == reason.strip()
+    bullet = run_zero_episode(anymorph.make("walker_7_main"), seed=11)
+    assert bullet[0] != pytest.approx(float(episodes[0][1]), abs=1e-3)  # another engine
 
 
 def test_tokens_and_body_tree():

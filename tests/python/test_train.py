@@ -68,3 +68,16 @@ def test_evaluate_sources_and_policies(cheetah_actor_path):
         anymorph.evaluate(actor, task="cheetahs", policy="greedy")
     with pytest.raises(FileNotFoundError):
         anymorph.evaluate("no/such/run", task="cheetahs")
+
+
+@pytest.mark.skipif("mujoco" not in anymorph.physics_choices(), reason="built without MuJoCo")
+def test_evaluate_on_another_physics_equals_the_cli(cheetah_actor_path):
+    ev = anymorph.evaluate(str(cheetah_actor_path), morphs=["cheetah_2_back"], episodes=2,
+                           physics="mujoco")
+    ref = cli_json("eval", "--weights", cheetah_actor_path, "--morphs", "cheetah_2_back",
+                   "--episodes", 2, "--physics", "mujoco", "--json")
+    assert ev["physics"] == ref["physics"] == "mujoco"
+    assert ev["morphs"]["cheetah_2_back"]["returns"] == pytest.approx(
+        ref["morphs"][0]["returns"], rel=1e-5)
+    assert anymorph.evaluate(str(cheetah_actor_path), morphs=["cheetah_2_back"],
+                             episodes=1)["physics"] == "bullet"

@@ -105,6 +105,22 @@ def test_trajectories_equal_the_cpp_vec_env():
     assert resets > 0
 
 
+@pytest.mark.skipif("mujoco" not in anymorph.physics_choices(), reason="built without MuJoCo")
+def test_mujoco_vector_env_equals_the_cpp_vec_env():
+    vec = anymorph.make_vec(BODIES, seed=4, physics="mujoco")
+    cpp = anymorph._core.CppVecEnv(BODIES, 2, 4, "mujoco")
+    obs, _ = vec.reset()
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        acts = random_actions(vec, rng)
+        obs, rew, *_ = vec.step(acts)
+        res = cpp.step([a.astype(np.float64).tolist() for a in acts])
+        assert [r[0] for r in res] == list(rew)
+    assert all(np.array_equal(obs[i], cpp.obs(i)) for i in range(len(BODIES)))
+    bullet = anymorph._core.CppVecEnv(BODIES, 2, 4)
+    assert not np.array_equal(bullet.obs(1), cpp.obs(1))
+
+
 def test_thread_count_does_not_change_results():
     def run(threads):
         vec = anymorph.make_vec(BODIES, seed=3, threads=threads)

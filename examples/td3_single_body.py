@@ -6,7 +6,9 @@ one file, read top to bottom: arguments, environment, networks, the loop.
 
 The networks are small MLPs over this one body's observation (not AnyMorph's token policy; for that
 see anymorph.train). Time-outs are not terminal: the target bootstraps through `truncated` and
-stops only at `terminated`.
+stops only at `terminated`. Speed on the 2-vCPU VM (2026-12-20, other jobs running): ~10k steps/s
+in the random warm-up, ~13 steps/s once it learns, where Debian's python3-torch multiplies on the
+reference BLAS (libopenblas0-pthread would take over); --hidden 64 --batch-size 64 is cheaper.
 """
 
 import argparse

@@ -3,7 +3,7 @@
 #include <cstdio>
 
 #include "rl/episode.h"
-#include "sim/env.h"
+#include "sim/model.h"
 
 namespace anymorph::rl {
 
@@ -33,14 +33,14 @@ AttentionMap attention_map(const policy::Model<float>& actor, const morph::Morph
   eo.physics = physics;
   eo.attention = true;
   EpisodeTrace tr = run_episode(actor, m, eo);
-  const sim::Env env(m);
+  const sim::Model model = sim::compile_model(m);
   AttentionMap a;
   a.morph = tr.morph;
   a.n_a = tr.n_a, a.n_s = tr.n_s;
   a.max = std::move(tr.attn_max);
   a.mean = std::move(tr.attn_mean);
-  a.sensors = sensor_names(env.model());
-  a.motors = motor_names(env.model());
+  a.sensors = sensor_names(model);
+  a.motors = motor_names(model);
   a.ret = tr.ret;
   a.length = tr.length;
   return a;

@@ -15,6 +15,7 @@
 #include "rl/td3.h"
 #include "rl/trainer.h"
 #include "sim/env.h"
+#include "sim/vec_env.h"
 
 namespace anymorph::rl {
 
@@ -22,23 +23,24 @@ namespace {
 
 // States the actor visits: deterministic actions plus the run's exploration noise, so that the
 // states are the ones the actor update is applied to; an episode that ends is restarted.
-std::vector<float> visited_states(Td3Learner& learner, const Td3Config& cfg, sim::Env& env,
+std::vector<float> visited_states(Td3Learner& learner, const Td3Config& cfg, sim::VecEnv& envs,
                                   const MorphSpec& spec, int n, uint64_t seed) {
   const int S = spec.obs_dim(), A = spec.act_dim();
   constexpr int kStride = 5;  // steps between kept states, so they are not near copies
   core::Rng rng(seed);
   std::vector<float> states, obs(S), act(A);
-  std::vector<double> action(A);
-  sim::StepResult res;
-  env.reset(seed);
+  std::vector<std::vector<double>> action(1, std::vector<double>(A));
+  std::vector<sim::StepResult> results(1);
+  const int only[] = {0};
+  envs.start(0, seed);
   for (int t = 0; int(states.size()) < n * S; ++t) {
-    if (env.done()) env.reset(seed + uint64_t(t));
-    obs.assign(env.observation().begin(), env.observation().end());
+    if (envs.env(0).done()) envs.start(0, seed + uint64_t(t));
+    envs.observation_f32(0, obs);
     if (t % kStride == kStride - 1) states.insert(states.end(), obs.begin(), obs.end());
     learner.act(spec, obs.data(), 1, act.data());
     for (int j = 0; j < A; ++j)
-      action[j] = std::clamp(double(act[j]) + cfg.expl_noise * rng.normal(), -1.0, 1.0);
-    env.step(action, res);
+      action[0][j] = std::clamp(double(act[j]) + cfg.expl_noise * rng.normal(), -1.0, 1.0);
+    envs.step_some(only, action, results);
   }
   return states;
 }
@@ -62,10 +64,11 @@ CriticProbeResult probe_critic(const std::string& run_dir, const CriticProbeOpti
   out.critic = effective_critic(cfg);
   out.act_k_max = cfg.critic_act_k_max;
   for (std::size_t k = 0; k < morphs.size(); ++k) {
-    sim::Env env(morphs[k], {resolve(cfg).physics});
-    const MorphSpec spec = spec_of(env, morphs[k]);
+    // The probe seeds its episodes itself, so the runner's own seed goes unused.
+    sim::VecEnv envs({morphs[k]}, 1, 0, {resolve(cfg).physics});
+    const MorphSpec spec = spec_of(envs.env(0), morphs[k]);
     const int B = opt.states, A = spec.act_dim();
-    const std::vector<float> s = visited_states(learner, cfg, env, spec, B, opt.seed + k);
+    const std::vector<float> s = visited_states(learner, cfg, envs, spec, B, opt.seed + k);
     std::vector<float> a(std::size_t(B) * A), g(a.size()), ap(a.size());
     std::vector<float> qp(B), qm(B), q0(B);
     learner.act(spec, s.data(), B, a.data());

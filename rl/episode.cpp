@@ -7,6 +7,7 @@
 #include "policy/models/families.h"
 #include "rl/run_io.h"
 #include "sim/env.h"
+#include "sim/vec_env.h"
 
 namespace anymorph::rl {
 
@@ -18,7 +19,9 @@ EpisodeTrace run_episode(const policy::Model<float>& actor, const morph::Morphol
 EpisodeTrace run_episode(const policy::Network<float>& actor, const morph::Morphology& m,
                          const EpisodeOptions& opt) {
   if (opt.max_steps < 1) throw std::invalid_argument("episode time limit must be at least 1 step");
-  sim::Env env(m, {opt.physics});
+  // The episode is seeded here (start below), so the runner's own seed goes unused.
+  sim::VecEnv envs({m}, 1, 0, sim::EnvOptions{opt.physics});
+  const sim::Env& env = envs.env(0);
   const MorphSpec spec = spec_of(env, m);
   const int S = spec.obs_dim(), A = spec.act_dim();
   if (!opt.corrupt.empty() && int(opt.corrupt.size()) != S)
@@ -39,9 +42,11 @@ EpisodeTrace run_episode(const policy::Network<float>& actor, const morph::Morph
   const std::unique_ptr<policy::NetWorkspace> ws = actor.make_workspace();
   core::Rng noise(opt.noise_seed);
   std::vector<float> state(S), act(A), attn(want_attn ? std::size_t(A) * S : 0);
-  std::vector<double> action(A);
-  sim::StepResult res;
-  env.reset(opt.seed);
+  std::vector<std::vector<double>> action(1, std::vector<double>(A));
+  std::vector<sim::StepResult> results(1);
+  const sim::StepResult& res = results[0];
+  const int only[] = {0};
+  envs.start(0, opt.seed);
   auto record_frame = [&](int step) {
     if (opt.frame_every > 0 && step % opt.frame_every == 0) {
       tr.frames.push_back(env.body_kinematics());
@@ -50,9 +55,10 @@ EpisodeTrace run_episode(const policy::Network<float>& actor, const morph::Morph
   };
   record_frame(0);
   while (true) {
-    const std::vector<double>& o = env.observation();
-    for (int s = 0; s < S; ++s)
-      state[s] = (!opt.corrupt.empty() && opt.corrupt[s]) ? float(noise.normal()) : float(o[s]);
+    envs.observation_f32(0, state);
+    if (!opt.corrupt.empty())
+      for (int s = 0; s < S; ++s)
+        if (opt.corrupt[s]) state[s] = float(noise.normal());
     actor.forward(*ws, spec.inputs(state.data(), nullptr, 1), act.data());
     if (want_attn) {
       actor.cross_attention_last(*ws, attn.data());
@@ -63,8 +69,8 @@ EpisodeTrace run_episode(const policy::Network<float>& actor, const morph::Morph
           tr.attn_max[i] = std::max(tr.attn_max[i], double(attn[i]));
         }
     }
-    std::copy(act.begin(), act.end(), action.begin());
-    env.step(action, res);
+    std::copy(act.begin(), act.end(), action[0].begin());
+    envs.step_some(only, action, results);
     tr.ret += res.reward;
     ++tr.length;
     record_frame(tr.length);

@@ -9,6 +9,7 @@
 #include "policy/models/families.h"
 #include "rl/run_io.h"
 #include "sim/env.h"
+#include "sim/vec_env.h"
 
 namespace anymorph::rl {
 
@@ -31,17 +32,18 @@ EvalResult evaluate(const policy::Network<float>* actor,
   const std::unique_ptr<policy::NetWorkspace> ws = actor ? actor->make_workspace() : nullptr;
   for (std::size_t mi = 0; mi < morphs.size(); ++mi) {
     const int E = opt.episodes;
-    std::vector<sim::Env> envs;
-    for (int e = 0; e < E; ++e) envs.emplace_back(morphs[mi], sim::EnvOptions{opt.physics});
-    const MorphSpec spec = spec_of(envs[0], morphs[mi]);
+    // One env per episode; the episodes are seeded here, so the runner's own seed goes unused.
+    sim::VecEnv envs(std::vector<morph::Morphology>(E, morphs[mi]), std::max(1, opt.threads), 0,
+                     sim::EnvOptions{opt.physics});
+    const MorphSpec spec = spec_of(envs.env(0), morphs[mi]);
     const int S = spec.obs_dim(), A = spec.act_dim();
     MorphEval me;
-    me.name = envs[0].name();
+    me.name = envs.env(0).name();
     me.returns.assign(E, 0.0);
     me.lengths.assign(E, 0);
     me.reasons.assign(E, "");
     std::vector<char> alive(E, 1);
-    for (int e = 0; e < E; ++e) envs[e].reset(opt.seed + 7919 * mi + e);
+    for (int e = 0; e < E; ++e) envs.start(e, opt.seed + 7919 * mi + e);
     std::vector<int> idx;
     std::vector<float> state, act;
     std::vector<std::vector<double>> action(E, std::vector<double>(A, 0.0));
@@ -57,10 +59,8 @@ EvalResult evaluate(const policy::Network<float>* actor,
       if (opt.policy == "actor") {
         state.resize(std::size_t(B) * S);
         act.resize(std::size_t(B) * A);
-        for (int b = 0; b < B; ++b) {
-          const auto& o = envs[idx[b]].observation();
-          for (int s = 0; s < S; ++s) state[std::size_t(b) * S + s] = float(o[s]);
-        }
+        for (int b = 0; b < B; ++b)
+          envs.observation_f32(idx[b], std::span<float>(state).subspan(std::size_t(b) * S, S));
         actor->forward(*ws, spec.inputs(state.data(), nullptr, B), act.data());
         for (int b = 0; b < B; ++b)
           for (int j = 0; j < A; ++j) action[idx[b]][j] = act[std::size_t(b) * A + j];
@@ -68,10 +68,8 @@ EvalResult evaluate(const policy::Network<float>* actor,
         for (int e : idx)
           for (int j = 0; j < A; ++j) action[e][j] = rng.uniform(-1.0, 1.0);
       }
-#pragma omp parallel for schedule(dynamic, 1) num_threads(opt.threads)
-      for (int b = 0; b < B; ++b) {
-        const int e = idx[b];
-        envs[e].step(action[e], out[e]);
+      envs.step_some(idx, action, out);
+      for (int e : idx) {
         me.returns[e] += out[e].reward;
         ++me.lengths[e];
         if (out[e].terminated || out[e].truncated || me.lengths[e] >= opt.max_episode_steps) {

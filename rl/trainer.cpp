@@ -21,6 +21,7 @@
 #include "rl/checkpoint.h"
 #include "rl/run_io.h"
 #include "sim/env.h"
+#include "sim/vec_env.h"
 
 namespace anymorph::rl {
 
@@ -111,17 +112,11 @@ ResolvedTd3 check_config(const Td3Config& cfg, const TrainOptions& opt) {
   return td3;
 }
 
-std::vector<sim::Env> make_envs(const std::vector<morph::Morphology>& morphs,
-                                sim::Physics physics) {
-  std::vector<sim::Env> envs;
-  for (const auto& m : morphs) envs.emplace_back(m, sim::EnvOptions{physics});
-  return envs;
-}
-
-std::vector<MorphSpec> make_specs(const std::vector<sim::Env>& envs,
+std::vector<MorphSpec> make_specs(const sim::VecEnv& envs,
                                   const std::vector<morph::Morphology>& morphs) {
   std::vector<MorphSpec> specs;
-  for (std::size_t k = 0; k < morphs.size(); ++k) specs.push_back(spec_of(envs[k], morphs[k]));
+  for (std::size_t k = 0; k < morphs.size(); ++k)
+    specs.push_back(spec_of(envs.env(int(k)), morphs[k]));
   return specs;
 }
 
@@ -146,7 +141,9 @@ struct Run {
         opt(o),
         morphs(training_morphologies(cfg)),
         K(int(morphs.size())),
-        envs(make_envs(morphs, td3.physics)),
+        // The rounds seed every episode themselves (collect_round), so the runner's own seed
+        // stream goes unused.
+        envs(morphs, c.threads, 0, sim::EnvOptions{td3.physics}),
         specs(make_specs(envs, morphs)),
         buffers(make_buffers(replay_capacity(cfg, K), specs)),
         // SMP's message slots come from the training bodies; the checkpoint and the exported
@@ -161,7 +158,7 @@ struct Run {
   const TrainOptions& opt;
   const std::vector<morph::Morphology> morphs;
   const int K;
-  std::vector<sim::Env> envs;
+  sim::VecEnv envs;
   std::vector<MorphSpec> specs;
   std::vector<ReplayBuffer> buffers;
   Td3Learner learner;
@@ -265,35 +262,36 @@ struct Lockstep {
   std::vector<char> active;  // episode still running
 };
 
-// One step of env k: uniform random actions in the warm-up, else the actor's plus Gaussian noise;
-// the transition goes into k's buffer. Returns whether k's episode goes on.
-bool collect_step(Run& run, Lockstep& ls, int k, bool random_phase, bool last_step) {
+// Env k's next action: uniform random in the warm-up, else the actor's plus Gaussian noise.
+void choose_action(Run& run, Lockstep& ls, int k, bool random_phase) {
   const Td3Config& cfg = run.cfg;
-  sim::Env& env = run.envs[k];
   const int A = run.specs[k].act_dim();
   // Each env's noise comes from its own stream of (round, step): thread-count independent.
   core::Rng rng(
       mix_seed(cfg.seed, 2, uint64_t(run.ctr.rounds), uint64_t(k) << 20 | uint64_t(ls.ep_len[k])));
   ls.action[k].resize(A);
-  ls.prev_obs[k] = env.observation();
+  ls.prev_obs[k] = run.envs.obs(k);
   if (random_phase) {
     for (int j = 0; j < A; ++j) ls.action[k][j] = rng.uniform(-1.0, 1.0);
-  } else {
-    ls.obs_f[k].assign(ls.prev_obs[k].begin(), ls.prev_obs[k].end());
-    ls.act_f[k].resize(A);
-    run.learner.actor().forward(*ls.ws[k], run.specs[k].inputs(ls.obs_f[k].data(), nullptr, 1),
-                                ls.act_f[k].data());
-    for (int j = 0; j < A; ++j)
-      ls.action[k][j] =
-          std::clamp(double(ls.act_f[k][j]) + cfg.expl_noise * rng.normal(), -1.0, 1.0);
+    return;
   }
-  sim::StepResult& r = ls.result[k];
-  env.step(ls.action[k], r);
+  ls.obs_f[k].resize(run.specs[k].obs_dim());
+  run.envs.observation_f32(k, ls.obs_f[k]);
+  ls.act_f[k].resize(A);
+  run.learner.actor().forward(*ls.ws[k], run.specs[k].inputs(ls.obs_f[k].data(), nullptr, 1),
+                              ls.act_f[k].data());
+  for (int j = 0; j < A; ++j)
+    ls.action[k][j] = std::clamp(double(ls.act_f[k][j]) + cfg.expl_noise * rng.normal(), -1.0, 1.0);
+}
+
+// Env k's step into k's buffer; returns whether k's episode goes on.
+bool record_step(Run& run, Lockstep& ls, int k, bool last_step) {
+  const sim::StepResult& r = ls.result[k];
   ls.ep_return[k] += r.reward;
   ++ls.ep_len[k];
   // A NaN never reaches the buffer: a non-finite step ends the episode unrecorded.
   if (!r.nonfinite) run.buffers[k].add(ls.prev_obs[k], ls.action[k], r.reward, r.obs, r.terminated);
-  return !(r.terminated || r.truncated || ls.ep_len[k] >= cfg.max_episode_steps || last_step);
+  return !(r.terminated || r.truncated || ls.ep_len[k] >= run.cfg.max_episode_steps || last_step);
 }
 
 // One episode per morphology, all in lockstep; returns the steps taken.
@@ -301,23 +299,27 @@ int64_t collect_round(Run& run, Lockstep& ls) {
   const Td3Config& cfg = run.cfg;
   const int K = run.K;
   for (int k = 0; k < K; ++k) {
-    run.envs[k].reset(mix_seed(cfg.seed, 1, uint64_t(run.ctr.rounds), uint64_t(k)));
+    run.envs.start(k, mix_seed(cfg.seed, 1, uint64_t(run.ctr.rounds), uint64_t(k)));
     ls.ep_return[k] = 0;
     ls.ep_len[k] = 0;
     ls.active[k] = 1;
   }
   int64_t round_steps = 0;
-  int n_active = K;
-  while (n_active > 0) {
+  std::vector<int> running(K);
+  for (int k = 0; k < K; ++k) running[k] = k;
+  while (!running.empty()) {
+    const int n = int(running.size());
     const bool random_phase = run.ctr.env_steps + round_steps < cfg.start_steps;
     // Out of budget: every running episode is cut short here (a truncation, not terminal).
-    const bool last_step = run.ctr.env_steps + round_steps + n_active >= cfg.total_steps;
+    const bool last_step = run.ctr.env_steps + round_steps + n >= cfg.total_steps;
 #pragma omp parallel for schedule(dynamic, 1) num_threads(cfg.threads)
+    for (int i = 0; i < n; ++i) choose_action(run, ls, running[i], random_phase);
+    run.envs.step_some(running, ls.action, ls.result);
+    for (int k : running) ls.active[k] = record_step(run, ls, k, last_step);
+    round_steps += n;
+    running.clear();
     for (int k = 0; k < K; ++k)
-      if (ls.active[k] && !collect_step(run, ls, k, random_phase, last_step)) ls.active[k] = 0;
-    round_steps += n_active;
-    n_active = 0;
-    for (int k = 0; k < K; ++k) n_active += ls.active[k];
+      if (ls.active[k]) running.push_back(k);
   }
   return round_steps;
 }

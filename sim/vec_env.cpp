@@ -45,6 +45,32 @@ uint64_t VecEnv::episode_seed(int i, uint64_t k) const {
   return splitmix64(splitmix64(seed_ ^ splitmix64(static_cast<uint64_t>(i))) + k);
 }
 
+void VecEnv::start(int i, uint64_t seed) {
+  envs_.at(i).reset(seed);
+}
+
+void VecEnv::step_some(std::span<const int> which, const std::vector<std::vector<double>>& actions,
+                       std::vector<StepResult>& results) {
+  if (actions.size() != envs_.size() || results.size() != envs_.size())
+    throw std::invalid_argument(
+        "VecEnv::step_some: actions and results must have one entry per "
+        "environment (" +
+        std::to_string(envs_.size()) + ")");
+  parallel_for(static_cast<int>(which.size()), threads_, [&](int n) {
+    const int i = which[n];
+    envs_.at(i).step(actions[i], results[i]);
+  });
+}
+
+void VecEnv::observation_f32(int i, std::span<float> out) const {
+  const std::vector<double>& o = envs_.at(i).observation();
+  if (out.size() != o.size())
+    throw std::invalid_argument("VecEnv::observation_f32: " + std::to_string(out.size()) +
+                                " values for the " + std::to_string(o.size()) +
+                                " observations of '" + envs_[i].name() + "'");
+  for (std::size_t s = 0; s < o.size(); ++s) out[s] = static_cast<float>(o[s]);
+}
+
 void VecEnv::reset() {
   parallel_for(size(), threads_, [&](int i) { envs_[i].reset(episode_seed(i, episodes_[i]++)); });
 }

@@ -1,9 +1,14 @@
-// Many environments (any mix of morphologies) stepped together on a thread pool. Each env owns
-// its physics world and its seeds follow from (seed, env index, episode number), so results
-// depend on the seed only, not on the thread count or on which thread ran which env.
+// Many environments (any mix of morphologies) stepped together on a thread pool: the one rollout
+// path of training, evaluation and the experiments. Two ways to drive it:
+// - Gymnasium's vector env: reset() and step() start every episode themselves, seeded from
+//   (seed, env index, episode number), and reset an env as soon as its episode ends;
+// - caller-run episodes (training rounds, evaluation): start(i, seed) begins env i's episode from
+//   the caller's seed, step_some() steps the listed envs once, and nothing resets on its own.
+// Either way an env's numbers depend on the seeds only, not on the thread count.
 #pragma once
 
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "morphologies/morphology.h"
@@ -35,6 +40,16 @@ class VecEnv {
 
   // The seed of env i's episode k.
   uint64_t episode_seed(int i, uint64_t k) const;
+
+  // Begins env i's episode from `seed`.
+  void start(int i, uint64_t seed);
+  // Steps each env in `which` once (in parallel) with actions[i]; results[i] gets its step.
+  // actions and results are indexed by env and sized size(); entries of envs not in `which` are
+  // left alone. An env whose episode ended stays ended until start().
+  void step_some(std::span<const int> which, const std::vector<std::vector<double>>& actions,
+                 std::vector<StepResult>& results);
+  // Env i's current observation as the networks take it (float), into out (its obs_size()).
+  void observation_f32(int i, std::span<float> out) const;
 
  private:
   std::vector<Env> envs_;

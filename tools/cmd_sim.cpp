@@ -13,6 +13,7 @@
 #include "morphologies/library.h"
 #include "rl/physics_compare.h"
 #include "sim/env.h"
+#include "sim/vec_env.h"
 
 namespace anymorph::tools {
 namespace {
@@ -37,22 +38,27 @@ struct RunOptions {
 void sim_run(const RunOptions& o) {
   if (o.steps < 1)
     throw std::invalid_argument("--steps must be >= 1, got " + std::to_string(o.steps));
-  sim::Env env(morph::resolve_morphology(o.morph), {sim::parse_physics(o.physics)});
+  // Episodes are seeded seed, seed + 1, ... here, so the runner's own seed goes unused.
+  sim::VecEnv envs({morph::resolve_morphology(o.morph)}, 1, 0, {sim::parse_physics(o.physics)});
+  const sim::Env& env = envs.env(0);
   const sim::Model& md = env.model();
   std::printf("morph %s (%s) on %s: obs %d, act %d, dt %g s (timestep %g x %d), limits: %s\n",
               md.name.c_str(), md.family.c_str(), o.physics.c_str(), env.obs_size(), env.act_size(),
               md.rules.dt(), md.rules.timestep, md.rules.frame_skip,
               md.rules.limits_source.c_str());
   UniformActions policy(o.seed);
-  std::vector<double> a(env.act_size(), 0.0);
-  sim::StepResult r;
+  std::vector<std::vector<double>> actions(1, std::vector<double>(env.act_size(), 0.0));
+  std::vector<double>& a = actions[0];
+  std::vector<sim::StepResult> results(1);
+  const sim::StepResult& r = results[0];
+  const int only[] = {0};
   uint64_t episode = 0;
-  env.reset(o.seed);
+  envs.start(0, o.seed);
   double ret = 0, sum_ret = 0, sum_len = 0;
   int len = 0, finished = 0;
   for (long i = 0; i < o.steps; ++i) {
     if (o.policy == "random") policy.fill(a);
-    env.step(a, r);
+    envs.step_some(only, actions, results);
     ret += r.reward;
     ++len;
     if (r.terminated || r.truncated) {
@@ -64,7 +70,7 @@ void sim_run(const RunOptions& o) {
       ++finished;
       ret = 0;
       len = 0;
-      env.reset(o.seed + ++episode);
+      envs.start(0, o.seed + ++episode);
     }
   }
   if (len > 0)
@@ -97,23 +103,21 @@ void bench_sim(const BenchOptions& o) {
   if (!o.json)
     std::printf("%-28s %10s %14s %16s\n", "morph", "timestep", "env_steps/s", "physics_steps/s");
   for (const std::string& name : names) {
-    sim::Env env(morph::resolve_morphology(name), {sim::parse_physics(o.physics)});
+    // The rollout path training uses, one env on one thread, resetting itself.
+    sim::VecEnv envs({morph::resolve_morphology(name)}, 1, 0, {sim::parse_physics(o.physics)});
+    const sim::Env& env = envs.env(0);
     UniformActions policy(1);
-    std::vector<double> a(env.act_size());
-    sim::StepResult r;
-    uint64_t episode = 0;
-    env.reset(episode);
+    std::vector<std::vector<double>> actions(1, std::vector<double>(env.act_size()));
+    std::vector<sim::StepResult> results;
     // Warm-up: first contacts and allocations are not what a long run pays per step.
     for (int i = 0; i < 50; ++i) {
-      policy.fill(a);
-      env.step(a, r);
-      if (r.terminated || r.truncated) env.reset(++episode);
+      policy.fill(actions[0]);
+      envs.step(actions, results);
     }
     const auto t0 = std::chrono::steady_clock::now();
     for (long i = 0; i < o.steps; ++i) {
-      policy.fill(a);
-      env.step(a, r);
-      if (r.terminated || r.truncated) env.reset(++episode);
+      policy.fill(actions[0]);
+      envs.step(actions, results);
     }
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const double eps = o.steps / s;

@@ -1,13 +1,15 @@
-// anymorph._core.CoreVecEnv: many sim::Env (any mix of bodies) stepped together on OpenMP threads
-// with the GIL released, auto-resetting as Gymnasium's vector envs do. Episode k of env i is
-// seeded as sim::VecEnv seeds it, so with the benchmark's time limit its trajectories are
-// sim::VecEnv's (tested against CppVecEnv, the C++ class bound as it is).
+// anymorph._core.CoreVecEnv: Gymnasium's auto-resetting vector env on sim::VecEnv's caller-run
+// episodes (start / step_some), every body stepped together on its threads with the GIL released.
+// Episode k of env i is seeded as sim::VecEnv seeds its own, so with the benchmark's time limit the
+// trajectories are sim::VecEnv::step's (tested against CppVecEnv, that class bound as it is); the
+// caller-run episodes let make_vec's shorter time limits end episodes too.
 //
-// One step: every action is checked and converted (GIL held); then, GIL released, each env steps,
-// an ended episode is recorded and reset at once, and each env's observation is written as float32
-// into one new buffer of all bodies' observations, which Python sees as one view per body.
+// One step: every action is checked and converted (GIL held); then, GIL released, the bodies step,
+// an ended episode is recorded and the next one started at once, and each body's observation is
+// written as float32 into one new buffer of all bodies' observations, which Python sees as one
+// view per body.
 #include <cmath>
-#include <exception>
+#include <numeric>
 #include <optional>
 
 #include "common.h"
@@ -18,45 +20,34 @@ namespace anymorph::python {
 
 namespace {
 
-// Runs f(i) for i in [0, n) on `threads` threads; rethrows the exception of the lowest i.
-template <class F>
-void parallel_for(int n, int threads, F&& f) {
-  std::vector<std::exception_ptr> errors(n);
-#pragma omp parallel for schedule(static) num_threads(threads)
-  for (int i = 0; i < n; ++i) {
-    try {
-      f(i);
-    } catch (...) {
-      errors[i] = std::current_exception();
-    }
-  }
-  for (auto& e : errors)
-    if (e) std::rethrow_exception(e);
-}
-
 // sim::VecEnv::episode_seed, for a vector env of base seed `seed`.
 uint64_t episode_seed(uint64_t seed, int i, uint64_t k) {
   using core::splitmix64;
   return splitmix64(splitmix64(seed ^ splitmix64(static_cast<uint64_t>(i))) + k);
 }
 
+std::vector<morph::Morphology> bodies_of(const std::vector<MorphHandle>& hs) {
+  std::vector<morph::Morphology> ms;
+  for (const MorphHandle& h : hs) ms.push_back(*h.m);
+  return ms;
+}
+
 class CoreVecEnv {
  public:
   CoreVecEnv(const std::vector<MorphHandle>& morphs, const std::string& physics,
              int max_episode_steps, int threads)
-      : physics_(parse_physics(physics)), max_steps_(max_episode_steps), threads_(threads) {
+      : morphs_(morphs), max_steps_(max_episode_steps) {
     if (morphs.empty()) throw std::invalid_argument("make_vec: no morphologies");
-    if (threads < 1)
-      throw std::invalid_argument("make_vec: threads must be >= 1, got " + std::to_string(threads));
     if (max_episode_steps < 1 || max_episode_steps > sim::Rules{}.max_steps)
       throw std::invalid_argument("make_vec: max_episode_steps must be in [1, " +
                                   std::to_string(sim::Rules{}.max_steps) + "], got " +
                                   std::to_string(max_episode_steps));
-    morphs_ = morphs;
-    for (const MorphHandle& h : morphs_) envs_.emplace_back(*h.m, physics_.options);
-    const int n = size();
+    vec_.emplace(bodies_of(morphs), threads, 0, parse_physics(physics).options);
+    const int n = num_envs();
     offset_.assign(n + 1, 0);
-    for (int i = 0; i < n; ++i) offset_[i + 1] = offset_[i] + envs_[i].obs_size();
+    for (int i = 0; i < n; ++i) offset_[i + 1] = offset_[i] + vec_->env(i).obs_size();
+    all_.resize(n);
+    std::iota(all_.begin(), all_.end(), 0);
     episodes_.assign(n, 0);
     ep_return_.assign(n, 0);
     ep_length_.assign(n, 0);
@@ -67,38 +58,35 @@ class CoreVecEnv {
     final_length_.assign(n, 0);
   }
 
-  int size() const { return int(envs_.size()); }
   int num_envs() const { return int(morphs_.size()); }
   // Frees every body's physics world; the vector env cannot step afterwards.
-  void close() {
-    envs_.clear();
-    closed_ = true;
+  void close() { vec_.reset(); }
+  sim::VecEnv& vec() {
+    if (!vec_) throw std::runtime_error("vector env is closed");
+    return *vec_;
   }
-  void check_open() const {
-    if (closed_) throw std::runtime_error("vector env is closed");
-  }
-  const sim::Env& env(int i) const { return envs_.at(i); }
+  const sim::Env& env(int i) { return vec().env(i); }
   const MorphHandle& morph(int i) const { return morphs_.at(i); }
   uint64_t seed() const { return seed_; }
   uint64_t episodes(int i) const { return episodes_.at(i); }
 
   // Starts a new episode in every env; a seed restarts the episode counters (episode 0 of each).
   py::list reset(std::optional<uint64_t> seed) {
-    check_open();
+    sim::VecEnv& v = vec();
     if (seed) {
       seed_ = *seed;
-      episodes_.assign(size(), 0);
+      episodes_.assign(num_envs(), 0);
     }
     py::array_t<float> buf(offset_.back());
     float* out = buf.mutable_data();
     {
       py::gil_scoped_release nogil;
-      parallel_for(size(), threads_, [&](int i) {
-        envs_[i].reset(episode_seed(seed_, i, episodes_[i]++));
+      for (int i = 0; i < num_envs(); ++i) {
+        v.start(i, episode_seed(seed_, i, episodes_[i]++));
         ep_return_[i] = 0;
         ep_length_[i] = 0;
         write_obs(i, out);
-      });
+      }
     }
     started_ = true;
     return views(buf);
@@ -107,21 +95,22 @@ class CoreVecEnv {
   // (obs list, rewards, terminated, truncated, ended, final obs list (None where not ended),
   //  final infos list (None where not ended))
   py::tuple step(const py::sequence& actions) {
-    check_open();
-    const int n = size();
+    sim::VecEnv& v = vec();
+    const int n = num_envs();
     if (py::len(actions) != std::size_t(n))
       throw py::value_error("vector env step: " + std::to_string(py::len(actions)) +
                             " actions for " + std::to_string(n) + " bodies");
     if (!started_) throw std::runtime_error("vector env step() before reset(); call reset() first");
     // Every action checked before any env moves: a bad one leaves every env as it was.
     for (int i = 0; i < n; ++i) {
+      const sim::Env& e = v.env(i);
       const std::string who = "body " + std::to_string(i) + " ('" + morphs_[i].m->name + "')";
-      const py::array_t<double> a = as_vector(actions[i], envs_[i].act_size(), who, "action");
+      const py::array_t<double> a = as_vector(actions[i], e.act_size(), who, "action");
       actions_[i].assign(a.data(), a.data() + a.size());
-      for (int u = 0; u < envs_[i].act_size(); ++u)
+      for (int u = 0; u < e.act_size(); ++u)
         if (!std::isfinite(actions_[i][u]))
           throw py::value_error(who + ": action value " + std::to_string(u) + " (motor '" +
-                                envs_[i].model().motor_name[u] + "') is not finite");
+                                e.model().motor_name[u] + "') is not finite");
     }
     py::array_t<float> buf(offset_.back());
     float* out = buf.mutable_data();
@@ -132,10 +121,9 @@ class CoreVecEnv {
     bool* tr = trunc.mutable_data();
     {
       py::gil_scoped_release nogil;
-      parallel_for(n, threads_, [&](int i) {
-        sim::Env& e = envs_[i];
+      v.step_some(all_, actions_, results_);
+      for (int i = 0; i < n; ++i) {
         sim::StepResult& res = results_[i];
-        e.step(actions_[i], res);
         ep_return_[i] += res.reward;
         ++ep_length_[i];
         if (!res.terminated && !res.truncated && ep_length_[i] >= max_steps_) {
@@ -150,12 +138,12 @@ class CoreVecEnv {
           // res.obs stays the final observation; the env starts its next episode at once.
           final_return_[i] = ep_return_[i];
           final_length_[i] = ep_length_[i];
-          e.reset(episode_seed(seed_, i, episodes_[i]++));
+          v.start(i, episode_seed(seed_, i, episodes_[i]++));
           ep_return_[i] = 0;
           ep_length_[i] = 0;
         }
         write_obs(i, out);
-      });
+      }
     }
     py::list final_obs, final_info;
     bool any = false;
@@ -180,27 +168,25 @@ class CoreVecEnv {
 
  private:
   void write_obs(int i, float* out) const {
-    const std::vector<double>& o = envs_[i].observation();
-    float* d = out + offset_[i];
-    for (std::size_t k = 0; k < o.size(); ++k) d[k] = static_cast<float>(o[k]);
+    vec_->observation_f32(i, {out + offset_[i], offset_[i + 1] - offset_[i]});
   }
   // One view per body into `buf`, each keeping the buffer alive.
   py::list views(const py::array_t<float>& buf) const {
     py::list l;
     float* base = const_cast<float*>(buf.data());
-    for (int i = 0; i < size(); ++i)
+    for (int i = 0; i < num_envs(); ++i)
       l.append(
           py::array_t<float>({py::ssize_t(offset_[i + 1] - offset_[i])}, base + offset_[i], buf));
     return l;
   }
 
-  PhysicsChoice physics_;
-  int max_steps_, threads_;
   std::vector<MorphHandle> morphs_;
-  std::vector<sim::Env> envs_;
+  int max_steps_;
+  std::optional<sim::VecEnv> vec_;   // empty once closed
   std::vector<std::size_t> offset_;  // (n + 1) start of each body's observation in a step's buffer
+  std::vector<int> all_;             // 0 .. n-1: step_some steps every body
   uint64_t seed_ = 0;
-  bool started_ = false, closed_ = false;
+  bool started_ = false;
   std::vector<uint64_t> episodes_;  // episodes each env has started
   std::vector<double> ep_return_;
   std::vector<int> ep_length_;
@@ -233,14 +219,14 @@ void init_vec_env(py::module_& m) {
       .def("morphology", &CoreVecEnv::morph, py::arg("i"))
       .def(
           "ctrl_range",
-          [](const CoreVecEnv& v, int i) {
+          [](CoreVecEnv& v, int i) {
             return py::make_tuple(v.env(i).model().ctrl_lo, v.env(i).model().ctrl_hi);
           },
           py::arg("i"))
-      .def("obs_size", [](const CoreVecEnv& v, int i) { return v.env(i).obs_size(); })
-      .def("act_size", [](const CoreVecEnv& v, int i) { return v.env(i).act_size(); })
-      .def("obs_tokens", [](const CoreVecEnv& v, int i) { return to_int64(v.env(i).obs_tokens()); })
-      .def("act_tokens", [](const CoreVecEnv& v, int i) { return to_int64(v.env(i).act_tokens()); })
+      .def("obs_size", [](CoreVecEnv& v, int i) { return v.env(i).obs_size(); })
+      .def("act_size", [](CoreVecEnv& v, int i) { return v.env(i).act_size(); })
+      .def("obs_tokens", [](CoreVecEnv& v, int i) { return to_int64(v.env(i).obs_tokens()); })
+      .def("act_tokens", [](CoreVecEnv& v, int i) { return to_int64(v.env(i).act_tokens()); })
       .def_static("episode_seed", &episode_seed, py::arg("seed"), py::arg("i"), py::arg("k"),
                   "the reset seed of env i's episode k (sim::VecEnv's)");
 

@@ -262,13 +262,10 @@ template <class T>
 void save_model(const std::string& path, const Model<T>& model, DType dtype) {
   if (dtype == DType::I64) throw std::invalid_argument("save_model: weights are F32 or F64");
   SafeTensors st;
-  const ModelConfig& c = model.config();
-  st.metadata = {{"kind", kind_name(model.kind())},   {"V_obs", std::to_string(c.V_obs)},
-                 {"V_act", std::to_string(c.V_act)},  {"D", std::to_string(c.D)},
-                 {"M", std::to_string(c.M)},          {"d", std::to_string(c.d_model)},
-                 {"heads", std::to_string(c.heads)},  {"ff", std::to_string(c.ff)},
-                 {"layers", std::to_string(c.layers)}};
-  if (model.kind() == Kind::Critic) st.metadata["act_k_max"] = metadata_number(c.act_k_max);
+  st.metadata = {{"kind", kind_name(model.kind())}};
+  write_config_metadata(model.config(), st.metadata);
+  // The actor has no action features: act_k_max is the critic's alone.
+  if (model.kind() == Kind::Actor) st.metadata.erase("act_k_max");
   for (const TensorSpec& s : model.tensors().specs())
     st.add(s.name, dtype, s.shape, model.params().data() + s.offset);
   write_safetensors(path, st);
@@ -283,19 +280,6 @@ std::pair<ModelConfig, Kind> checkpoint_config(const SafeTensors& st, const std:
     if (!t) throw std::runtime_error(path + ": no tensor '" + name + "' to infer the model size");
     return t->shape;
   };
-  auto meta_int = [&](const char* key, int fallback) {
-    auto it = md.find(key);
-    if (it == md.end()) return fallback;
-    try {
-      std::size_t used = 0;
-      const int v = std::stoi(it->second, &used);
-      if (used != it->second.size()) throw std::invalid_argument("trailing");
-      return v;
-    } catch (const std::exception&) {
-      throw std::runtime_error(path + ": __metadata__ '" + key + "' = '" + it->second +
-                               "' is not an integer");
-    }
-  };
   const auto& eo = shape_of("obs_embedding.weight");
   const auto& ea = shape_of("act_embedding.weight");
   const auto& po = shape_of("obs_proj.weight");
@@ -303,19 +287,20 @@ std::pair<ModelConfig, Kind> checkpoint_config(const SafeTensors& st, const std:
   const auto& l1 = shape_of("transformer.encoder.layers.0.linear1.weight");
   if (eo.size() != 2 || ea.size() != 2 || po.size() != 2 || pa.size() != 2 || l1.size() != 2)
     throw std::runtime_error(path + ": embedding/projection tensors must be matrices");
+  // Sizes a file's metadata leaves out are read off the tensors' shapes.
   ModelConfig c;
-  int layers = 0;
-  while (st.find("transformer.encoder.layers." + std::to_string(layers) + ".linear1.weight"))
-    ++layers;
-  c.V_obs = meta_int("V_obs", static_cast<int>(eo[0]));
-  c.V_act = meta_int("V_act", static_cast<int>(ea[0]));
-  c.D = meta_int("D", static_cast<int>(eo[1]));
-  c.M = meta_int("M", static_cast<int>(po[1] - eo[1]));
-  c.d_model = meta_int("d", static_cast<int>(po[0]));
-  c.heads = meta_int("heads", 2);
-  c.ff = meta_int("ff", static_cast<int>(l1[0]));
-  c.layers = meta_int("layers", layers);
-  c.act_k_max = metadata_double(md, "act_k_max", path, kPhiMaxFrequency);
+  c.layers = 0;
+  while (st.find("transformer.encoder.layers." + std::to_string(c.layers) + ".linear1.weight"))
+    ++c.layers;
+  c.V_obs = static_cast<int>(eo[0]);
+  c.V_act = static_cast<int>(ea[0]);
+  c.D = static_cast<int>(eo[1]);
+  c.M = static_cast<int>(po[1] - eo[1]);
+  c.d_model = static_cast<int>(po[0]);
+  c.heads = 2;
+  c.ff = static_cast<int>(l1[0]);
+  c.act_k_max = kPhiMaxFrequency;
+  c = read_config_metadata(md, path, c, /*ints_required=*/false);
   Kind kind = pa[1] > ea[1] ? Kind::Critic : Kind::Actor;
   if (auto it = md.find("kind"); it != md.end()) {
     if (it->second == "actor")

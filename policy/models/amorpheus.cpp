@@ -77,26 +77,15 @@ const std::string& Amorpheus<T>::family() const {
 
 template <class T>
 std::map<std::string, std::string> Amorpheus<T>::metadata() const {
-  const AmorpheusConfig& c = layout_.cfg;
-  return {{"model", "amorpheus"},
-          {"kind", kind_name(layout_.kind)},
-          {"in", std::to_string(c.in)},
-          {"d", std::to_string(c.d_model)},
-          {"heads", std::to_string(c.heads)},
-          {"ff", std::to_string(c.ff)},
-          {"layers", std::to_string(c.layers)}};
+  std::map<std::string, std::string> md{{"model", "amorpheus"}, {"kind", kind_name(layout_.kind)}};
+  write_config_metadata(layout_.cfg, md);
+  return md;
 }
 
 template <class T>
 AmorpheusConfig Amorpheus<T>::config_from_metadata(const std::map<std::string, std::string>& md,
                                                    const std::string& path) {
-  AmorpheusConfig c;
-  c.in = metadata_int(md, "in", path);
-  c.d_model = metadata_int(md, "d", path);
-  c.heads = metadata_int(md, "heads", path);
-  c.ff = metadata_int(md, "ff", path);
-  c.layers = metadata_int(md, "layers", path);
-  return c;
+  return read_config_metadata(md, path, AmorpheusConfig{});
 }
 
 template <class T>

@@ -37,6 +37,11 @@ struct AmorpheusConfig {
   int ff = 256;                 // feed-forward width
   int layers = 3;               // encoder layers
 
+  template <class Self, class Visit>
+  static void fields(Self& c, Visit&& v) {
+    v("in", c.in), v("d", c.d_model), v("heads", c.heads), v("ff", c.ff), v("layers", c.layers);
+  }
+
   // The sizes of Amorpheus's released configuration, as the AnyMorph paper ran it.
   static AmorpheusConfig paper() { return {}; }
   // CPU-scale runs: the same shape as ModelConfig::small (d 32, 2 heads, ff 64, 1 layer).

@@ -51,6 +51,12 @@ struct ModelConfig {
   // smooth.
   double act_k_max = 1000;
 
+  template <class Self, class Visit>
+  static void fields(Self& c, Visit&& v) {
+    v("V_obs", c.V_obs), v("V_act", c.V_act), v("D", c.D), v("M", c.M), v("d", c.d_model);
+    v("heads", c.heads), v("ff", c.ff), v("layers", c.layers), v("act_k_max", c.act_k_max);
+  }
+
   // The paper's sizes (Table "model hyperparameters").
   static ModelConfig paper() { return {}; }
   // CPU-scale RL (the main job, the learning benchmark): D 16, M 32, d 32, 2 heads, ff 64, 1+1

@@ -38,18 +38,9 @@ const std::string& AnyMorphNetwork<T>::family() const {
 
 template <class T>
 std::map<std::string, std::string> AnyMorphNetwork<T>::metadata() const {
-  const ModelConfig& c = m_.config();
-  return {{"model", "anymorph"},
-          {"kind", kind_name(m_.kind())},
-          {"V_obs", std::to_string(c.V_obs)},
-          {"V_act", std::to_string(c.V_act)},
-          {"D", std::to_string(c.D)},
-          {"M", std::to_string(c.M)},
-          {"d", std::to_string(c.d_model)},
-          {"heads", std::to_string(c.heads)},
-          {"ff", std::to_string(c.ff)},
-          {"layers", std::to_string(c.layers)},
-          {"act_k_max", metadata_number(c.act_k_max)}};
+  std::map<std::string, std::string> md{{"model", "anymorph"}, {"kind", kind_name(m_.kind())}};
+  write_config_metadata(m_.config(), md);
+  return md;
 }
 
 template <class T>
@@ -218,15 +209,9 @@ NetworkSpec spec_from_string(const std::string& text, const std::string& source)
   if (s.family == "amorpheus") s.amorpheus = Amorpheus<float>::config_from_metadata(md, source);
   if (s.family == "smp") s.smp = Smp<float>::config_from_metadata(md, source);
   if (s.family == "anymorph") {
-    s.anymorph.V_obs = metadata_int(md, "V_obs", source);
-    s.anymorph.V_act = metadata_int(md, "V_act", source);
-    s.anymorph.D = metadata_int(md, "D", source);
-    s.anymorph.M = metadata_int(md, "M", source);
-    s.anymorph.d_model = metadata_int(md, "d", source);
-    s.anymorph.heads = metadata_int(md, "heads", source);
-    s.anymorph.ff = metadata_int(md, "ff", source);
-    s.anymorph.layers = metadata_int(md, "layers", source);
-    s.anymorph.act_k_max = metadata_double(md, "act_k_max", source, kPhiMaxFrequency);
+    ModelConfig older;  // records written before act_k_max existed used the paper's
+    older.act_k_max = kPhiMaxFrequency;
+    s.anymorph = read_config_metadata(md, source, older);
   }
   return s;
 }

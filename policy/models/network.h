@@ -17,6 +17,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "morphologies/tokens.h"
@@ -186,5 +187,31 @@ double metadata_double(const std::map<std::string, std::string>& md, const std::
                        const std::string& path, double fallback);
 // The shortest text that reads back as the same double.
 std::string metadata_number(double v);
+
+// A family's config in __metadata__: Cfg::fields(cfg, visit) calls visit(key, field) for every
+// size, the one list that its files, checkpoint records and specs are written from and read from.
+template <class Cfg>
+void write_config_metadata(const Cfg& c, std::map<std::string, std::string>& md) {
+  Cfg::fields(c, [&](const char* key, const auto& v) {
+    if constexpr (std::is_floating_point_v<std::decay_t<decltype(v)>>)
+      md[key] = metadata_number(v);
+    else
+      md[key] = std::to_string(v);
+  });
+}
+// Reads every field over `c`: an absent real number keeps c's value (a key newer than the
+// file); an absent integer is an error naming the file, unless `ints_required` is false (then it
+// keeps c's value too, e.g. a size inferred from the tensors' shapes).
+template <class Cfg>
+Cfg read_config_metadata(const std::map<std::string, std::string>& md, const std::string& path,
+                         Cfg c, bool ints_required = true) {
+  Cfg::fields(c, [&](const char* key, auto& v) {
+    if constexpr (std::is_floating_point_v<std::decay_t<decltype(v)>>)
+      v = metadata_double(md, key, path, v);
+    else if (ints_required || md.count(key))
+      v = metadata_int(md, key, path);
+  });
+  return c;
+}
 
 }  // namespace anymorph::policy

@@ -143,28 +143,15 @@ const std::string& Smp<T>::family() const {
 
 template <class T>
 std::map<std::string, std::string> Smp<T>::metadata() const {
-  const SmpConfig& c = layout_.cfg;
-  return {{"model", "smp"},
-          {"kind", kind_name(layout_.kind)},
-          {"in", std::to_string(c.in)},
-          {"msg", std::to_string(c.msg)},
-          {"up_hidden", std::to_string(c.up_hidden)},
-          {"hidden1", std::to_string(c.hidden1)},
-          {"hidden2", std::to_string(c.hidden2)},
-          {"max_children", std::to_string(c.max_children)}};
+  std::map<std::string, std::string> md{{"model", "smp"}, {"kind", kind_name(layout_.kind)}};
+  write_config_metadata(layout_.cfg, md);
+  return md;
 }
 
 template <class T>
 SmpConfig Smp<T>::config_from_metadata(const std::map<std::string, std::string>& md,
                                        const std::string& path) {
-  SmpConfig c;
-  c.in = metadata_int(md, "in", path);
-  c.msg = metadata_int(md, "msg", path);
-  c.up_hidden = metadata_int(md, "up_hidden", path);
-  c.hidden1 = metadata_int(md, "hidden1", path);
-  c.hidden2 = metadata_int(md, "hidden2", path);
-  c.max_children = metadata_int(md, "max_children", path);
-  return c;
+  return read_config_metadata(md, path, SmpConfig{});
 }
 
 template <class T>

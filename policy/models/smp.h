@@ -36,6 +36,12 @@ struct SmpConfig {
   int hidden2 = 300;            // ... and second
   int max_children = 2;  // down-message slots: the most children of a body in the training set
 
+  template <class Self, class Visit>
+  static void fields(Self& c, Visit&& v) {
+    v("in", c.in), v("msg", c.msg), v("up_hidden", c.up_hidden), v("hidden1", c.hidden1);
+    v("hidden2", c.hidden2), v("max_children", c.max_children);
+  }
+
   // SMP's released sizes, as the AnyMorph paper ran it.
   static SmpConfig paper() { return {}; }
   // CPU-scale runs: the (400, 300) MLPs, which are ~95% of SMP's arithmetic, become (64, 64).

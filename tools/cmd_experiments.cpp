@@ -79,13 +79,6 @@ std::string shell_quote(const std::string& s) {
   return q + "'";
 }
 
-std::string flag_name(const char* field) {
-  std::string s = field;
-  for (char& c : s)
-    if (c == '_') c = '-';
-  return "--" + s;
-}
-
 // Every Td3Config field as a pass-through flag of `experiment`, except the two the driver sets per
 // run (model from --models, seed from --seeds).
 struct PassThroughFlags {

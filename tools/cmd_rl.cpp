@@ -23,13 +23,6 @@ namespace anymorph::tools {
 
 namespace {
 
-std::string flag_name(const char* field) {
-  std::string s = field;
-  for (char& c : s)
-    if (c == '_') c = '-';
-  return "--" + s;
-}
-
 // Hyperparameter flags generated from Td3Config's field list; a flag given on the command line
 // overrides the config file, which overrides the defaults.
 struct ConfigFlags {

@@ -12,6 +12,14 @@ void add_policy_commands(CLI::App& app, CLI::App& bench);
 void add_rl_commands(CLI::App& app);
 void add_experiment_commands(CLI::App& app);  // robustness, attention, plot, render, experiment
 
+// The command-line flag of a config field: "max_episode_steps" -> "--max-episode-steps".
+inline std::string flag_name(const char* field) {
+  std::string s = field;
+  for (char& c : s)
+    if (c == '_') c = '-';
+  return "--" + s;
+}
+
 // `--physics bullet|mujoco` into `target` (sim::parse_physics reads it); `what` ends the help.
 CLI::Option* add_physics_option(CLI::App* cmd, std::string& target, const std::string& what);
 

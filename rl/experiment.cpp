@@ -238,37 +238,25 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
   return res;
 }
 
-std::string summary_markdown(const ExperimentResult& r) {
-  const ExperimentOptions& o = r.opt;
-  const std::string task = o.base.morphs.empty() ? o.base.task : "custom bodies";
-  std::vector<std::string> models;  // every model with a cell, in known_models() order
-  for (const auto& c : r.runs)
-    if (std::find(models.begin(), models.end(), c.model) == models.end()) models.push_back(c.model);
-  auto cells_of = [&](const std::string& model) {
-    std::vector<const CellRun*> v;
-    for (const auto& c : r.runs)
-      if (c.model == model) v.push_back(&c);
-    return v;
-  };
-  std::string md = "# Experiment: " + task + "\n\n";
-  md += std::to_string(o.base.total_steps) + " environment steps per cell (preset " +
-        o.base.preset + "). Returns are deterministic evaluations, " +
-        std::to_string(o.eval_episodes) + " episodes of up to " +
-        std::to_string(kBenchmarkEpisodeSteps) +
-        " steps per morphology, averaged over the split's morphologies. Actor rows: mean and 95% "
-        "CI (Student's t) over the finished seeds. Random and zero rows: CI over their pooled "
-        "episodes. Cells that have not reached their step budget are listed under Cells and left "
-        "out of the tables.\n\n";
+namespace {
 
-  // Main table.
-  md +=
+// The cells of one model, in the order of r.runs.
+std::vector<const CellRun*> cells_of(const ExperimentResult& r, const std::string& model) {
+  std::vector<const CellRun*> v;
+  for (const auto& c : r.runs)
+    if (c.model == model) v.push_back(&c);
+  return v;
+}
+
+std::string returns_section(const ExperimentResult& r, const std::vector<std::string>& models) {
+  std::string md =
       "## Returns\n\n| policy | finished seeds | env steps | wall time per seed (h) | training "
       "return | zero-shot return |\n|---|---|---|---|---|---|\n";
   for (const auto& model : models) {
     std::vector<double> tr, te, wall;
     int64_t steps = 0;
     int finished = 0;
-    for (const auto* c : cells_of(model)) {
+    for (const auto* c : cells_of(r, model)) {
       if (!c->finished) continue;
       ++finished;
       steps = std::max(steps, c->env_steps);
@@ -285,54 +273,62 @@ std::string summary_markdown(const ExperimentResult& r) {
   md += "| random | | | | " + pm(b.train_random.episodes) + " | " + pm(b.test_random.episodes) +
         " |\n";
   md += "| zero | | | | " + pm(b.train_zero.episodes) + " | " + pm(b.test_zero.episodes) + " |\n";
+  return md;
+}
 
-  // Zero-shot per held-out morphology.
-  if (b.test_zero.present) {
-    md += "\n## Zero-shot return per held-out morphology\n\n| morphology |";
-    for (const auto& m : models) md += " " + m + " |";
-    md += " random | zero |\n|---|";
-    for (std::size_t i = 0; i < models.size() + 2; ++i) md += "---|";
-    md += "\n";
-    for (std::size_t k = 0; k < b.test_zero.morphs.size(); ++k) {
-      const std::string& name = b.test_zero.morphs[k];
-      md += "| " + name + " |";
-      for (const auto& model : models) {
-        std::vector<double> v;
-        for (const auto* c : cells_of(model))
-          for (std::size_t i = 0; c->finished && i < c->test.morphs.size(); ++i)
-            if (c->test.morphs[i] == name) v.push_back(c->test.morph_means[i]);
-        md += " " + pm(mean_ci95(v)) + " |";
-      }
-      char buf[64];
-      std::snprintf(buf, sizeof buf, " %.1f | %.1f |\n", b.test_random.morph_means.at(k),
-                    b.test_zero.morph_means.at(k));
-      md += buf;
+std::string zero_shot_section(const ExperimentResult& r, const std::vector<std::string>& models) {
+  const Baselines& b = r.baselines;
+  if (!b.test_zero.present) return "";
+  std::string md = "\n## Zero-shot return per held-out morphology\n\n| morphology |";
+  for (const auto& m : models) md += " " + m + " |";
+  md += " random | zero |\n|---|";
+  for (std::size_t i = 0; i < models.size() + 2; ++i) md += "---|";
+  md += "\n";
+  for (std::size_t k = 0; k < b.test_zero.morphs.size(); ++k) {
+    const std::string& name = b.test_zero.morphs[k];
+    md += "| " + name + " |";
+    for (const auto& model : models) {
+      std::vector<double> v;
+      for (const auto* c : cells_of(r, model))
+        for (std::size_t i = 0; c->finished && i < c->test.morphs.size(); ++i)
+          if (c->test.morphs[i] == name) v.push_back(c->test.morph_means[i]);
+      md += ' ';
+      md += pm(mean_ci95(v));
+      md += " |";
     }
+    char buf[64];
+    std::snprintf(buf, sizeof buf, " %.1f | %.1f |\n", b.test_random.morph_means.at(k),
+                  b.test_zero.morph_means.at(k));
+    md += buf;
   }
+  return md;
+}
 
-  // Robustness.
+std::string robustness_section(const ExperimentResult& r, const std::vector<std::string>& models) {
   bool any_robust = false;
   for (const auto& c : r.runs) any_robust |= c.finished && !c.robust.morphs.empty();
-  if (any_robust) {
-    md +=
-        "\n## Robustness to sensor corruption (training morphologies)\n\nArea under return "
-        "against the corrupted fraction c (the most attended sensors first for AnyMorph, a "
-        "random order for the baselines), one episode per morphology per seed; mean over "
-        "morphologies, CI over seeds.\n\n| model | order | AUC |\n|---|---|---|\n";
-    for (const auto& model : models) {
-      std::vector<double> per_seed;
-      std::string order;
-      for (const auto* c : cells_of(model)) {
-        if (!c->finished || c->robust.morphs.empty()) continue;
-        per_seed.push_back(c->robust.auc.mean);
-        order = c->robust.order_by;
-      }
-      md += "| " + model + " | " + order + " | " + pm(mean_ci95(per_seed)) + " |\n";
+  if (!any_robust) return "";
+  std::string md =
+      "\n## Robustness to sensor corruption (training morphologies)\n\nArea under return "
+      "against the corrupted fraction c (the most attended sensors first for AnyMorph, a "
+      "random order for the baselines), one episode per morphology per seed; mean over "
+      "morphologies, CI over seeds.\n\n| model | order | AUC |\n|---|---|---|\n";
+  for (const auto& model : models) {
+    std::vector<double> per_seed;
+    std::string order;
+    for (const auto* c : cells_of(r, model)) {
+      if (!c->finished || c->robust.morphs.empty()) continue;
+      per_seed.push_back(c->robust.auc.mean);
+      order = c->robust.order_by;
     }
+    md += "| " + model + " | " + order + " | " + pm(mean_ci95(per_seed)) + " |\n";
   }
+  return md;
+}
 
-  // Cells.
-  md +=
+std::string cells_section(const ExperimentResult& r, const std::vector<std::string>& models) {
+  const ExperimentOptions& o = r.opt;
+  std::string md =
       "\n## Cells\n\n| model | seed | env steps | wall time (h) | state | training return | "
       "zero-shot return |\n|---|---|---|---|---|---|---|\n";
   for (const auto& c : r.runs) {
@@ -361,7 +357,28 @@ std::string summary_markdown(const ExperimentResult& r) {
       join(models, ",") + " --seeds " + join(seeds, ",") +
       (o.base.critic.empty() ? "" : " --critic " + o.base.critic) +
       (flags.empty() ? "" : " " + flags) + " --out " + o.out_dir + "\n```\n";
+  return md;
+}
 
+}  // namespace
+
+std::string summary_markdown(const ExperimentResult& r) {
+  const ExperimentOptions& o = r.opt;
+  const std::string task = o.base.morphs.empty() ? o.base.task : "custom bodies";
+  std::vector<std::string> models;  // every model with a cell, in known_models() order
+  for (const auto& c : r.runs)
+    if (std::find(models.begin(), models.end(), c.model) == models.end()) models.push_back(c.model);
+  std::string md = "# Experiment: " + task + "\n\n";
+  md += std::to_string(o.base.total_steps) + " environment steps per cell (preset " +
+        o.base.preset + ", physics " + o.base.physics +
+        "). Returns are deterministic evaluations, " + std::to_string(o.eval_episodes) +
+        " episodes of up to " + std::to_string(kBenchmarkEpisodeSteps) +
+        " steps per morphology, averaged over the split's morphologies. Actor rows: mean and 95% "
+        "CI (Student's t) over the finished seeds. Random and zero rows: CI over their pooled "
+        "episodes. Cells that have not reached their step budget are listed under Cells and left "
+        "out of the tables.\n\n";
+  md += returns_section(r, models) + zero_shot_section(r, models) + robustness_section(r, models) +
+        cells_section(r, models);
   if (!r.pictures.empty()) {
     md += "\n## Pictures\n\n";
     for (const auto& p : r.pictures) md += "![" + p + "](" + p + ")\n\n";

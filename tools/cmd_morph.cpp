@@ -224,6 +224,51 @@ struct GenerateArgs {
   std::string base, name, out;
 };
 
+// The --prune, --splice and --scale operations in the order they were given.
+std::vector<mo::Operation> operations_in_order(const CLI::App& c, const CLI::Option* prune,
+                                               const CLI::Option* splice,
+                                               const CLI::Option* scale) {
+  std::vector<mo::Operation> ops;
+  std::map<const CLI::Option*, size_t> used;
+  for (const CLI::Option* o : c.parse_order()) {
+    if (o != prune && o != splice && o != scale) continue;
+    const std::string v = o->results().at(used[o]++);
+    if (o == prune) {
+      ops.push_back({mo::Operation::Kind::Prune, v, 1});
+    } else if (o == splice) {
+      ops.push_back({mo::Operation::Kind::Splice, v, 1});
+    } else {
+      const size_t eq = v.find('=');
+      double f = 0;
+      try {
+        if (eq == std::string::npos) throw std::invalid_argument(v);
+        size_t used_chars = 0;
+        f = std::stod(v.substr(eq + 1), &used_chars);
+        if (used_chars != v.size() - eq - 1) throw std::invalid_argument(v);
+      } catch (const std::exception&) {
+        throw mo::Error("--scale " + v + ": expected BODY=FACTOR, e.g. --scale thigh=1.2");
+      }
+      ops.push_back({mo::Operation::Kind::Scale, v.substr(0, eq), f});
+    }
+  }
+  return ops;
+}
+
+// `morph generate`: the variant of a->base under ops, written as a->out/a->name.xml.
+void write_variant(const GenerateArgs& a, const std::vector<mo::Operation>& ops) {
+  if (a.name.empty() || a.name.find_first_of("/\\") != std::string::npos)
+    throw mo::Error("--name '" + a.name + "': use a plain name (it becomes the file name)");
+  const mo::Morphology base = mo::resolve_morphology(a.base);
+  mo::Morphology m = mo::apply_operations(base, ops);
+  if (m.motors.empty()) throw mo::Error(a.name + ": the operations leave no motor");
+  m.name = a.name;
+  m.source = base.name + (ops.empty() ? "" : ": " + mo::describe(ops));
+  const std::filesystem::path path = prepare_dir(a.out) / (a.name + ".xml");
+  write_file(path, mo::write_mjcf(m));
+  std::printf("wrote %s (%zu bodies, %zu motors; %s)\n", path.string().c_str(), m.bodies.size(),
+              m.motors.size(), m.source.c_str());
+}
+
 }  // namespace
 
 void add_morph_commands(CLI::App& app) {
@@ -286,42 +331,7 @@ void add_morph_commands(CLI::App& app) {
             ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
     c->add_option("--name", a->name, "Name of the new morphology")->required();
     c->add_option("--out", a->out, "Output directory")->required();
-    c->callback([a, c, pr, sp, sc] {
-      if (a->name.empty() || a->name.find_first_of("/\\") != std::string::npos)
-        throw mo::Error("--name '" + a->name + "': use a plain name (it becomes the file name)");
-      std::vector<mo::Operation> ops;
-      std::map<const CLI::Option*, size_t> used;
-      for (const CLI::Option* o : c->parse_order()) {
-        if (o != pr && o != sp && o != sc) continue;
-        const std::string v = o->results().at(used[o]++);
-        if (o == pr) {
-          ops.push_back({mo::Operation::Kind::Prune, v, 1});
-        } else if (o == sp) {
-          ops.push_back({mo::Operation::Kind::Splice, v, 1});
-        } else {
-          const size_t eq = v.find('=');
-          double f = 0;
-          try {
-            if (eq == std::string::npos) throw std::invalid_argument(v);
-            size_t used_chars = 0;
-            f = std::stod(v.substr(eq + 1), &used_chars);
-            if (used_chars != v.size() - eq - 1) throw std::invalid_argument(v);
-          } catch (const std::exception&) {
-            throw mo::Error("--scale " + v + ": expected BODY=FACTOR, e.g. --scale thigh=1.2");
-          }
-          ops.push_back({mo::Operation::Kind::Scale, v.substr(0, eq), f});
-        }
-      }
-      const mo::Morphology base = mo::resolve_morphology(a->base);
-      mo::Morphology m = mo::apply_operations(base, ops);
-      if (m.motors.empty()) throw mo::Error(a->name + ": the operations leave no motor");
-      m.name = a->name;
-      m.source = base.name + (ops.empty() ? "" : ": " + mo::describe(ops));
-      const std::filesystem::path path = prepare_dir(a->out) / (a->name + ".xml");
-      write_file(path, mo::write_mjcf(m));
-      std::printf("wrote %s (%zu bodies, %zu motors; %s)\n", path.string().c_str(), m.bodies.size(),
-                  m.motors.size(), m.source.c_str());
-    });
+    c->callback([a, c, pr, sp, sc] { write_variant(*a, operations_in_order(*c, pr, sp, sc)); });
   }
   {
     auto family = std::make_shared<std::string>();

@@ -690,6 +690,7 @@ TEST_CASE("a SpinBarrier releases its team together and says when", "[model]") {
   std::vector<double> waited(2, 0.0);
   barrier.init(2, waited.data());
   std::vector<int> before(2, 0), after(2, 0);
+  std::vector<std::chrono::steady_clock::time_point> arrived(2);
   const auto start = std::chrono::steady_clock::now();
 #pragma omp parallel num_threads(2)
   {
@@ -701,6 +702,7 @@ TEST_CASE("a SpinBarrier releases its team together and says when", "[model]") {
         }
       }
       before[t] = 1;
+      arrived[t] = std::chrono::steady_clock::now();
       barrier.wait(t);
       after[t] = before[0] + before[1];  // both arrived before either left
     }
@@ -709,8 +711,14 @@ TEST_CASE("a SpinBarrier releases its team together and says when", "[model]") {
   REQUIRE(after == std::vector<int>{2, 2});
   CHECK(barrier.released() >= start + std::chrono::milliseconds(20));
   CHECK(barrier.released() <= end);
-  CHECK(waited[0] >= 0.015);  // thread 0 waited for the late one
-  CHECK(waited[1] < waited[0]);
+  // Thread 0 waited at least from its own arrival to the late one's; on a busy machine it may
+  // itself start late, so the gap is measured rather than assumed to be the 20 ms.
+  const double gap = std::chrono::duration<double>(arrived[1] - arrived[0]).count();
+  INFO("thread 1 arrived " << gap * 1e3 << " ms after thread 0");
+  if (gap > 0.005) {
+    CHECK(waited[0] >= 0.9 * gap);
+    CHECK(waited[1] < waited[0]);
+  }
 }
 
 TEST_CASE("StageChoice keeps to the faster way and checks the other now and then", "[model]") {

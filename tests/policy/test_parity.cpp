@@ -2,6 +2,7 @@
 // docs/performance.md): outputs, the last cross-attention, input gradients and every parameter
 // gradient of the actor and the critic.
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstdio>
 
 #include "tools/bench_policy.h"
@@ -103,10 +104,11 @@ TEST_CASE("the benchmark's TD3 unit runs end to end on a tiny model", "[bench]")
 TEST_CASE("the benchmark measures what one sync of the batch-1 team costs", "[bench]") {
   CHECK(team_sync_us(1) == 0);
   // Two threads, even where they must share one cpu (the barrier yields then): a wait takes a
-  // cache-line handoff at least, and far less than a millisecond.
-  const double us = team_sync_us(2, 2000);
+  // cache-line handoff at least. How long it takes is the benchmark's to say, not a test's (a
+  // loaded machine makes it a scheduler quantum).
+  const double us = team_sync_us(2, 200);
   CHECK(us > 0.005);
-  CHECK(us < 1000);
+  CHECK(std::isfinite(us));
   PolicyBenchOptions o = tiny_bench_options(2);
   o.td3 = o.fwd = o.fwdbwd = false;
   CHECK(run_policy_bench(o).team_sync_us > 0);

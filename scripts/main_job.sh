@@ -3,9 +3,9 @@
 #  1. zero-shot: the shipped AnyMorph actors (pretrained/<task>/, each made by the anymorph command
 #     its manifest.json gives) on the held-out bodies of every family, against the random and the
 #     zero policy, every number simulated now;
-#  2. a short training from scratch on one body, evaluated against random and zero (20k steps is
-#     the time this job can afford; the limb critic needs about 50k on cheetah_7_full to start
-#     running, bench/results/2026-12-20-critic.md, so expect a curve that has not taken off);
+#  2. a short training from scratch on one body, evaluated against random and zero: 20k steps is
+#     what this job can afford, and the humanoid learns to stay up and lean forward within them
+#     (a cheetah needs about 50k, bench/results/2026-12-20-critic.md);
 #  3. pictures: a rendered zero-shot episode and the learning curve (PNG).
 # The last line is one JSON object with the zero-shot summary per family.
 #   OUT=runs/main_job STEPS=20000 EPISODES=10 THREADS=2 bash scripts/main_job.sh
@@ -16,7 +16,7 @@ OUT=${OUT:-runs/main_job}
 EPISODES=${EPISODES:-10}
 THREADS=${THREADS:-2}
 STEPS=${STEPS:-20000}
-BODY=${BODY:-cheetah_7_full}
+BODY=${BODY:-humanoid_2d_9_full}
 PRETRAINED=${PRETRAINED:-pretrained}
 start=$(date +%s)
 [ -x "$BIN" ] || { echo "main_job: $BIN not found; run bash scripts/setup.sh first" >&2; exit 1; }

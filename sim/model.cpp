@@ -70,6 +70,7 @@ Model allocate_model(const morph::Morphology& m) {
   md.joint_axis.resize(nb);
   md.link.resize(nb);
   md.geoms.resize(nb);
+  md.contact.resize(nb);
   md.limb_type.resize(nb);
   md.dof_name.resize(md.nq);
   md.qpos0.assign(md.nq, 0);
@@ -80,6 +81,8 @@ Model allocate_model(const morph::Morphology& m) {
   md.range_lo.assign(md.nq, 0);
   md.range_hi.assign(md.nq, 0);
   md.dof_inertia.assign(md.nq, 0);
+  md.limit_softness.resize(md.nq);
+  md.dof_invweight.assign(md.nq, 0);
   return md;
 }
 
@@ -105,8 +108,8 @@ void compile_body(const morph::Morphology& m, int b, Model& md) {
 
   // Armature folded into the link inertia about the hinge axis (sim/README.md: "Armature").
   Eigen::Matrix3d inertia = mat(body.inertia);
-  const double arm = hinge.armature;
-  if (!(arm >= 0)) fail(m, "joint '" + hinge.name + "' has negative armature");
+  const double arm = b == 0 || !md.rules.armature_rows ? hinge.armature : 0.0;
+  if (!(hinge.armature >= 0)) fail(m, "joint '" + hinge.name + "' has negative armature");
   inertia += arm * md.joint_axis[b] * md.joint_axis[b].transpose();
   inertia = 0.5 * (inertia + inertia.transpose());
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(inertia);
@@ -132,6 +135,15 @@ void compile_body(const morph::Morphology& m, int b, Model& md) {
     c.half_length = g.type == morph::GeomType::Capsule ? g.half_length : 0;
     // MuJoCo combines two geoms' friction by taking the larger.
     c.friction = std::max(g.friction[0], m.floor.friction[0]);
+    // condim 1 on both sides: a frictionless contact (MuJoCo takes the larger condim).
+    if (std::max(g.condim, m.floor.condim) == 1) c.friction = 0;
+    if (md.geoms[b].empty()) {
+      ContactSoftness& s = md.contact[b];
+      s.timeconst = 0.5 * (g.solref[0] + m.floor.solref[0]);
+      s.dampratio = 0.5 * (g.solref[1] + m.floor.solref[1]);
+      for (int k = 0; k < 5; ++k) s.solimp[k] = 0.5 * (g.solimp[k] + m.floor.solimp[k]);
+      s.margin = std::max(g.margin, m.floor.margin);
+    }
     md.geoms[b].push_back(c);
   }
 }
@@ -151,6 +163,10 @@ void compile_dofs(const morph::Morphology& m, Model& md) {
       md.limited[d] = 1;
       md.range_lo[d] = j.range_lo;
       md.range_hi[d] = j.range_hi;
+      ContactSoftness& s = md.limit_softness[d];
+      s.timeconst = j.solreflimit[0];
+      s.dampratio = j.solreflimit[1];
+      std::copy(j.solimplimit.begin(), j.solimplimit.end(), s.solimp.begin());
     }
   };
   for (int d = 0; d < kRootDofs; ++d) set_dof(d, m.bodies[0].joints[d], false);
@@ -188,6 +204,41 @@ void compile_dof_inertia(const morph::Morphology& m, Model& md) {
                   md.dof_name[link_dof(b)] + "'");
     md.dof_inertia[hinge_dof(b)] = inertia;
   }
+}
+
+// MuJoCo's body_invweight0 (translational) at the model pose: M from the bodies' COM Jacobians,
+// plus armature on its diagonal; per body trace(J M^-1 J') / 3 for its COM (mj_setConst).
+void compile_invweight(const morph::Morphology& m, Model& md) {
+  const int nb = md.nbody, nq = md.nq;
+  const ModelPose pose = model_pose(md);
+  std::vector<Eigen::Vector3d> u(nb), a(nb), c(nb);
+  std::vector<Eigen::Matrix3d> Iw(nb);
+  for (int b = 0; b < nb; ++b) {
+    u[b] = pose.quat[b] * md.joint_axis[b];
+    a[b] = pose.pos[b] + pose.quat[b] * md.joint_anchor[b];
+    c[b] = pose.pos[b] + pose.quat[b] * md.link[b].com;
+    const Eigen::Matrix3d R = pose.quat[b].toRotationMatrix();
+    Iw[b] = R * mat(m.bodies[b].inertia) * R.transpose();
+  }
+  std::vector<Eigen::MatrixXd> jl(nb, Eigen::MatrixXd::Zero(3, nq)), ja = jl;
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nq, nq);
+  for (int k = 0; k < nb; ++k) {
+    jl[k](0, 0) = 1;
+    jl[k](2, 1) = 1;
+    for (int j = k; j != -1; j = md.parent[j]) {
+      const int d = hinge_dof(j);
+      ja[k].col(d) = u[j];
+      jl[k].col(d) = u[j].cross(c[k] - a[j]);
+    }
+    M += md.link[k].mass * jl[k].transpose() * jl[k] + ja[k].transpose() * Iw[k] * ja[k];
+  }
+  for (int d = 0; d < nq; ++d) M(d, d) += md.armature[d];
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(M);
+  md.invweight.assign(nb, 0);
+  for (int k = 0; k < nb; ++k)
+    md.invweight[k] = (jl[k] * ldlt.solve(jl[k].transpose())).trace() / 3;
+  const Eigen::MatrixXd Minv = ldlt.solve(Eigen::MatrixXd::Identity(nq, nq));
+  for (int d = 0; d < nq; ++d) md.dof_invweight[d] = Minv(d, d);
 }
 
 // Motors in template order (the action order), each on a non-root hinge.
@@ -239,6 +290,7 @@ Model compile_model(const morph::Morphology& m) {
   for (int b = 0; b < md.nbody; ++b) compile_body(m, b, md);
   compile_dofs(m, md);
   compile_dof_inertia(m, md);
+  compile_invweight(m, md);
   compile_motors(m, md);
   return md;
 }

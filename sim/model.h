@@ -5,6 +5,7 @@
 #pragma once
 
 #include <Eigen/Geometry>
+#include <array>
 #include <string>
 #include <vector>
 
@@ -29,6 +30,16 @@ struct ColliderGeom {
   double radius = 0;
   double half_length = 0;  // 0 for spheres
   double friction = 1;     // sliding friction against the floor (MuJoCo: max of the two)
+};
+
+// MuJoCo's softness of a contact between a body's geom and the floor, mixed as MuJoCo mixes two
+// geoms (solmix 1 each: the mean of solref and of solimp; the larger margin). world.cpp turns it
+// into the rows of Bullet's solver (sim/README.md, Contacts).
+struct ContactSoftness {
+  double timeconst = 0.02;  // solref[0], s
+  double dampratio = 1;     // solref[1]
+  std::array<double, 5> solimp{0.9, 0.95, 0.001, 0.5, 2};
+  double margin = 0;  // m: the contact acts from this distance on
 };
 
 // q's layout: the root's kRootDofs coordinates (slide x, slide z, hinge y), then the hinge of each
@@ -66,6 +77,12 @@ struct Model {
   std::vector<Eigen::Vector3d> joint_axis;    // hinge axis in the body frame (root: rooty's)
   std::vector<LinkFrame> link;
   std::vector<std::vector<ColliderGeom>> geoms;  // only geoms that can touch the floor
+  // The softness of the body's floor contacts: its first floor geom's (Bullet has one collider
+  // per body; a body's geoms share their family's defaults in every benchmark body).
+  std::vector<ContactSoftness> contact;
+  // MuJoCo's body_invweight0, translational: the mean diagonal of J M^-1 J' at the body's COM in
+  // the model pose (M with armature on its diagonal): the scale of a contact's regulariser.
+  std::vector<double> invweight;
   std::vector<int> limb_type;                    // 0..3 or -1 (docs/benchmark.md, Observations)
 
   // Per generalised coordinate (nq).
@@ -77,6 +94,10 @@ struct Model {
   std::vector<char> limited;      // hinge range enforced
   std::vector<double> range_lo;   // radians, same frame as q
   std::vector<double> range_hi;
+  // The limit's softness (solreflimit, solimplimit; margin 0) and MuJoCo's dof_invweight0, the
+  // joint's (M^-1)_dd in the model pose, which scales the limit row's regulariser.
+  std::vector<ContactSoftness> limit_softness;
+  std::vector<double> dof_invweight;
   // Inertia about each hinge of the rigid subtree below it plus armature, at the model pose:
   // the scale of the implicit damping correction (world.cpp). 0 for root slides.
   std::vector<double> dof_inertia;

@@ -1,6 +1,7 @@
 #include "sim/rules.h"
 
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <map>
 #include <stdexcept>
@@ -89,6 +90,7 @@ Rules rules_for(const morph::Morphology& m) {
     // Speed matters most here (MuJoCo's Euler at 0.01 s is the fastest anchor) and 4 sweeps
     // rest and limit the cheetah like 10 do (sim/README.md).
     r.solver_iterations = 4;
+    if (const char* e = std::getenv("ANYMORPH_ARMATURE_ROWS"); e && *e == '2') r.armature_rows = true;
     r.ctrl_cost = 0.1;
     r.alive_bonus = 0;
     r.q_noise = 0.1;
@@ -98,6 +100,8 @@ Rules rules_for(const morph::Morphology& m) {
     return r;
   }
   r.timestep = 0.002;
+  if (const char* e = std::getenv("ANYMORPH_ARMATURE_ROWS"); e && *e == '1') r.armature_rows = true;
+  if (const char* e = std::getenv("ANYMORPH_ITERS")) r.solver_iterations = std::atoi(e);
   r.ctrl_cost = 0.001;
   r.alive_bonus = 1;
   r.q_noise = 0.005;

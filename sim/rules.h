@@ -18,6 +18,9 @@ struct Rules {
   double alive_bonus = 1;     // added every step that does not terminate
   int max_steps = 1000;       // time limit (truncation, not termination)
   int solver_iterations = 8;  // Bullet constraint solver sweeps per physics step
+  // Armature of the hinges below the root as solver rows on the joint's own dof, as MuJoCo has
+  // it, instead of rotor inertia in the link (sim/README.md, Armature).
+  bool armature_rows = false;
   // Termination: the episode ends when a condition fails. z is root slide z (starts at its ref),
   // ang the root hinge angle.
   double z_lo = -std::numeric_limits<double>::infinity();

@@ -9,7 +9,9 @@
 #include <btBulletDynamicsCommon.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdlib>
 #include <stdexcept>
 
 #include "sim/floor_contact.h"
@@ -46,27 +48,90 @@ Eigen::Matrix3d rot_y(double a) {
   return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitY()).matrix();
 }
 
+// MuJoCo 2.2's soft contact for one body's floor contacts (ContactSoftness). MuJoCo solves
+// (A + R) f = a_ref - a0 over its contact rows, with A = J M^-1 J', a_ref = -B v - K imp (dist -
+// margin), K and B from solref (timeconst at least 2 h: refsafe), imp the impedance (solimp, from
+// the depth) and R = (1 - imp) / imp x w its regulariser, w from the body's invweight0. Its
+// default pyramidal cone with condim 3 has four edge rows n +- mu t1, n +- mu t2 sharing one
+// R_e = 2 mu^2 (1 + mu^2) w (1 - imp) / imp; for a planar robot (t2 idle: two edges along n)
+// that is, in normal and tangent terms, R_n = R_e / 4 and R_t = R_e / (2 mu^2) with the same
+// a_ref (K on the normal only). An Euler step makes it the impulse equation (A + R) p = -(v_pre -
+// v) - h B v - h K imp (dist - margin), v the velocity at the start of the step and v_pre
+// Bullet's before its solve: a row with inverse diagonal 1 / (A + R), cfm term R / (A + R).
+struct SoftContact {
+  double K = 0, B = 0;  // 1/s^2, 1/s
+  std::array<double, 5> solimp{};
+  double margin = 0;
+  double wn = 0, wt = 0;  // R_n and R_t per (1 - imp) / imp
+
+  SoftContact() = default;
+  SoftContact(const ContactSoftness& c, double invweight, double mu, double h)
+      : solimp(c.solimp), margin(c.margin) {
+    for (int k : {0, 1, 3}) solimp[k] = std::clamp(solimp[k], 1e-4, 0.9999);
+    solimp[2] = std::max(0.0, solimp[2]);
+    solimp[4] = std::max(1.0, solimp[4]);
+    const double dmax = solimp[1];
+    if (c.timeconst > 0) {
+      const double tc = std::max(c.timeconst, 2 * h);
+      K = 1 / (dmax * dmax * tc * tc * c.dampratio * c.dampratio);
+      B = 2 / (dmax * tc);
+    } else {  // solref (-stiffness, -damping)
+      K = -c.timeconst / (dmax * dmax);
+      B = -c.dampratio / dmax;
+    }
+    if (mu > 0) {
+      const double re = 2 * mu * mu * (1 + mu * mu) * invweight;
+      wn = re / 4;
+      wt = re / (2 * mu * mu);
+    } else {
+      wn = invweight;  // frictionless: one row, R = (1 - imp) / imp w
+    }
+  }
+  // MuJoCo's impedance at `dist` (getimpedance, clamped to [1e-4, 0.9999]).
+  double impedance(double dist) const {
+    const double dmin = solimp[0], dmax = solimp[1], width = solimp[2], mid = solimp[3],
+                 power = solimp[4];
+    double imp = dmin;
+    const double x = width > 0 ? std::abs((dist - margin) / width) : 1;
+    if (x >= 1) {
+      imp = dmax;
+    } else if (x > 0) {
+      double y = x;
+      if (power != 1)
+        y = x <= mid ? std::pow(x, power) / std::pow(mid, power - 1)
+                     : 1 - std::pow(1 - x, power) / std::pow(1 - mid, power - 1);
+      imp = dmin + y * (dmax - dmin);
+    }
+    return std::clamp(imp, 1e-4, 0.9999);
+  }
+};
+
 // A hinge range as two unilateral rows, made speculative. Bullet's btMultiBodyJointLimitConstraint
 // adds its rows only once the range is already violated and, with split impulses on, never
 // pulls the joint back (the multibody solver drops the positional term): a fast joint overshoots
 // by its velocity times the step and stays there. Here a row is added as soon as the joint can
 // reach the bound within this step; it lets the joint arrive exactly at the bound and pushes a
-// violated joint back by a fraction kLimitErp of the violation per step.
+// violated joint back as MuJoCo's soft limit does (SoftContact with the joint's solreflimit and
+// solimplimit: a violated hinge, such as the humanoid's knees in their model pose, is eased
+// back over about timeconst rather than in a few steps).
 class HingeLimit final : public btMultiBodyConstraint {
  public:
-  static constexpr double kLimitErp = 0.2;
   // rad: rows exist before they are needed, so that an impulse from a contact solved in the
   // same step (which the velocity test below cannot foresee) meets the limit too.
   static constexpr double kMargin = 0.1;
 
   // any_collider: one of the robot's colliders, or null when it has none.
+  // soft: the limit's softness; v_old: the velocity vector at the start of the step.
   HingeLimit(btMultiBody* body, int link, double lo, double hi,
-             const btCollisionObject* any_collider)
+             const btCollisionObject* any_collider, const SoftContact& soft,
+             const std::vector<double>* v_old)
       : btMultiBodyConstraint(body, body, link, body->getLink(link).m_parent, 2, true,
                               MULTIBODY_CONSTRAINT_LIMIT),
         collider_(any_collider),
         lo_(lo),
-        hi_(hi) {}
+        hi_(hi),
+        soft_(soft),
+        v_old_(v_old) {}
 
   void finalizeMultiDof() override {
     allocateJacobiansMultiDof();
@@ -106,10 +171,19 @@ class HingeLimit final : public btMultiBodyConstraint {
       row.m_contactNormal2.setZero();
       row.m_relpos1CrossNormal = axis;
       row.m_relpos2CrossNormal = -axis;
-      // The row's rate after the solve must be at least `target`.
-      const double target = dist >= 0 ? -dist / h : -kLimitErp * dist / h;
-      row.m_rhs = (target - rel_vel) * row.m_jacDiagABInv;
       row.m_rhsPenetration = 0;
+      if (dist >= 0) {  // the row's rate after the solve must be at least -dist / h
+        row.m_rhs = (-dist / h - rel_vel) * row.m_jacDiagABInv;
+        continue;
+      }
+      const double imp = soft_.impedance(dist);
+      const double A = 1 / row.m_jacDiagABInv;
+      const double R = std::max(1e-15, (1 - imp) / imp * soft_.wn);
+      const double rate_old = (r == 0 ? 1 : -1) * (*v_old_)[6 + m_bodyA->getLink(m_linkA).m_dofOffset];
+      row.m_jacDiagABInv = 1 / (A + R);
+      row.m_cfm = R * row.m_jacDiagABInv;
+      row.m_rhs = (-rel_vel + (1 - h * soft_.B) * rate_old - h * soft_.K * imp * dist) *
+                  row.m_jacDiagABInv;
     }
   }
 
@@ -118,6 +192,75 @@ class HingeLimit final : public btMultiBodyConstraint {
   int island() const { return collider_ ? collider_->getIslandTag() : -1; }
   const btCollisionObject* collider_;
   double lo_, hi_;
+  SoftContact soft_;
+  const std::vector<double>* v_old_;
+};
+
+// MuJoCo's armature on hinges below the root: a_j added to the joint's own diagonal of the mass
+// matrix only. A row per hinge, unbounded, with Jacobian e_j, cfm 1 / a_j and target the joint's
+// velocity at the start of the step: its impulse is p = -a_j (qdot_j' - qdot_j), the torque of
+// the rotor's inertia over the step, solved with the contacts and limits.
+class ArmatureRows final : public btMultiBodyConstraint {
+ public:
+  // links/armature: the hinges' links and their armature; v_old: the velocity vector at the start
+  // of the step.
+  ArmatureRows(btMultiBody* body, std::vector<int> links, std::vector<double> armature,
+               const std::vector<double>* v_old, const btCollisionObject* any_collider)
+      : btMultiBodyConstraint(body, body, links.front(), body->getLink(links.front()).m_parent,
+                              static_cast<int>(links.size()), false, MULTIBODY_CONSTRAINT_LIMIT),
+        collider_(any_collider),
+        links_(std::move(links)),
+        armature_(std::move(armature)),
+        v_old_(v_old) {}
+
+  void finalizeMultiDof() override {
+    allocateJacobiansMultiDof();
+    for (size_t r = 0; r < links_.size(); ++r)
+      jacobianA(static_cast<int>(r))[6 + m_bodyA->getLink(links_[r]).m_dofOffset] = 1;
+    m_numDofsFinalized = m_jacSizeBoth;
+  }
+  int getIslandIdA() const override { return island(); }
+  int getIslandIdB() const override { return island(); }
+  void debugDraw(btIDebugDraw*) override {}
+
+  void createConstraintRows(btMultiBodyConstraintArray& rows, btMultiBodyJacobianData& data,
+                            const btContactSolverInfo& info) override {
+    if (m_numDofsFinalized != m_jacSizeBoth) finalizeMultiDof();
+    const btVector3 zero(0, 0, 0);
+    for (size_t r = 0; r < links_.size(); ++r) {
+      const int ri = static_cast<int>(r);
+      btMultiBodySolverConstraint& row = rows.expandNonInitializing();
+      row.m_orgConstraint = this;
+      row.m_orgDofIndex = ri;
+      row.m_multiBodyA = m_bodyA;
+      row.m_multiBodyB = m_bodyB;
+      const double rel_vel = fillMultiBodyConstraint(row, data, jacobianA(ri), jacobianB(ri), zero,
+                                                     zero, zero, zero, 0, info, -1e30, 1e30);
+      const int dof = 6 + m_bodyA->getLink(links_[r]).m_dofOffset;
+      const btVector3 axis = quatRotate(
+          m_bodyA->getLink(links_[r]).m_cachedWorldTransform.getRotation(),
+          m_bodyA->getLink(links_[r]).m_axes[0].m_topVec);
+      row.m_contactNormal1.setZero();
+      row.m_contactNormal2.setZero();
+      row.m_relpos1CrossNormal = axis;
+      row.m_relpos2CrossNormal = -axis;
+      const double A = row.m_jacDiagABInv > 0 ? 1 / row.m_jacDiagABInv : 0;
+      const double c = 1 / armature_[r];
+      row.m_jacDiagABInv = 1 / (A + c);
+      row.m_cfm = c * row.m_jacDiagABInv;
+      row.m_rhs = ((*v_old_)[dof] - rel_vel) * row.m_jacDiagABInv;
+      row.m_rhsPenetration = 0;
+      row.m_lowerLimit = -1e30;
+      row.m_upperLimit = 1e30;
+    }
+  }
+
+ private:
+  int island() const { return collider_ ? collider_->getIslandTag() : -1; }
+  const btCollisionObject* collider_;
+  std::vector<int> links_;
+  std::vector<double> armature_;
+  const std::vector<double>* v_old_;
 };
 
 // The floor contacts of a planar robot, with one friction row per contact: the floor's tangent
@@ -135,15 +278,23 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
  public:
   void set_planar(bool planar) { planar_ = planar; }
   bool planar() const { return planar_; }
+  // MuJoCo's soft contacts, per link (empty: Bullet's hard ones); v_old: the multibody's velocity
+  // vector at the start of the step, which World::step records.
+  void set_soft(std::vector<SoftContact> per_link, const std::vector<double>* v_old) {
+    soft_ = std::move(per_link);
+    v_old_ = v_old;
+  }
 
  protected:
   void convertContacts(btPersistentManifold** manifolds, int count,
                        const btContactSolverInfo& info) override {
     if (!planar_) {
       btMultiBodyConstraintSolver::convertContacts(manifolds, count, info);
+      soften(info);
       return;
     }
     for (int i = 0; i < count; ++i) convert_manifold(*manifolds[i], info);
+    soften(info);
     // The joint limits (and any other multibody constraint), not warm-started, as Bullet does
     // without SOLVER_USE_ARTICULATED_WARMSTARTING.
     m_data.m_solverBodyPool = &m_tmpSolverBodyPool;
@@ -156,6 +307,81 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
   }
 
  private:
+  // The row's Jacobian dotted with a velocity vector (the multibody's layout, base included).
+  btScalar row_dot(const btMultiBodySolverConstraint& row, const btScalar* vA,
+                   const btScalar* vB) const {
+    btScalar r = 0;
+    if (row.m_multiBodyA) {
+      const btScalar* j = &m_data.m_jacobians[row.m_jacAindex];
+      for (int i = 0; i < row.m_multiBodyA->getNumDofs() + 6; ++i) r += j[i] * vA[i];
+    }
+    if (row.m_multiBodyB) {
+      const btScalar* j = &m_data.m_jacobians[row.m_jacBindex];
+      for (int i = 0; i < row.m_multiBodyB->getNumDofs() + 6; ++i) r += j[i] * vB[i];
+    }
+    return r;
+  }
+  int robot_link(const btMultiBodySolverConstraint& row) const {
+    return row.m_multiBodyA ? row.m_linkA : row.m_multiBodyB ? row.m_linkB : -1;
+  }
+  // Bullet's hard contact rows made MuJoCo's soft ones (SoftContact), the same pass on both
+  // paths so that they stay equal bit for bit. A row Bullet disabled (no Jacobian: the idle
+  // friction row) stays so; a point farther than the margin exerts nothing, as in MuJoCo.
+  void soften(const btContactSolverInfo& info) {
+    if (soft_.empty()) return;
+    const double h = info.m_timeStep;
+    imp_.resize(m_multiBodyNormalContactConstraints.size());
+    for (int i = 0; i < m_multiBodyNormalContactConstraints.size(); ++i) {
+      btMultiBodySolverConstraint& row = m_multiBodyNormalContactConstraints[i];
+      const int link = robot_link(row);
+      imp_[i] = -1;
+      if (link < 0 || row.m_jacDiagABInv == 0) continue;
+      const SoftContact& sc = soft_[link];
+      const double dist = row.m_originalContactPoint
+                              ? static_cast<btManifoldPoint*>(row.m_originalContactPoint)->getDistance()
+                              : 0;
+      if (dist >= sc.margin) {
+        row.m_jacDiagABInv = 0;
+        row.m_rhs = 0;
+        row.m_cfm = 0;
+        imp_[i] = 0;
+        continue;
+      }
+      const double imp = sc.impedance(dist);
+      imp_[i] = imp;
+      const btScalar* v_pre = (row.m_multiBodyA ? row.m_multiBodyA : row.m_multiBodyB)->getVelocityVector();
+      const double A = 1 / row.m_jacDiagABInv;
+      const double R = std::max(1e-15, (1 - imp) / imp * sc.wn);
+      const double inv = 1 / (A + R);
+      const double vp = row_dot(row, v_pre, v_pre), vo = row_dot(row, v_old_->data(), v_old_->data());
+      row.m_jacDiagABInv = inv;
+      row.m_cfm = R * inv;
+      row.m_rhs = (-vp + (1 - h * sc.B) * vo - h * sc.K * imp * (dist - sc.margin)) * inv;
+    }
+    for (int i = 0; i < m_multiBodyFrictionContactConstraints.size(); ++i) {
+      btMultiBodySolverConstraint& row = m_multiBodyFrictionContactConstraints[i];
+      const int link = robot_link(row);
+      if (link < 0 || row.m_jacDiagABInv == 0) continue;
+      const double imp = imp_[row.m_frictionIndex];
+      if (imp < 0) continue;
+      if (imp == 0) {
+        row.m_jacDiagABInv = 0;
+        row.m_rhs = 0;
+        row.m_cfm = 0;
+        continue;
+      }
+      const SoftContact& sc = soft_[link];
+      const btScalar* v_pre = (row.m_multiBodyA ? row.m_multiBodyA : row.m_multiBodyB)->getVelocityVector();
+      const double A = 1 / row.m_jacDiagABInv;
+      const double R = std::max(1e-15, (1 - imp) / imp * sc.wt);
+      const double inv = 1 / (A + R);
+      const double vp = row_dot(row, v_pre, v_pre), vo = row_dot(row, v_old_->data(), v_old_->data());
+      row.m_jacDiagABInv = inv;
+      row.m_cfm = R * inv;
+      row.m_rhs = (-vp + (1 - h * sc.B) * vo) * inv;
+    }
+  }
+
   void convert_manifold(btPersistentManifold& manifold, const btContactSolverInfo& info) {
     const btMultiBodyLinkCollider* fcA = btMultiBodyLinkCollider::upcast(manifold.getBody0());
     const btMultiBodyLinkCollider* fcB = btMultiBodyLinkCollider::upcast(manifold.getBody1());
@@ -231,6 +457,9 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
   }
 
   bool planar_ = false;
+  std::vector<SoftContact> soft_;
+  const std::vector<double>* v_old_ = nullptr;
+  std::vector<double> imp_;  // per normal row: its impedance; 0 out of range, -1 hard
   inline static const btVector3 kJointAxis{0, 1, 0};  // world: every hinge's, when planar
 };
 
@@ -319,6 +548,7 @@ struct World::Bullet {
   std::unique_ptr<btMultiBody> body;
   std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
   std::vector<std::unique_ptr<HingeLimit>> limits;
+  std::unique_ptr<ArmatureRows> armature;
   std::unique_ptr<FloorContacts> contacts;  // when found directly; released before the dispatcher
 
   // Root mapping between MuJoCo's (x, z, angle) and Bullet's planar (angle, t1, t2).
@@ -335,9 +565,11 @@ struct World::Bullet {
   btAlignedObjectArray<btQuaternion> world_to_local;
   btAlignedObjectArray<btVector3> local_origin;
   std::vector<btVector3> omega, vel;
+  std::vector<double> v_old;  // the velocity vector at the start of a step (soft contacts)
 
   ~Bullet() {
     for (auto& c : limits) world.removeMultiBodyConstraint(c.get());
+    if (armature) world.removeMultiBodyConstraint(armature.get());
     for (auto& c : colliders) world.removeCollisionObject(c.get());
     if (body) world.removeMultiBody(body.get());
     world.removeCollisionObject(&floor);
@@ -351,7 +583,39 @@ struct World::Bullet {
   void find_contacts_directly();
   void add_hinge_limits(const Model& m);
   void size_state(const Model& m);
+  void soften_contacts(const Model& m);
+  void add_armature_rows(const Model& m);
 };
+
+// The armature of hinges below the root as rows (ArmatureRows), where the model keeps it out of
+// the links (Rules::armature_rows).
+void World::Bullet::add_armature_rows(const Model& m) {
+  if (!m.rules.armature_rows) return;
+  std::vector<int> links;
+  std::vector<double> arm;
+  for (int i = 1; i < m.nbody; ++i) {
+    if (m.armature[link_dof(i)] <= 0) continue;
+    links.push_back(i);
+    arm.push_back(m.armature[link_dof(i)]);
+  }
+  if (links.empty()) return;
+  armature = std::make_unique<ArmatureRows>(body.get(), std::move(links), std::move(arm), &v_old,
+                                            colliders.empty() ? nullptr : colliders[0].get());
+  world.addMultiBodyConstraint(armature.get());
+}
+
+// MuJoCo's soft floor contacts from each body's solref, solimp and margin (SoftContact).
+void World::Bullet::soften_contacts(const Model& m) {
+  v_old.assign(6 + body->getNumDofs(), 0.0);
+  if (const char* e = std::getenv("ANYMORPH_HARD_CONTACTS"); e && *e == '1') return;
+  std::vector<SoftContact> per_link;
+  for (int i = 0; i < m.nbody; ++i) {
+    double mu = 0;
+    for (const ColliderGeom& g : m.geoms[i]) mu = std::max(mu, g.friction);
+    per_link.emplace_back(m.contact[i], m.invweight[i], mu, m.rules.timestep);
+  }
+  solver.set_soft(std::move(per_link), &v_old);
+}
 
 // Gravity, solver iterations and the floor plane.
 void World::Bullet::add_floor(const Model& m) {
@@ -506,9 +770,11 @@ void World::Bullet::add_hinge_limits(const Model& m) {
   for (int i = 1; i < m.nbody; ++i) {
     const int d = link_dof(i);
     if (!m.limited[d]) continue;
+    // MuJoCo's limit row: R from the joint's dof_invweight0, as a frictionless contact's.
+    const SoftContact soft(m.limit_softness[d], m.dof_invweight[d], 0, m.rules.timestep);
     auto c =
         std::make_unique<HingeLimit>(&mb, i, m.range_lo[d] - m.qpos0[d], m.range_hi[d] - m.qpos0[d],
-                                     colliders.empty() ? nullptr : colliders[0].get());
+                                     colliders.empty() ? nullptr : colliders[0].get(), soft, &v_old);
     c->setMaxAppliedImpulse(1e6);
     world.addMultiBodyConstraint(c.get());
     limits.push_back(std::move(c));
@@ -537,8 +803,10 @@ World::World(const Model& model, WorldOptions options)
   b.build_body(m, pose);
   b.add_colliders(m);
   if (!options.bullet_pipeline) b.find_contacts_directly();
+  b.soften_contacts(m);
   b.add_hinge_limits(m);
   b.size_state(m);
+  b.add_armature_rows(m);
   std::vector<double> qvel(m.nq, 0.0);
   set_state(m.qpos0, qvel);
 }
@@ -632,6 +900,7 @@ bool World::step(std::span<const double> ctrl) {
     mb.addJointTorque(i, -m.stiffness[d] * q - b.damping_eff[d] * qd);
   }
   for (int u = 0; u < m.nu; ++u) mb.addJointTorque(dof_link(m.motor_dof[u]), m.gear[u] * ctrl[u]);
+  std::copy_n(mb.getVelocityVector(), b.v_old.size(), b.v_old.begin());
   b.world.single_step(m.rules.timestep);
 
   bool finite = true;

@@ -206,39 +206,74 @@ void compile_dof_inertia(const morph::Morphology& m, Model& md) {
   }
 }
 
-// MuJoCo's body_invweight0 (translational) at the model pose: M from the bodies' COM Jacobians,
-// plus armature on its diagonal; per body trace(J M^-1 J') / 3 for its COM (mj_setConst).
+// MuJoCo's body_invweight0 (translational) and dof_invweight0 at the model pose (mj_setConst):
+// M from the bodies' COM Jacobians plus armature on its diagonal; per body trace(J M^-1 J') / 3
+// of its COM's translation Jacobian, per dof (M^-1)_dd. Matrix-vector work only (nq <= ~16).
 void compile_invweight(const morph::Morphology& m, Model& md) {
   const int nb = md.nbody, nq = md.nq;
   const ModelPose pose = model_pose(md);
-  std::vector<Eigen::Vector3d> u(nb), a(nb), c(nb);
+  // Per body: the COM's translation Jacobian (3 x nq) and its angular one.
+  std::vector<Eigen::Matrix3Xd> jl(nb, Eigen::Matrix3Xd::Zero(3, nq)), ja = jl;
   std::vector<Eigen::Matrix3d> Iw(nb);
-  for (int b = 0; b < nb; ++b) {
-    u[b] = pose.quat[b] * md.joint_axis[b];
-    a[b] = pose.pos[b] + pose.quat[b] * md.joint_anchor[b];
-    c[b] = pose.pos[b] + pose.quat[b] * md.link[b].com;
-    const Eigen::Matrix3d R = pose.quat[b].toRotationMatrix();
-    Iw[b] = R * mat(m.bodies[b].inertia) * R.transpose();
-  }
-  std::vector<Eigen::MatrixXd> jl(nb, Eigen::MatrixXd::Zero(3, nq)), ja = jl;
-  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nq, nq);
   for (int k = 0; k < nb; ++k) {
-    jl[k](0, 0) = 1;
-    jl[k](2, 1) = 1;
+    const Eigen::Matrix3d R = pose.quat[k].toRotationMatrix();
+    Iw[k] = R * mat(m.bodies[k].inertia) * R.transpose();
+    const Eigen::Vector3d c = pose.pos[k] + pose.quat[k] * md.link[k].com;
+    jl[k](0, 0) = 1;  // root slide x
+    jl[k](2, 1) = 1;  // root slide z
     for (int j = k; j != -1; j = md.parent[j]) {
       const int d = hinge_dof(j);
-      ja[k].col(d) = u[j];
-      jl[k].col(d) = u[j].cross(c[k] - a[j]);
+      const Eigen::Vector3d u = pose.quat[j] * md.joint_axis[j];
+      const Eigen::Vector3d a = pose.pos[j] + pose.quat[j] * md.joint_anchor[j];
+      ja[k].col(d) = u;
+      jl[k].col(d) = u.cross(c - a);
     }
-    M += md.link[k].mass * jl[k].transpose() * jl[k] + ja[k].transpose() * Iw[k] * ja[k];
   }
-  for (int d = 0; d < nq; ++d) M(d, d) += md.armature[d];
-  const Eigen::LDLT<Eigen::MatrixXd> ldlt(M);
-  md.invweight.assign(nb, 0);
+  // M, then its Cholesky factor L (M = L L', row-major nq x nq) in place.
+  std::vector<double> L(static_cast<size_t>(nq) * nq, 0.0);
+  const auto at = [&](int i, int j) -> double& { return L[static_cast<size_t>(i) * nq + j]; };
   for (int k = 0; k < nb; ++k)
-    md.invweight[k] = (jl[k] * ldlt.solve(jl[k].transpose())).trace() / 3;
-  const Eigen::MatrixXd Minv = ldlt.solve(Eigen::MatrixXd::Identity(nq, nq));
-  for (int d = 0; d < nq; ++d) md.dof_invweight[d] = Minv(d, d);
+    for (int i = 0; i < nq; ++i)
+      for (int j = 0; j < nq; ++j)
+        at(i, j) += md.link[k].mass * jl[k].col(i).dot(jl[k].col(j)) +
+                    ja[k].col(i).dot(Iw[k] * ja[k].col(j));
+  for (int d = 0; d < nq; ++d) at(d, d) += md.armature[d];
+  for (int j = 0; j < nq; ++j) {
+    for (int k = 0; k < j; ++k) at(j, j) -= at(j, k) * at(j, k);
+    if (!(at(j, j) > 0)) fail(m, "has a singular mass matrix at its model pose");
+    at(j, j) = std::sqrt(at(j, j));
+    for (int i = j + 1; i < nq; ++i) {
+      for (int k = 0; k < j; ++k) at(i, j) -= at(i, k) * at(j, k);
+      at(i, j) /= at(j, j);
+    }
+  }
+  // x' M^-1 x = |L^-1 x|^2.
+  std::vector<double> y(nq);
+  const auto quad = [&](const std::vector<double>& x) {
+    double r = 0;
+    for (int i = 0; i < nq; ++i) {
+      double v = x[i];
+      for (int k = 0; k < i; ++k) v -= at(i, k) * y[k];
+      y[i] = v / at(i, i);
+      r += y[i] * y[i];
+    }
+    return r;
+  };
+  std::vector<double> x(nq);
+  md.invweight.assign(nb, 0);
+  for (int k = 0; k < nb; ++k) {
+    double trace = 0;
+    for (int r = 0; r < 3; ++r) {
+      for (int i = 0; i < nq; ++i) x[i] = jl[k](r, i);
+      trace += quad(x);
+    }
+    md.invweight[k] = trace / 3;
+  }
+  for (int d = 0; d < nq; ++d) {
+    std::fill(x.begin(), x.end(), 0.0);
+    x[d] = 1;
+    md.dof_invweight[d] = quad(x);
+  }
 }
 
 // Motors in template order (the action order), each on a non-root hinge.

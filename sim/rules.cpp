@@ -1,7 +1,6 @@
 #include "sim/rules.h"
 
 #include <cmath>
-#include <cstdlib>
 #include <cstdio>
 #include <map>
 #include <stdexcept>
@@ -90,7 +89,6 @@ Rules rules_for(const morph::Morphology& m) {
     // Speed matters most here (MuJoCo's Euler at 0.01 s is the fastest anchor) and 4 sweeps
     // rest and limit the cheetah like 10 do (sim/README.md).
     r.solver_iterations = 4;
-    if (const char* e = std::getenv("ANYMORPH_ARMATURE_ROWS"); e && *e == '2') r.armature_rows = true;
     r.ctrl_cost = 0.1;
     r.alive_bonus = 0;
     r.q_noise = 0.1;
@@ -100,8 +98,6 @@ Rules rules_for(const morph::Morphology& m) {
     return r;
   }
   r.timestep = 0.002;
-  if (const char* e = std::getenv("ANYMORPH_ARMATURE_ROWS"); e && *e == '1') r.armature_rows = true;
-  if (const char* e = std::getenv("ANYMORPH_ITERS")) r.solver_iterations = std::atoi(e);
   r.ctrl_cost = 0.001;
   r.alive_bonus = 1;
   r.q_noise = 0.005;
@@ -126,6 +122,13 @@ Rules rules_for(const morph::Morphology& m) {
   } else if (f == "hopper") {
     r.max_abs_angle = 1;
     r.bounded_state = true;
+    // The hopper's armature (1 kg m^2 on every hinge) dwarfs its links' own inertia (0.01-0.3
+    // kg m^2): as rotor inertia in the links it would spin the whole leg in the world frame.
+    // As MuJoCo has it (solver rows, 3 passes per sweep to converge) the random policy's
+    // episodes last as long as MuJoCo's (docs/physics.md). The cheetah would gain too but then
+    // steps at ~0.6x MuJoCo's speed; walker and humanoid armature is 0.006-0.02, too small to tell.
+    r.armature_rows = true;
+    r.non_contact_sweeps = 3;
     if (auto it = hopper_table().find(m.name); it != hopper_table().end()) {
       r.z_lo = it->second;
       r.limits_source = "benchmark table";

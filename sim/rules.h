@@ -21,6 +21,10 @@ struct Rules {
   // Armature of the hinges below the root as solver rows on the joint's own dof, as MuJoCo has
   // it, instead of rotor inertia in the link (sim/README.md, Armature).
   bool armature_rows = false;
+  // Passes over the limit and armature rows in each sweep (Bullet's
+  // m_numNonContactInnerIterations): a hinge's armature row converges slowly where the armature
+  // is large against the links' inertia.
+  int non_contact_sweeps = 1;
   // Termination: the episode ends when a condition fails. z is root slide z (starts at its ref),
   // ang the root hinge angle.
   double z_lo = -std::numeric_limits<double>::infinity();

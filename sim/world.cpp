@@ -11,7 +11,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstdlib>
 #include <stdexcept>
 
 #include "sim/floor_contact.h"
@@ -439,9 +438,22 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
       if (row.m_multiBodyA) row.m_multiBodyA->setPosUpdated(false);
       if (row.m_multiBodyB) row.m_multiBodyB->setPosUpdated(false);
     };
+    // Limits and armature rows, info.m_numNonContactInnerIterations times per sweep (and the
+    // residual of the last inner sweep), as Bullet's sweep does.
     const int n_limits = m_multiBodyNonContactConstraints.size();
-    for (int j = 0; j < n_limits; ++j)
-      solve(m_multiBodyNonContactConstraints[iteration & 1 ? j : n_limits - 1 - j]);
+    btScalar non_contact = 0;
+    for (int k = 0; k < info.m_numNonContactInnerIterations; ++k) {
+      non_contact = 0;
+      for (int j = 0; j < n_limits; ++j) {
+        btMultiBodySolverConstraint& row =
+            m_multiBodyNonContactConstraints[iteration & 1 ? j : n_limits - 1 - j];
+        const btScalar r = resolveSingleConstraintRowGeneric(row);
+        non_contact = std::max(non_contact, r * r);
+        if (row.m_multiBodyA) row.m_multiBodyA->setPosUpdated(false);
+        if (row.m_multiBodyB) row.m_multiBodyB->setPosUpdated(false);
+      }
+    }
+    residual = std::max(residual, non_contact);
     if (iteration >= info.m_numIterations) return residual;  // extra sweeps: limits only
     for (int j = 0; j < m_multiBodyNormalContactConstraints.size(); ++j)
       solve(m_multiBodyNormalContactConstraints[j]);
@@ -607,7 +619,6 @@ void World::Bullet::add_armature_rows(const Model& m) {
 // MuJoCo's soft floor contacts from each body's solref, solimp and margin (SoftContact).
 void World::Bullet::soften_contacts(const Model& m) {
   v_old.assign(6 + body->getNumDofs(), 0.0);
-  if (const char* e = std::getenv("ANYMORPH_HARD_CONTACTS"); e && *e == '1') return;
   std::vector<SoftContact> per_link;
   for (int i = 0; i < m.nbody; ++i) {
     double mu = 0;
@@ -621,6 +632,7 @@ void World::Bullet::soften_contacts(const Model& m) {
 void World::Bullet::add_floor(const Model& m) {
   world.setGravity(bt(m.gravity));
   world.getSolverInfo().m_numIterations = m.rules.solver_iterations;
+  world.getSolverInfo().m_numNonContactInnerIterations = m.rules.non_contact_sweeps;
   floor.setCollisionShape(&floor_shape);
   // Bullet multiplies the two friction coefficients: the robot's colliders carry the combined
   // value, so the floor's is 1.

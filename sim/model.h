@@ -83,7 +83,7 @@ struct Model {
   // MuJoCo's body_invweight0, translational: the mean diagonal of J M^-1 J' at the body's COM in
   // the model pose (M with armature on its diagonal): the scale of a contact's regulariser.
   std::vector<double> invweight;
-  std::vector<int> limb_type;                    // 0..3 or -1 (docs/benchmark.md, Observations)
+  std::vector<int> limb_type;  // 0..3 or -1 (docs/benchmark.md, Observations)
 
   // Per generalised coordinate (nq).
   std::vector<std::string> dof_name;

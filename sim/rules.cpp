@@ -122,13 +122,6 @@ Rules rules_for(const morph::Morphology& m) {
   } else if (f == "hopper") {
     r.max_abs_angle = 1;
     r.bounded_state = true;
-    // The hopper's armature (1 kg m^2 on every hinge) dwarfs its links' own inertia (0.01-0.3
-    // kg m^2): as rotor inertia in the links it would spin the whole leg in the world frame.
-    // As MuJoCo has it (solver rows, 3 passes per sweep to converge) the random policy's
-    // episodes last as long as MuJoCo's (docs/physics.md). The cheetah would gain too but then
-    // steps at ~0.6x MuJoCo's speed; walker and humanoid armature is 0.006-0.02, too small to tell.
-    r.armature_rows = true;
-    r.non_contact_sweeps = 3;
     if (auto it = hopper_table().find(m.name); it != hopper_table().end()) {
       r.z_lo = it->second;
       r.limits_source = "benchmark table";

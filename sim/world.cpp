@@ -175,14 +175,14 @@ class HingeLimit final : public btMultiBodyConstraint {
         row.m_rhs = (-dist / h - rel_vel) * row.m_jacDiagABInv;
         continue;
       }
+      // Past the bound: no deeper, and back at the pace of MuJoCo's reference acceleration,
+      // a_ref = -B v - K imp dist (solreflimit, solimplimit), from the step's start velocity.
       const double imp = soft_.impedance(dist);
-      const double A = 1 / row.m_jacDiagABInv;
-      const double R = std::max(1e-15, (1 - imp) / imp * soft_.wn);
-      const double rate_old = (r == 0 ? 1 : -1) * (*v_old_)[6 + m_bodyA->getLink(m_linkA).m_dofOffset];
-      row.m_jacDiagABInv = 1 / (A + R);
-      row.m_cfm = R * row.m_jacDiagABInv;
-      row.m_rhs = (-rel_vel + (1 - h * soft_.B) * rate_old - h * soft_.K * imp * dist) *
-                  row.m_jacDiagABInv;
+      const double rate_old =
+          (r == 0 ? 1 : -1) * (*v_old_)[6 + m_bodyA->getLink(m_linkA).m_dofOffset];
+      const double target =
+          std::max(0.0, rate_old + h * (-soft_.B * rate_old - soft_.K * imp * dist));
+      row.m_rhs = (target - rel_vel) * row.m_jacDiagABInv;
     }
   }
 
@@ -236,9 +236,9 @@ class ArmatureRows final : public btMultiBodyConstraint {
       const double rel_vel = fillMultiBodyConstraint(row, data, jacobianA(ri), jacobianB(ri), zero,
                                                      zero, zero, zero, 0, info, -1e30, 1e30);
       const int dof = 6 + m_bodyA->getLink(links_[r]).m_dofOffset;
-      const btVector3 axis = quatRotate(
-          m_bodyA->getLink(links_[r]).m_cachedWorldTransform.getRotation(),
-          m_bodyA->getLink(links_[r]).m_axes[0].m_topVec);
+      const btVector3 axis =
+          quatRotate(m_bodyA->getLink(links_[r]).m_cachedWorldTransform.getRotation(),
+                     m_bodyA->getLink(links_[r]).m_axes[0].m_topVec);
       row.m_contactNormal1.setZero();
       row.m_contactNormal2.setZero();
       row.m_relpos1CrossNormal = axis;
@@ -336,9 +336,10 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
       imp_[i] = -1;
       if (link < 0 || row.m_jacDiagABInv == 0) continue;
       const SoftContact& sc = soft_[link];
-      const double dist = row.m_originalContactPoint
-                              ? static_cast<btManifoldPoint*>(row.m_originalContactPoint)->getDistance()
-                              : 0;
+      const double dist =
+          row.m_originalContactPoint
+              ? static_cast<btManifoldPoint*>(row.m_originalContactPoint)->getDistance()
+              : 0;
       if (dist >= sc.margin) {
         row.m_jacDiagABInv = 0;
         row.m_rhs = 0;
@@ -348,11 +349,13 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
       }
       const double imp = sc.impedance(dist);
       imp_[i] = imp;
-      const btScalar* v_pre = (row.m_multiBodyA ? row.m_multiBodyA : row.m_multiBodyB)->getVelocityVector();
+      const btScalar* v_pre =
+          (row.m_multiBodyA ? row.m_multiBodyA : row.m_multiBodyB)->getVelocityVector();
       const double A = 1 / row.m_jacDiagABInv;
       const double R = std::max(1e-15, (1 - imp) / imp * sc.wn);
       const double inv = 1 / (A + R);
-      const double vp = row_dot(row, v_pre, v_pre), vo = row_dot(row, v_old_->data(), v_old_->data());
+      const double vp = row_dot(row, v_pre, v_pre),
+                   vo = row_dot(row, v_old_->data(), v_old_->data());
       row.m_jacDiagABInv = inv;
       row.m_cfm = R * inv;
       row.m_rhs = (-vp + (1 - h * sc.B) * vo - h * sc.K * imp * (dist - sc.margin)) * inv;
@@ -370,11 +373,13 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
         continue;
       }
       const SoftContact& sc = soft_[link];
-      const btScalar* v_pre = (row.m_multiBodyA ? row.m_multiBodyA : row.m_multiBodyB)->getVelocityVector();
+      const btScalar* v_pre =
+          (row.m_multiBodyA ? row.m_multiBodyA : row.m_multiBodyB)->getVelocityVector();
       const double A = 1 / row.m_jacDiagABInv;
       const double R = std::max(1e-15, (1 - imp) / imp * sc.wt);
       const double inv = 1 / (A + R);
-      const double vp = row_dot(row, v_pre, v_pre), vo = row_dot(row, v_old_->data(), v_old_->data());
+      const double vp = row_dot(row, v_pre, v_pre),
+                   vo = row_dot(row, v_old_->data(), v_old_->data());
       row.m_jacDiagABInv = inv;
       row.m_cfm = R * inv;
       row.m_rhs = (-vp + (1 - h * sc.B) * vo) * inv;
@@ -784,9 +789,9 @@ void World::Bullet::add_hinge_limits(const Model& m) {
     if (!m.limited[d]) continue;
     // MuJoCo's limit row: R from the joint's dof_invweight0, as a frictionless contact's.
     const SoftContact soft(m.limit_softness[d], m.dof_invweight[d], 0, m.rules.timestep);
-    auto c =
-        std::make_unique<HingeLimit>(&mb, i, m.range_lo[d] - m.qpos0[d], m.range_hi[d] - m.qpos0[d],
-                                     colliders.empty() ? nullptr : colliders[0].get(), soft, &v_old);
+    auto c = std::make_unique<HingeLimit>(
+        &mb, i, m.range_lo[d] - m.qpos0[d], m.range_hi[d] - m.qpos0[d],
+        colliders.empty() ? nullptr : colliders[0].get(), soft, &v_old);
     c->setMaxAppliedImpulse(1e6);
     world.addMultiBodyConstraint(c.get());
     limits.push_back(std::move(c));
@@ -816,9 +821,11 @@ World::World(const Model& model, WorldOptions options)
   b.add_colliders(m);
   if (!options.bullet_pipeline) b.find_contacts_directly();
   b.soften_contacts(m);
+  // Armature rows before the limits: the solver's last sweep (odd, in creation order) then ends
+  // on the limits, which a joint driven hard into its bound needs to stop there.
+  b.add_armature_rows(m);
   b.add_hinge_limits(m);
   b.size_state(m);
-  b.add_armature_rows(m);
   std::vector<double> qvel(m.nq, 0.0);
   set_state(m.qpos0, qvel);
 }

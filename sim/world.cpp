@@ -109,10 +109,11 @@ struct SoftContact {
 // adds its rows only once the range is already violated and, with split impulses on, never
 // pulls the joint back (the multibody solver drops the positional term): a fast joint overshoots
 // by its velocity times the step and stays there. Here a row is added as soon as the joint can
-// reach the bound within this step; it lets the joint arrive exactly at the bound and pushes a
-// violated joint back as MuJoCo's soft limit does (SoftContact with the joint's solreflimit and
-// solimplimit: a violated hinge, such as the humanoid's knees in their model pose, is eased
-// back over about timeconst rather than in a few steps).
+// reach the bound within this step; it lets the joint arrive exactly at the bound. A violated
+// joint may not go deeper and comes back at the pace of MuJoCo's reference acceleration (K, B and
+// impedance of SoftContact from the joint's solreflimit and solimplimit): a hinge that starts
+// outside its range, such as the humanoid's knees in their model pose, is eased back over about
+// timeconst, not kicked back in a few steps.
 class HingeLimit final : public btMultiBodyConstraint {
  public:
   // rad: rows exist before they are needed, so that an impulse from a contact solved in the
@@ -787,7 +788,7 @@ void World::Bullet::add_hinge_limits(const Model& m) {
   for (int i = 1; i < m.nbody; ++i) {
     const int d = link_dof(i);
     if (!m.limited[d]) continue;
-    // MuJoCo's limit row: R from the joint's dof_invweight0, as a frictionless contact's.
+    // MuJoCo's limit reference (K, B, impedance); its regulariser is not used (a hard row).
     const SoftContact soft(m.limit_softness[d], m.dof_invweight[d], 0, m.rules.timestep);
     auto c = std::make_unique<HingeLimit>(
         &mb, i, m.range_lo[d] - m.qpos0[d], m.range_hi[d] - m.qpos0[d],

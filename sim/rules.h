@@ -20,7 +20,8 @@ struct Rules {
   int solver_iterations = 8;  // Bullet constraint solver sweeps per physics step
   // Armature of the hinges below the root as solver rows on the joint's own dof, as MuJoCo has
   // it, instead of rotor inertia in the link (sim/README.md, Armature). Off in every family: it
-  // needs more solver passes than the speed floor allows (docs/physics.md).
+  // needs more solver passes than the speed floor allows, and with it on the direct contact path
+  // and Bullet's pipeline no longer step bit for bit alike (docs/physics.md).
   bool armature_rows = false;
   // Passes over the limit and armature rows in each sweep (Bullet's
   // m_numNonContactInnerIterations): a hinge's armature row converges slowly where the armature

@@ -70,6 +70,7 @@ Model allocate_model(const morph::Morphology& m) {
   md.joint_axis.resize(nb);
   md.link.resize(nb);
   md.geoms.resize(nb);
+  md.contact.resize(nb);
   md.limb_type.resize(nb);
   md.dof_name.resize(md.nq);
   md.qpos0.assign(md.nq, 0);
@@ -80,6 +81,8 @@ Model allocate_model(const morph::Morphology& m) {
   md.range_lo.assign(md.nq, 0);
   md.range_hi.assign(md.nq, 0);
   md.dof_inertia.assign(md.nq, 0);
+  md.limit_softness.resize(md.nq);
+  md.dof_invweight.assign(md.nq, 0);
   return md;
 }
 
@@ -105,8 +108,8 @@ void compile_body(const morph::Morphology& m, int b, Model& md) {
 
   // Armature folded into the link inertia about the hinge axis (sim/README.md: "Armature").
   Eigen::Matrix3d inertia = mat(body.inertia);
-  const double arm = hinge.armature;
-  if (!(arm >= 0)) fail(m, "joint '" + hinge.name + "' has negative armature");
+  const double arm = b == 0 || !md.rules.armature_rows ? hinge.armature : 0.0;
+  if (!(hinge.armature >= 0)) fail(m, "joint '" + hinge.name + "' has negative armature");
   inertia += arm * md.joint_axis[b] * md.joint_axis[b].transpose();
   inertia = 0.5 * (inertia + inertia.transpose());
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(inertia);
@@ -132,6 +135,15 @@ void compile_body(const morph::Morphology& m, int b, Model& md) {
     c.half_length = g.type == morph::GeomType::Capsule ? g.half_length : 0;
     // MuJoCo combines two geoms' friction by taking the larger.
     c.friction = std::max(g.friction[0], m.floor.friction[0]);
+    // condim 1 on both sides: a frictionless contact (MuJoCo takes the larger condim).
+    if (std::max(g.condim, m.floor.condim) == 1) c.friction = 0;
+    if (md.geoms[b].empty()) {
+      ContactSoftness& s = md.contact[b];
+      s.timeconst = 0.5 * (g.solref[0] + m.floor.solref[0]);
+      s.dampratio = 0.5 * (g.solref[1] + m.floor.solref[1]);
+      for (int k = 0; k < 5; ++k) s.solimp[k] = 0.5 * (g.solimp[k] + m.floor.solimp[k]);
+      s.margin = std::max(g.margin, m.floor.margin);
+    }
     md.geoms[b].push_back(c);
   }
 }
@@ -151,6 +163,10 @@ void compile_dofs(const morph::Morphology& m, Model& md) {
       md.limited[d] = 1;
       md.range_lo[d] = j.range_lo;
       md.range_hi[d] = j.range_hi;
+      ContactSoftness& s = md.limit_softness[d];
+      s.timeconst = j.solreflimit[0];
+      s.dampratio = j.solreflimit[1];
+      std::copy(j.solimplimit.begin(), j.solimplimit.end(), s.solimp.begin());
     }
   };
   for (int d = 0; d < kRootDofs; ++d) set_dof(d, m.bodies[0].joints[d], false);
@@ -187,6 +203,76 @@ void compile_dof_inertia(const morph::Morphology& m, Model& md) {
       fail(m, "body '" + md.body_name[b] + "' and its subtree have no inertia about joint '" +
                   md.dof_name[link_dof(b)] + "'");
     md.dof_inertia[hinge_dof(b)] = inertia;
+  }
+}
+
+// MuJoCo's body_invweight0 (translational) and dof_invweight0 at the model pose (mj_setConst):
+// M from the bodies' COM Jacobians plus armature on its diagonal; per body trace(J M^-1 J') / 3
+// of its COM's translation Jacobian, per dof (M^-1)_dd. Matrix-vector work only (nq <= ~16).
+void compile_invweight(const morph::Morphology& m, Model& md) {
+  const int nb = md.nbody, nq = md.nq;
+  const ModelPose pose = model_pose(md);
+  // Per body: the COM's translation Jacobian (3 x nq) and its angular one.
+  std::vector<Eigen::Matrix3Xd> jl(nb, Eigen::Matrix3Xd::Zero(3, nq)), ja = jl;
+  std::vector<Eigen::Matrix3d> Iw(nb);
+  for (int k = 0; k < nb; ++k) {
+    const Eigen::Matrix3d R = pose.quat[k].toRotationMatrix();
+    Iw[k] = R * mat(m.bodies[k].inertia) * R.transpose();
+    const Eigen::Vector3d c = pose.pos[k] + pose.quat[k] * md.link[k].com;
+    jl[k](0, 0) = 1;  // root slide x
+    jl[k](2, 1) = 1;  // root slide z
+    for (int j = k; j != -1; j = md.parent[j]) {
+      const int d = hinge_dof(j);
+      const Eigen::Vector3d u = pose.quat[j] * md.joint_axis[j];
+      const Eigen::Vector3d a = pose.pos[j] + pose.quat[j] * md.joint_anchor[j];
+      ja[k].col(d) = u;
+      jl[k].col(d) = u.cross(c - a);
+    }
+  }
+  // M, then its Cholesky factor L (M = L L', row-major nq x nq) in place.
+  std::vector<double> L(static_cast<size_t>(nq) * nq, 0.0);
+  const auto at = [&](int i, int j) -> double& { return L[static_cast<size_t>(i) * nq + j]; };
+  for (int k = 0; k < nb; ++k)
+    for (int i = 0; i < nq; ++i)
+      for (int j = 0; j < nq; ++j)
+        at(i, j) += md.link[k].mass * jl[k].col(i).dot(jl[k].col(j)) +
+                    ja[k].col(i).dot(Iw[k] * ja[k].col(j));
+  for (int d = 0; d < nq; ++d) at(d, d) += md.armature[d];
+  for (int j = 0; j < nq; ++j) {
+    for (int k = 0; k < j; ++k) at(j, j) -= at(j, k) * at(j, k);
+    if (!(at(j, j) > 0)) fail(m, "has a singular mass matrix at its model pose");
+    at(j, j) = std::sqrt(at(j, j));
+    for (int i = j + 1; i < nq; ++i) {
+      for (int k = 0; k < j; ++k) at(i, j) -= at(i, k) * at(j, k);
+      at(i, j) /= at(j, j);
+    }
+  }
+  // x' M^-1 x = |L^-1 x|^2.
+  std::vector<double> y(nq);
+  const auto quad = [&](const std::vector<double>& x) {
+    double r = 0;
+    for (int i = 0; i < nq; ++i) {
+      double v = x[i];
+      for (int k = 0; k < i; ++k) v -= at(i, k) * y[k];
+      y[i] = v / at(i, i);
+      r += y[i] * y[i];
+    }
+    return r;
+  };
+  std::vector<double> x(nq);
+  md.invweight.assign(nb, 0);
+  for (int k = 0; k < nb; ++k) {
+    double trace = 0;
+    for (int r = 0; r < 3; ++r) {
+      for (int i = 0; i < nq; ++i) x[i] = jl[k](r, i);
+      trace += quad(x);
+    }
+    md.invweight[k] = trace / 3;
+  }
+  for (int d = 0; d < nq; ++d) {
+    std::fill(x.begin(), x.end(), 0.0);
+    x[d] = 1;
+    md.dof_invweight[d] = quad(x);
   }
 }
 
@@ -239,6 +325,7 @@ Model compile_model(const morph::Morphology& m) {
   for (int b = 0; b < md.nbody; ++b) compile_body(m, b, md);
   compile_dofs(m, md);
   compile_dof_inertia(m, md);
+  compile_invweight(m, md);
   compile_motors(m, md);
   return md;
 }

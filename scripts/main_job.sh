@@ -8,12 +8,12 @@
 #     (a cheetah needs about 50k, bench/results/2026-12-20-critic.md);
 #  3. pictures: a rendered zero-shot episode and the learning curve (PNG).
 # The last line is one JSON object with the zero-shot summary per family.
-#   OUT=runs/main_job STEPS=20000 EPISODES=10 THREADS=2 bash scripts/main_job.sh
+#   OUT=runs/main_job STEPS=20000 EPISODES=20 THREADS=2 bash scripts/main_job.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/tools/anymorph}
 OUT=${OUT:-runs/main_job}
-EPISODES=${EPISODES:-10}
+EPISODES=${EPISODES:-20}
 THREADS=${THREADS:-2}
 STEPS=${STEPS:-20000}
 BODY=${BODY:-humanoid_2d_9_full}

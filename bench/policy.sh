@@ -15,6 +15,13 @@ THREADS=${THREADS:-"2 1"}
 MATMUL=${MATMUL:-"highest medium"}
 ROUNDS=${1:-1}
 [ -x "$BIN" ] || { echo "policy.sh: $BIN not found (build first or set BIN)" >&2; exit 1; }
+# Without OpenBLAS, PyTorch falls back to the reference BLAS and runs about 10x slower, which
+# would inflate every ratio.
+case "$(readlink -f /usr/lib/x86_64-linux-gnu/libblas.so.3 2>/dev/null)" in
+  *openblas*) ;;
+  *) echo "policy.sh: the active BLAS is not OpenBLAS; apt-get install libopenblas0-pthread" >&2
+     exit 1 ;;
+esac
 TORCH=(env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 "$SHARED/tools/torch_ref.py")
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT

@@ -108,9 +108,8 @@ void compile_body(const morph::Morphology& m, int b, Model& md) {
 
   // Armature folded into the link inertia about the hinge axis (sim/README.md: "Armature").
   Eigen::Matrix3d inertia = mat(body.inertia);
-  const double arm = b == 0 || !md.rules.armature_rows ? hinge.armature : 0.0;
   if (!(hinge.armature >= 0)) fail(m, "joint '" + hinge.name + "' has negative armature");
-  inertia += arm * md.joint_axis[b] * md.joint_axis[b].transpose();
+  inertia += hinge.armature * md.joint_axis[b] * md.joint_axis[b].transpose();
   inertia = 0.5 * (inertia + inertia.transpose());
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(inertia);
   Eigen::Matrix3d axes = eig.eigenvectors();

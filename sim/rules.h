@@ -18,15 +18,6 @@ struct Rules {
   double alive_bonus = 1;     // added every step that does not terminate
   int max_steps = 1000;       // time limit (truncation, not termination)
   int solver_iterations = 8;  // Bullet constraint solver sweeps per physics step
-  // Armature of the hinges below the root as solver rows on the joint's own dof, as MuJoCo has
-  // it, instead of rotor inertia in the link (sim/README.md, Armature). Off in every family: it
-  // needs more solver passes than the speed floor allows, and with it on the direct contact path
-  // and Bullet's pipeline no longer step bit for bit alike (docs/physics.md).
-  bool armature_rows = false;
-  // Passes over the limit and armature rows in each sweep (Bullet's
-  // m_numNonContactInnerIterations): a hinge's armature row converges slowly where the armature
-  // is large against the links' inertia.
-  int non_contact_sweeps = 1;
   // Termination: the episode ends when a condition fails. z is root slide z (starts at its ref),
   // ang the root hinge angle.
   double z_lo = -std::numeric_limits<double>::infinity();

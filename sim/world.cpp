@@ -196,73 +196,6 @@ class HingeLimit final : public btMultiBodyConstraint {
   const std::vector<double>* v_old_;
 };
 
-// MuJoCo's armature on hinges below the root: a_j added to the joint's own diagonal of the mass
-// matrix only. A row per hinge, unbounded, with Jacobian e_j, cfm 1 / a_j and target the joint's
-// velocity at the start of the step: its impulse is p = -a_j (qdot_j' - qdot_j), the torque of
-// the rotor's inertia over the step, solved with the contacts and limits.
-class ArmatureRows final : public btMultiBodyConstraint {
- public:
-  // links/armature: the hinges' links and their armature; v_old: the velocity vector at the start
-  // of the step.
-  ArmatureRows(btMultiBody* body, std::vector<int> links, std::vector<double> armature,
-               const std::vector<double>* v_old, const btCollisionObject* any_collider)
-      : btMultiBodyConstraint(body, body, links.front(), body->getLink(links.front()).m_parent,
-                              static_cast<int>(links.size()), false, MULTIBODY_CONSTRAINT_LIMIT),
-        collider_(any_collider),
-        links_(std::move(links)),
-        armature_(std::move(armature)),
-        v_old_(v_old) {}
-
-  void finalizeMultiDof() override {
-    allocateJacobiansMultiDof();
-    for (size_t r = 0; r < links_.size(); ++r)
-      jacobianA(static_cast<int>(r))[6 + m_bodyA->getLink(links_[r]).m_dofOffset] = 1;
-    m_numDofsFinalized = m_jacSizeBoth;
-  }
-  int getIslandIdA() const override { return island(); }
-  int getIslandIdB() const override { return island(); }
-  void debugDraw(btIDebugDraw*) override {}
-
-  void createConstraintRows(btMultiBodyConstraintArray& rows, btMultiBodyJacobianData& data,
-                            const btContactSolverInfo& info) override {
-    if (m_numDofsFinalized != m_jacSizeBoth) finalizeMultiDof();
-    const btVector3 zero(0, 0, 0);
-    for (size_t r = 0; r < links_.size(); ++r) {
-      const int ri = static_cast<int>(r);
-      btMultiBodySolverConstraint& row = rows.expandNonInitializing();
-      row.m_orgConstraint = this;
-      row.m_orgDofIndex = ri;
-      row.m_multiBodyA = m_bodyA;
-      row.m_multiBodyB = m_bodyB;
-      const double rel_vel = fillMultiBodyConstraint(row, data, jacobianA(ri), jacobianB(ri), zero,
-                                                     zero, zero, zero, 0, info, -1e30, 1e30);
-      const int dof = 6 + m_bodyA->getLink(links_[r]).m_dofOffset;
-      const btVector3 axis =
-          quatRotate(m_bodyA->getLink(links_[r]).m_cachedWorldTransform.getRotation(),
-                     m_bodyA->getLink(links_[r]).m_axes[0].m_topVec);
-      row.m_contactNormal1.setZero();
-      row.m_contactNormal2.setZero();
-      row.m_relpos1CrossNormal = axis;
-      row.m_relpos2CrossNormal = -axis;
-      const double A = row.m_jacDiagABInv > 0 ? 1 / row.m_jacDiagABInv : 0;
-      const double c = 1 / armature_[r];
-      row.m_jacDiagABInv = 1 / (A + c);
-      row.m_cfm = c * row.m_jacDiagABInv;
-      row.m_rhs = ((*v_old_)[dof] - rel_vel) * row.m_jacDiagABInv;
-      row.m_rhsPenetration = 0;
-      row.m_lowerLimit = -1e30;
-      row.m_upperLimit = 1e30;
-    }
-  }
-
- private:
-  int island() const { return collider_ ? collider_->getIslandTag() : -1; }
-  const btCollisionObject* collider_;
-  std::vector<int> links_;
-  std::vector<double> armature_;
-  const std::vector<double>* v_old_;
-};
-
 // The floor contacts of a planar robot, with one friction row per contact: the floor's tangent
 // in the plane of motion. Bullet's multibody solver gives every contact two friction rows along
 // a basis of the contact plane that ignores the motion (the multibody world turns
@@ -444,7 +377,7 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
       if (row.m_multiBodyA) row.m_multiBodyA->setPosUpdated(false);
       if (row.m_multiBodyB) row.m_multiBodyB->setPosUpdated(false);
     };
-    // Limits and armature rows, info.m_numNonContactInnerIterations times per sweep (and the
+    // Limits, info.m_numNonContactInnerIterations times per sweep (and the
     // residual of the last inner sweep), as Bullet's sweep does.
     const int n_limits = m_multiBodyNonContactConstraints.size();
     btScalar non_contact = 0;
@@ -566,7 +499,6 @@ struct World::Bullet {
   std::unique_ptr<btMultiBody> body;
   std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
   std::vector<std::unique_ptr<HingeLimit>> limits;
-  std::unique_ptr<ArmatureRows> armature;
   std::unique_ptr<FloorContacts> contacts;  // when found directly; released before the dispatcher
 
   // Root mapping between MuJoCo's (x, z, angle) and Bullet's planar (angle, t1, t2).
@@ -587,7 +519,6 @@ struct World::Bullet {
 
   ~Bullet() {
     for (auto& c : limits) world.removeMultiBodyConstraint(c.get());
-    if (armature) world.removeMultiBodyConstraint(armature.get());
     for (auto& c : colliders) world.removeCollisionObject(c.get());
     if (body) world.removeMultiBody(body.get());
     world.removeCollisionObject(&floor);
@@ -602,25 +533,7 @@ struct World::Bullet {
   void add_hinge_limits(const Model& m);
   void size_state(const Model& m);
   void soften_contacts(const Model& m);
-  void add_armature_rows(const Model& m);
 };
-
-// The armature of hinges below the root as rows (ArmatureRows), where the model keeps it out of
-// the links (Rules::armature_rows).
-void World::Bullet::add_armature_rows(const Model& m) {
-  if (!m.rules.armature_rows) return;
-  std::vector<int> links;
-  std::vector<double> arm;
-  for (int i = 1; i < m.nbody; ++i) {
-    if (m.armature[link_dof(i)] <= 0) continue;
-    links.push_back(i);
-    arm.push_back(m.armature[link_dof(i)]);
-  }
-  if (links.empty()) return;
-  armature = std::make_unique<ArmatureRows>(body.get(), std::move(links), std::move(arm), &v_old,
-                                            colliders.empty() ? nullptr : colliders[0].get());
-  world.addMultiBodyConstraint(armature.get());
-}
 
 // MuJoCo's soft floor contacts from each body's solref, solimp and margin (SoftContact).
 void World::Bullet::soften_contacts(const Model& m) {
@@ -638,7 +551,6 @@ void World::Bullet::soften_contacts(const Model& m) {
 void World::Bullet::add_floor(const Model& m) {
   world.setGravity(bt(m.gravity));
   world.getSolverInfo().m_numIterations = m.rules.solver_iterations;
-  world.getSolverInfo().m_numNonContactInnerIterations = m.rules.non_contact_sweeps;
   floor.setCollisionShape(&floor_shape);
   // Bullet multiplies the two friction coefficients: the robot's colliders carry the combined
   // value, so the floor's is 1.
@@ -822,9 +734,6 @@ World::World(const Model& model, WorldOptions options)
   b.add_colliders(m);
   if (!options.bullet_pipeline) b.find_contacts_directly();
   b.soften_contacts(m);
-  // Armature rows before the limits: the solver's last sweep (odd, in creation order) then ends
-  // on the limits, which a joint driven hard into its bound needs to stop there.
-  b.add_armature_rows(m);
   b.add_hinge_limits(m);
   b.size_state(m);
   std::vector<double> qvel(m.nq, 0.0);

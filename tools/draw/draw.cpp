@@ -393,7 +393,13 @@ std::string tick_label(double v, double step) {
   return out;
 }
 
-void save_line_plot(const LinePlot& p, const std::string& path, int width, int height) {
+namespace {
+
+// The data range of a line plot's series (bands included), after checking their sizes and values.
+struct Range {
+  double x0, x1, y0, y1;
+};
+Range line_plot_range(const LinePlot& p) {
   if (p.series.empty()) throw std::invalid_argument("line plot '" + p.title + "': no series");
   double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, y0 = x0, y1 = -x0;
   for (const Series& s : p.series) {
@@ -413,22 +419,13 @@ void save_line_plot(const LinePlot& p, const std::string& path, int width, int h
     }
   }
   if (p.x_from_zero) x0 = std::min(x0, 0.0);
-  Canvas cv(width, height);
-  cairo_t* cr = cv.cr();
-  const Axis ax = make_axis(x0, x1, false);
-  const double pad = (y1 - y0) * 0.05;
-  const Axis ay = make_axis(y0 - pad, y1 + pad, true);
-  // More than five series: the legend gets its own column right of the plot, since inside it
-  // would cover the data.
-  set_font(cr, 13);
-  double lw = 0;
-  for (const Series& s : p.series) lw = std::max(lw, text_width(cr, s.label));
-  const bool outside = p.series.size() > 5;
-  const double right = outside ? lw + 70 : 24.0;
-  const Box b{28 + max_tick_width(cr, ay) + 24, p.title.empty() ? 20.0 : 50.0, width - right,
-              height - 62.0};
-  draw_title(cr, width, p.title);
-  draw_axes(cr, b, ax, ay, p.xlabel, p.ylabel);
+  return {x0, x1, y0, y1};
+}
+
+// Every series' band, line and markers, clipped to the plot box; returns the points drawn (in
+// pixels) so that the legend can avoid them.
+std::vector<std::array<double, 2>> draw_series(cairo_t* cr, const LinePlot& p, const Box& b,
+                                               const Axis& ax, const Axis& ay) {
   auto X = [&](double v) { return b.x0 + (v - ax.lo) / (ax.hi - ax.lo) * b.w(); };
   auto Y = [&](double v) { return b.y1 - (v - ay.lo) / (ay.hi - ay.lo) * b.h(); };
   cairo_save(cr);
@@ -464,11 +461,11 @@ void save_line_plot(const LinePlot& p, const std::string& path, int width, int h
       }
   }
   cairo_restore(cr);
-  // Legend.
-  set_font(cr, 13);
-  const double row = 20, lh = row * double(p.series.size()) + 10;
-  const Box lb = outside ? Box{b.x1 + 12, b.y0, b.x1 + 12 + lw + 46, b.y0 + lh}
-                         : legend_box(b, lw + 46, lh, pts);
+  return pts;
+}
+
+// The line plot's legend in box lb: a swatch (band and line style) and the label per series.
+void draw_line_legend(cairo_t* cr, const LinePlot& p, const Box& lb, double row) {
   cairo_set_source_rgba(cr, 1, 1, 1, 0.88);
   cairo_rectangle(cr, lb.x0, lb.y0, lb.w(), lb.h());
   cairo_fill_preserve(cr);
@@ -495,12 +492,13 @@ void save_line_plot(const LinePlot& p, const std::string& path, int width, int h
     cairo_set_source_rgb(cr, 0, 0, 0);
     text(cr, lb.x0 + 40, y, p.series[k].label, 0, 0.5);
   }
-  cv.save(path);
 }
 
-void save_bar_chart(const BarChart& c, const std::string& path, int width, int height) {
-  const std::size_t nc = c.categories.size(), ns = c.series.size();
-  if (nc == 0 || ns == 0) throw std::invalid_argument("bar chart '" + c.title + "': no data");
+// The bar chart's value range, error bars included, from 0; checks every series' sizes.
+std::array<double, 2> bar_chart_range(const BarChart& c) {
+  const std::size_t nc = c.categories.size();
+  if (nc == 0 || c.series.empty())
+    throw std::invalid_argument("bar chart '" + c.title + "': no data");
   double y0 = 0, y1 = 0;
   for (const BarSeries& s : c.series) {
     if (s.value.size() != nc || (!s.error.empty() && s.error.size() != nc))
@@ -512,6 +510,146 @@ void save_bar_chart(const BarChart& c, const std::string& path, int width, int h
       y0 = std::min(y0, s.value[i] - e), y1 = std::max(y1, s.value[i] + e);
     }
   }
+  return {y0, y1};
+}
+
+// One category's group of bars (one per series, with error bars) and its label under the axis.
+void draw_bar_group(cairo_t* cr, const BarChart& c, std::size_t i, const Box& b, const Axis& ay,
+                    double slot, bool tilt) {
+  auto Y = [&](double v) { return b.y1 - (v - ay.lo) / (ay.hi - ay.lo) * b.h(); };
+  const std::size_t ns = c.series.size();
+  const double group = slot * 0.8, bw = group / double(ns);
+  const double gx = b.x0 + slot * double(i) + (slot - group) / 2;
+  for (std::size_t k = 0; k < ns; ++k) {
+    const double v = c.series[k].value[i];
+    const double x = gx + bw * double(k);
+    set_color(cr, palette(int(k)));
+    cairo_rectangle(cr, x + 1, std::min(Y(v), Y(0)), bw - 2, std::abs(Y(v) - Y(0)));
+    cairo_fill(cr);
+    if (!c.series[k].error.empty() && c.series[k].error[i] > 0) {
+      const double e = c.series[k].error[i], xm = x + bw / 2, cap = std::min(6.0, bw / 4);
+      cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
+      cairo_set_line_width(cr, 1.4);
+      cairo_move_to(cr, xm, Y(v - e));
+      cairo_line_to(cr, xm, Y(v + e));
+      cairo_move_to(cr, xm - cap, Y(v - e));
+      cairo_line_to(cr, xm + cap, Y(v - e));
+      cairo_move_to(cr, xm - cap, Y(v + e));
+      cairo_line_to(cr, xm + cap, Y(v + e));
+      cairo_stroke(cr);
+    }
+  }
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  set_font(cr, 13);
+  const double cx = b.x0 + slot * (double(i) + 0.5);
+  if (tilt)
+    text(cr, cx + 4, b.y1 + 8, c.categories[i], 1, 0.5, -std::numbers::pi / 6);
+  else
+    text(cr, cx, b.y1 + 8, c.categories[i], 0.5, 0);
+}
+
+// One row of legend entries, centred at height y.
+void draw_bar_legend(cairo_t* cr, const BarChart& c, int width, double y) {
+  set_font(cr, 13);
+  double total = 0;
+  for (const auto& s : c.series) total += 22 + text_width(cr, s.label) + 18;
+  double x = (width - total) / 2;
+  for (std::size_t k = 0; k < c.series.size(); ++k) {
+    set_color(cr, palette(int(k)));
+    cairo_rectangle(cr, x, y - 6, 16, 12);
+    cairo_fill(cr);
+    cairo_set_source_rgb(cr, 0, 0, 0);
+    text(cr, x + 22, y, c.series[k].label, 0, 0.5);
+    x += 22 + text_width(cr, c.series[k].label) + 18;
+  }
+}
+
+// The heat map's cells in box b, the column-group separators and the frame.
+void draw_cells(cairo_t* cr, const HeatMap& h, const Box& b, double cell_w, double cell_h) {
+  const double span = h.vmax > h.vmin ? h.vmax - h.vmin : 1;
+  for (int r = 0; r < h.rows; ++r)
+    for (int c = 0; c < h.cols; ++c) {
+      set_color(cr, viridis((h.values[std::size_t(r) * h.cols + c] - h.vmin) / span));
+      // Cells overlap by a fraction of a pixel so that antialiasing leaves no seams.
+      cairo_rectangle(cr, b.x0 + c * cell_w, b.y0 + r * cell_h, cell_w + 0.6, cell_h + 0.6);
+      cairo_fill(cr);
+    }
+  if (h.col_group > 0) {
+    cairo_set_source_rgb(cr, 1, 1, 1);
+    cairo_set_line_width(cr, 1.5);
+    for (int c = h.col_group; c < h.cols; c += h.col_group) {
+      cairo_move_to(cr, b.x0 + c * cell_w, b.y0);
+      cairo_line_to(cr, b.x0 + c * cell_w, b.y1);
+    }
+    cairo_stroke(cr);
+  }
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  cairo_set_line_width(cr, 1);
+  cairo_rectangle(cr, b.x0, b.y0, b.w(), b.h());
+  cairo_stroke(cr);
+}
+
+// The colour bar right of the heat map's box b, with its ticks and the value label.
+void draw_color_bar(cairo_t* cr, const HeatMap& h, const Box& b) {
+  const double span = h.vmax > h.vmin ? h.vmax - h.vmin : 1;
+  const Box cb{b.x1 + 22, b.y0, b.x1 + 40, b.y1};
+  const int steps = 128;
+  for (int i = 0; i < steps; ++i) {
+    set_color(cr, viridis((i + 0.5) / steps));
+    cairo_rectangle(cr, cb.x0, cb.y1 - (i + 1) * cb.h() / steps, cb.w(), cb.h() / steps + 0.6);
+    cairo_fill(cr);
+  }
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  cairo_rectangle(cr, cb.x0, cb.y0, cb.w(), cb.h());
+  cairo_stroke(cr);
+  const std::vector<double> ticks = nice_ticks(h.vmin, h.vmin + span, 5);
+  const double step = ticks.size() > 1 ? ticks[1] - ticks[0] : span;
+  set_font(cr, 12);
+  for (double t : ticks) {
+    const double y = cb.y1 - (t - h.vmin) / span * cb.h();
+    cairo_move_to(cr, cb.x1, y);
+    cairo_line_to(cr, cb.x1 + 4, y);
+    cairo_stroke(cr);
+    text(cr, cb.x1 + 7, y, tick_label(t, step), 0, 0.5);
+  }
+  if (!h.value_label.empty()) {
+    set_font(cr, 13);
+    text(cr, cb.x1 + 58, (cb.y0 + cb.y1) / 2, h.value_label, 0.5, 1, -std::numbers::pi / 2);
+  }
+}
+
+}  // namespace
+
+void save_line_plot(const LinePlot& p, const std::string& path, int width, int height) {
+  const Range r = line_plot_range(p);
+  Canvas cv(width, height);
+  cairo_t* cr = cv.cr();
+  const Axis ax = make_axis(r.x0, r.x1, false);
+  const double pad = (r.y1 - r.y0) * 0.05;
+  const Axis ay = make_axis(r.y0 - pad, r.y1 + pad, true);
+  // More than five series: the legend gets its own column right of the plot, since inside it
+  // would cover the data.
+  set_font(cr, 13);
+  double lw = 0;
+  for (const Series& s : p.series) lw = std::max(lw, text_width(cr, s.label));
+  const bool outside = p.series.size() > 5;
+  const double right = outside ? lw + 70 : 24.0;
+  const Box b{28 + max_tick_width(cr, ay) + 24, p.title.empty() ? 20.0 : 50.0, width - right,
+              height - 62.0};
+  draw_title(cr, width, p.title);
+  draw_axes(cr, b, ax, ay, p.xlabel, p.ylabel);
+  const std::vector<std::array<double, 2>> pts = draw_series(cr, p, b, ax, ay);
+  set_font(cr, 13);
+  const double row = 20, lh = row * double(p.series.size()) + 10;
+  const Box lb = outside ? Box{b.x1 + 12, b.y0, b.x1 + 12 + lw + 46, b.y0 + lh}
+                         : legend_box(b, lw + 46, lh, pts);
+  draw_line_legend(cr, p, lb, row);
+  cv.save(path);
+}
+
+void save_bar_chart(const BarChart& c, const std::string& path, int width, int height) {
+  const auto [y0, y1] = bar_chart_range(c);
+  const std::size_t nc = c.categories.size();
   Canvas cv(width, height);
   cairo_t* cr = cv.cr();
   const double pad = (y1 - y0) * 0.06;
@@ -527,7 +665,6 @@ void save_bar_chart(const BarChart& c, const std::string& path, int width, int h
     const double need = lmax * std::cos(std::numbers::pi / 6) + 8 - slot / 2;
     if (need > left) left = need, slot = (width - 24 - left) / double(nc);
   }
-  const double angle = tilt ? -std::numbers::pi / 6 : 0;
   const double below = tilt ? lmax * 0.5 + 22 : 26;
   const double legend_h = 26;
   const Box b{left, (c.title.empty() ? 20.0 : 50.0) + legend_h, width - 24.0, height - below - 12};
@@ -535,58 +672,15 @@ void save_bar_chart(const BarChart& c, const std::string& path, int width, int h
   draw_title(cr, width, c.title);
   const Axis ax{0, double(nc), {}, 1};
   draw_axes(cr, b, ax, ay, "", c.ylabel, false);
-  auto Y = [&](double v) { return b.y1 - (v - ay.lo) / (ay.hi - ay.lo) * b.h(); };
-  const double group = slot * 0.8, bw = group / double(ns);
-  for (std::size_t i = 0; i < nc; ++i) {
-    const double gx = b.x0 + slot * double(i) + (slot - group) / 2;
-    for (std::size_t k = 0; k < ns; ++k) {
-      const double v = c.series[k].value[i];
-      const double x = gx + bw * double(k);
-      set_color(cr, palette(int(k)));
-      cairo_rectangle(cr, x + 1, std::min(Y(v), Y(0)), bw - 2, std::abs(Y(v) - Y(0)));
-      cairo_fill(cr);
-      if (!c.series[k].error.empty() && c.series[k].error[i] > 0) {
-        const double e = c.series[k].error[i], xm = x + bw / 2, cap = std::min(6.0, bw / 4);
-        cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
-        cairo_set_line_width(cr, 1.4);
-        cairo_move_to(cr, xm, Y(v - e));
-        cairo_line_to(cr, xm, Y(v + e));
-        cairo_move_to(cr, xm - cap, Y(v - e));
-        cairo_line_to(cr, xm + cap, Y(v - e));
-        cairo_move_to(cr, xm - cap, Y(v + e));
-        cairo_line_to(cr, xm + cap, Y(v + e));
-        cairo_stroke(cr);
-      }
-    }
-    cairo_set_source_rgb(cr, 0, 0, 0);
-    set_font(cr, 13);
-    const double cx = b.x0 + slot * (double(i) + 0.5);
-    if (tilt)
-      text(cr, cx + 4, b.y1 + 8, c.categories[i], 1, 0.5, angle);
-    else
-      text(cr, cx, b.y1 + 8, c.categories[i], 0.5, 0);
-  }
+  for (std::size_t i = 0; i < nc; ++i) draw_bar_group(cr, c, i, b, ay, slot, tilt);
   // Zero line.
+  const double y_zero = b.y1 - (0 - ay.lo) / (ay.hi - ay.lo) * b.h();
   cairo_set_source_rgb(cr, 0.2, 0.2, 0.2);
   cairo_set_line_width(cr, 1);
-  cairo_move_to(cr, b.x0, Y(0));
-  cairo_line_to(cr, b.x1, Y(0));
+  cairo_move_to(cr, b.x0, y_zero);
+  cairo_line_to(cr, b.x1, y_zero);
   cairo_stroke(cr);
-  {  // one row of legend entries under the title
-    set_font(cr, 13);
-    double total = 0;
-    for (const auto& s : c.series) total += 22 + text_width(cr, s.label) + 18;
-    double x = (width - total) / 2;
-    const double y = b.y0 - legend_h / 2 - 2;
-    for (std::size_t k = 0; k < ns; ++k) {
-      set_color(cr, palette(int(k)));
-      cairo_rectangle(cr, x, y - 6, 16, 12);
-      cairo_fill(cr);
-      cairo_set_source_rgb(cr, 0, 0, 0);
-      text(cr, x + 22, y, c.series[k].label, 0, 0.5);
-      x += 22 + text_width(cr, c.series[k].label) + 18;
-    }
-  }
+  draw_bar_legend(cr, c, width, b.y0 - legend_h / 2 - 2);
   cv.save(path);
 }
 
@@ -617,27 +711,7 @@ void save_heat_map(const HeatMap& h, const std::string& path, int width, int hei
                                 std::to_string(height) + " is too small for " +
                                 std::to_string(h.rows) + " x " + std::to_string(h.cols) + " cells");
   const double cell_h = b.h() / h.rows;
-  const double span = h.vmax > h.vmin ? h.vmax - h.vmin : 1;
-  for (int r = 0; r < h.rows; ++r)
-    for (int c = 0; c < h.cols; ++c) {
-      set_color(cr, viridis((h.values[std::size_t(r) * h.cols + c] - h.vmin) / span));
-      // Cells overlap by a fraction of a pixel so that antialiasing leaves no seams.
-      cairo_rectangle(cr, b.x0 + c * cell_w, b.y0 + r * cell_h, cell_w + 0.6, cell_h + 0.6);
-      cairo_fill(cr);
-    }
-  if (h.col_group > 0) {
-    cairo_set_source_rgb(cr, 1, 1, 1);
-    cairo_set_line_width(cr, 1.5);
-    for (int c = h.col_group; c < h.cols; c += h.col_group) {
-      cairo_move_to(cr, b.x0 + c * cell_w, b.y0);
-      cairo_line_to(cr, b.x0 + c * cell_w, b.y1);
-    }
-    cairo_stroke(cr);
-  }
-  cairo_set_source_rgb(cr, 0, 0, 0);
-  cairo_set_line_width(cr, 1);
-  cairo_rectangle(cr, b.x0, b.y0, b.w(), b.h());
-  cairo_stroke(cr);
+  draw_cells(cr, h, b, cell_w, cell_h);
   set_font(cr, 12);
   for (int r = 0; r < h.rows; ++r)
     text(cr, b.x0 - 6, b.y0 + (r + 0.5) * cell_h, h.row_labels[r], 1, 0.5);
@@ -647,31 +721,7 @@ void save_heat_map(const HeatMap& h, const std::string& path, int width, int hei
   set_font(cr, 15);
   if (!h.ylabel.empty()) text(cr, 16, (b.y0 + b.y1) / 2, h.ylabel, 0.5, 1, -std::numbers::pi / 2);
   if (!h.xlabel.empty()) text(cr, (b.x0 + b.x1) / 2, height - 10.0, h.xlabel, 0.5, 1);
-  // Colour bar with ticks.
-  const Box cb{b.x1 + 22, b.y0, b.x1 + 40, b.y1};
-  const int steps = 128;
-  for (int i = 0; i < steps; ++i) {
-    set_color(cr, viridis((i + 0.5) / steps));
-    cairo_rectangle(cr, cb.x0, cb.y1 - (i + 1) * cb.h() / steps, cb.w(), cb.h() / steps + 0.6);
-    cairo_fill(cr);
-  }
-  cairo_set_source_rgb(cr, 0, 0, 0);
-  cairo_rectangle(cr, cb.x0, cb.y0, cb.w(), cb.h());
-  cairo_stroke(cr);
-  const std::vector<double> ticks = nice_ticks(h.vmin, h.vmin + span, 5);
-  const double step = ticks.size() > 1 ? ticks[1] - ticks[0] : span;
-  set_font(cr, 12);
-  for (double t : ticks) {
-    const double y = cb.y1 - (t - h.vmin) / span * cb.h();
-    cairo_move_to(cr, cb.x1, y);
-    cairo_line_to(cr, cb.x1 + 4, y);
-    cairo_stroke(cr);
-    text(cr, cb.x1 + 7, y, tick_label(t, step), 0, 0.5);
-  }
-  if (!h.value_label.empty()) {
-    set_font(cr, 13);
-    text(cr, cb.x1 + 58, (cb.y0 + cb.y1) / 2, h.value_label, 0.5, 1, -std::numbers::pi / 2);
-  }
+  draw_color_bar(cr, h, b);
   cv.save(path);
 }
 

@@ -109,19 +109,98 @@ void add_train_command(CLI::App& app) {
 }
 
 // anymorph eval: deterministic episodes of a run or exported weights, beside random and zero.
+struct EvalArgs {
+  std::string run, weights, task, split = "test", policy = "actor", out, physics;
+  std::vector<std::string> morphs;
+  int episodes = 10, threads = 2, max_episode_steps = rl::kBenchmarkEpisodeSteps;
+  bool json = false;
+  uint64_t seed = 1'000'003;
+};
+
+// The bodies to evaluate: an explicit list, the run's split, or a task's split.
+std::vector<morph::Morphology> eval_bodies(const EvalArgs& a) {
+  std::vector<morph::Morphology> morphs;
+  if (!a.morphs.empty()) {
+    for (const auto& m : a.morphs) morphs.push_back(morph::resolve_morphology(m));
+  } else {
+    rl::Td3Config cfg;
+    if (!a.run.empty()) {
+      cfg = rl::read_run_config(a.run);
+    } else if (a.task.empty()) {
+      throw std::invalid_argument("eval --weights needs --task T (with --split) or --morphs");
+    } else {
+      cfg.task = a.task;
+    }
+    morphs = rl::split_morphologies(cfg, a.split);
+  }
+  return morphs;
+}
+
+// eval: every asked-for policy on the bodies, each written beside the run, then one table or JSON.
+void run_eval(const EvalArgs& a) {
+  if (a.run.empty() && a.weights.empty())
+    throw std::invalid_argument("eval needs --run DIR or --weights FILE");
+  const sim::Physics physics = rl::choose_physics(a.physics, a.run);
+  const sim::Physics run_physics = a.run.empty() ? physics : rl::choose_physics("", a.run);
+  omp_set_num_threads(a.threads);
+  const std::vector<morph::Morphology> morphs = eval_bodies(a);
+  std::unique_ptr<policy::Network<float>> actor;
+  const bool need_actor = a.policy == "actor" || a.policy == "all";
+  if (need_actor && !a.run.empty()) actor = rl::load_policy(a.run);
+  if (need_actor && !a.weights.empty()) actor = rl::load_actor_weights(a.weights);
+  const std::vector<std::string> policies =
+      a.policy == "all" ? std::vector<std::string>{"actor", "random", "zero"}
+                        : std::vector<std::string>{a.policy};
+  std::vector<rl::EvalResult> results;
+  std::string policies_json, summary_json;
+  for (const std::string& pol : policies) {
+    rl::EvalOptions opt;
+    opt.policy = pol;
+    opt.episodes = a.episodes;
+    opt.seed = a.seed;
+    opt.threads = a.threads;
+    opt.max_episode_steps = a.max_episode_steps;
+    opt.physics = physics;
+    rl::EvalResult r = rl::evaluate(pol == "actor" ? actor.get() : nullptr, morphs, opt);
+    r.split = a.morphs.empty() ? a.split : "morphs";
+    const std::string json = rl::eval_json(r);
+    if (!a.run.empty() && a.morphs.empty())
+      rl::write_text_file(a.run + "/" + rl::eval_file_name(a.split, pol, run_physics, physics),
+                          json + "\n");
+    char buf[128];
+    std::snprintf(buf, sizeof buf, "\"%s\":{\"mean\":%.6g,\"ci95\":%.6g}", pol.c_str(),
+                  r.episodes.mean, r.episodes.half_width);
+    const char* sep = results.empty() ? "" : ",";
+    policies_json.append(sep).append("\"" + pol + "\":").append(json);
+    summary_json.append(sep).append(buf);
+    results.push_back(std::move(r));
+  }
+  // --policy all: also the mean over every episode of every body, with its 95% CI.
+  const std::string json = a.policy == "all" ? "{\"policies\":{" + policies_json +
+                                                   "},\"summary\":{" + summary_json + "}}"
+                                             : rl::eval_json(results[0]);
+  if (!a.out.empty()) rl::write_text_file(a.out, json + "\n");
+  const std::string source = a.run.empty() ? a.weights : a.run;
+  if (a.json) {
+    std::printf("%s\n", json.c_str());
+  } else if (a.policy != "all") {
+    std::printf("%s split, %s policy, %d episodes each on %s (%s)\n%s", results[0].split.c_str(),
+                a.policy.c_str(), a.episodes, sim::physics_name(physics), source.c_str(),
+                rl::eval_table(results[0]).c_str());
+  } else {
+    std::printf("%s split, %d episodes of up to %d steps per body on %s (%s)\n%s",
+                results[0].split.c_str(), a.episodes, a.max_episode_steps,
+                sim::physics_name(physics), source.c_str(),
+                rl::side_by_side_table(results).c_str());
+  }
+}
+
 void add_eval_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "eval",
       "Evaluate a run or exported weights: deterministic episodes, mean return and 95% CI per "
       "morphology; --policy all puts the actor beside the random and zero policies");
-  struct Args {
-    std::string run, weights, task, split = "test", policy = "actor", out, physics;
-    std::vector<std::string> morphs;
-    int episodes = 10, threads = 2, max_episode_steps = rl::kBenchmarkEpisodeSteps;
-    bool json = false;
-    uint64_t seed = 1'000'003;
-  };
-  auto a = std::make_shared<Args>();
+  auto a = std::make_shared<EvalArgs>();
   auto* run_opt = cmd->add_option("--run", a->run, "run directory");
   auto* w_opt = cmd->add_option("--weights", a->weights,
                                 "actor safetensors (any family) instead of a run; the bodies "
@@ -147,77 +226,7 @@ void add_eval_command(CLI::App& app) {
   cmd->add_option("--out", a->out, "also write the JSON to this file");
   add_physics_option(cmd, a->physics,
                      "default: the run's; another one is a cross-physics zero-shot test");
-  cmd->callback([a]() {
-    if (a->run.empty() && a->weights.empty())
-      throw std::invalid_argument("eval needs --run DIR or --weights FILE");
-    const sim::Physics physics = rl::choose_physics(a->physics, a->run);
-    const sim::Physics run_physics = a->run.empty() ? physics : rl::choose_physics("", a->run);
-    omp_set_num_threads(a->threads);
-    // The bodies: the run's split, a task's split, or an explicit list.
-    std::vector<morph::Morphology> morphs;
-    if (!a->morphs.empty()) {
-      for (const auto& m : a->morphs) morphs.push_back(morph::resolve_morphology(m));
-    } else {
-      rl::Td3Config cfg;
-      if (!a->run.empty()) {
-        cfg = rl::read_run_config(a->run);
-      } else if (a->task.empty()) {
-        throw std::invalid_argument("eval --weights needs --task T (with --split) or --morphs");
-      } else {
-        cfg.task = a->task;
-      }
-      morphs = rl::split_morphologies(cfg, a->split);
-    }
-    std::unique_ptr<policy::Network<float>> actor;
-    const bool need_actor = a->policy == "actor" || a->policy == "all";
-    if (need_actor && !a->run.empty()) actor = rl::load_policy(a->run);
-    if (need_actor && !a->weights.empty()) actor = rl::load_actor_weights(a->weights);
-    const std::vector<std::string> policies =
-        a->policy == "all" ? std::vector<std::string>{"actor", "random", "zero"}
-                           : std::vector<std::string>{a->policy};
-    std::vector<rl::EvalResult> results;
-    std::string policies_json, summary_json;
-    for (const std::string& pol : policies) {
-      rl::EvalOptions opt;
-      opt.policy = pol;
-      opt.episodes = a->episodes;
-      opt.seed = a->seed;
-      opt.threads = a->threads;
-      opt.max_episode_steps = a->max_episode_steps;
-      opt.physics = physics;
-      rl::EvalResult r = rl::evaluate(pol == "actor" ? actor.get() : nullptr, morphs, opt);
-      r.split = a->morphs.empty() ? a->split : "morphs";
-      const std::string json = rl::eval_json(r);
-      if (!a->run.empty() && a->morphs.empty())
-        rl::write_text_file(a->run + "/" + rl::eval_file_name(a->split, pol, run_physics, physics),
-                            json + "\n");
-      char buf[128];
-      std::snprintf(buf, sizeof buf, "\"%s\":{\"mean\":%.6g,\"ci95\":%.6g}", pol.c_str(),
-                    r.episodes.mean, r.episodes.half_width);
-      const char* sep = results.empty() ? "" : ",";
-      policies_json.append(sep).append("\"" + pol + "\":").append(json);
-      summary_json.append(sep).append(buf);
-      results.push_back(std::move(r));
-    }
-    // --policy all: also the mean over every episode of every body, with its 95% CI.
-    const std::string json = a->policy == "all" ? "{\"policies\":{" + policies_json +
-                                                      "},\"summary\":{" + summary_json + "}}"
-                                                : rl::eval_json(results[0]);
-    if (!a->out.empty()) rl::write_text_file(a->out, json + "\n");
-    const std::string source = a->run.empty() ? a->weights : a->run;
-    if (a->json) {
-      std::printf("%s\n", json.c_str());
-    } else if (a->policy != "all") {
-      std::printf("%s split, %s policy, %d episodes each on %s (%s)\n%s", results[0].split.c_str(),
-                  a->policy.c_str(), a->episodes, sim::physics_name(physics), source.c_str(),
-                  rl::eval_table(results[0]).c_str());
-    } else {
-      std::printf("%s split, %d episodes of up to %d steps per body on %s (%s)\n%s",
-                  results[0].split.c_str(), a->episodes, a->max_episode_steps,
-                  sim::physics_name(physics), source.c_str(),
-                  rl::side_by_side_table(results).c_str());
-    }
-  });
+  cmd->callback([a]() { run_eval(*a); });
 }
 
 // anymorph probe critic: the critic's dQ/da against finite differences of Q.

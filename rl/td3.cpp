@@ -62,13 +62,15 @@ namespace {
 policy::ModelConfig preset_config(const std::string& preset) {
   if (preset == "paper") return policy::ModelConfig::paper();
   if (preset == "small") return policy::ModelConfig::small();
+  if (preset == "medium") return policy::ModelConfig::medium();
   if (preset == "tiny") {
     // For tests and smoke runs only: every code path of the paper model at a negligible cost.
     policy::ModelConfig c = policy::ModelConfig::small();
     c.D = 8, c.M = 8, c.d_model = 16, c.heads = 2, c.ff = 32, c.layers = 1;
     return c;
   }
-  throw std::invalid_argument("unknown preset '" + preset + "' (expected paper, small or tiny)");
+  throw std::invalid_argument("unknown preset '" + preset +
+                              "' (expected paper, medium, small or tiny)");
 }
 }  // namespace
 
@@ -87,6 +89,9 @@ policy::NetworkSpec network_spec_for(const Td3Config& cfg, int max_children) {
   if (cfg.preset == "paper") {
     s.amorpheus = policy::AmorpheusConfig::paper();
     s.smp = policy::SmpConfig::paper();
+  } else if (cfg.preset == "medium") {
+    s.amorpheus = policy::AmorpheusConfig::medium();
+    s.smp = policy::SmpConfig::medium();
   } else if (cfg.preset == "small") {
     s.amorpheus = policy::AmorpheusConfig::small();
     s.smp = policy::SmpConfig::small();

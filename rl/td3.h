@@ -23,8 +23,9 @@ struct Td3Config {
   std::string task = "cheetahs";    // benchmark task (morphologies/tasks.h)
   std::vector<std::string> morphs;  // explicit training morphologies (overrides the task)
   std::string model = "anymorph";   // family: anymorph, amorpheus or smp (policy/models/families.h)
-  std::string preset = "small";     // model size: "paper", "small" or "tiny" (model_config_for)
-  std::string physics = "bullet";   // physics engine: bullet or mujoco (sim/physics.h)
+  std::string preset =
+      "small";  // model size: "paper", "medium", "small" or "tiny" (model_config_for)
+  std::string physics = "bullet";  // physics engine: bullet or mujoco (sim/physics.h)
   // Critic family (effective_critic): "auto" pairs the AnyMorph actor with Amorpheus's limb
   // critic, as the authors' runs did, and each baseline with its own; "anymorph" is the token
   // critic (docs/method.md, Token critic), which did not learn in our budgets; empty is the
@@ -91,7 +92,7 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("task", c.task, "benchmark task whose train split is trained on");
   v("morphs", c.morphs, "training morphologies (names or MJCF paths), instead of the task's");
   v("model", c.model, "policy family: anymorph, amorpheus or smp");
-  v("preset", c.preset, "model size: paper or small");
+  v("preset", c.preset, "model size: paper, medium (d 64, 2+2 layers) or small");
   v("physics", c.physics,
     "physics engine: bullet, or mujoco (MuJoCo 2.2, the physics of the published numbers)");
   v("critic", c.critic,

@@ -46,6 +46,8 @@ struct AmorpheusConfig {
   static AmorpheusConfig paper() { return {}; }
   // CPU-scale runs: the same shape as ModelConfig::small (d 32, 2 heads, ff 64, 1 layer).
   static AmorpheusConfig small() { return {morph::kObsPerBody, 32, 2, 64, 1}; }
+  // The same shape as ModelConfig::medium (d 64, 2 heads, ff 128, 2 layers).
+  static AmorpheusConfig medium() { return {morph::kObsPerBody, 64, 2, 128, 2}; }
   void validate() const;  // throws std::invalid_argument naming the bad field
   bool operator==(const AmorpheusConfig&) const = default;
 };

@@ -65,6 +65,9 @@ struct ModelConfig {
   // architecture: token embeddings, phi over 0.1 ... 1000 (16 frequencies), encoder,
   // cross-attending decoder, head.
   static ModelConfig small() { return {4096, 512, 16, 32, 32, 2, 64, 1}; }
+  // Between the two, for the capacity question of docs/defaults.md: small's tokens and phi,
+  // twice its width (d 64, ff 128) and 2+2 layers.
+  static ModelConfig medium() { return {4096, 512, 16, 32, 64, 2, 128, 2}; }
   void validate() const;  // throws std::invalid_argument naming the bad field
   bool operator==(const ModelConfig&) const = default;
 };

@@ -46,6 +46,8 @@ struct SmpConfig {
   static SmpConfig paper() { return {}; }
   // CPU-scale runs: the (400, 300) MLPs, which are ~95% of SMP's arithmetic, become (64, 64).
   static SmpConfig small() { return {morph::kObsPerBody, 32, 64, 64, 64, 2}; }
+  // Between the two: (128, 128) top-down MLPs.
+  static SmpConfig medium() { return {morph::kObsPerBody, 32, 64, 128, 128, 2}; }
   void validate() const;  // throws std::invalid_argument naming the bad field
   bool operator==(const SmpConfig&) const = default;
 };

@@ -200,6 +200,28 @@ TEST_CASE("the training defaults are the settings that learned (docs/defaults.md
   CHECK(rl::effective_grad_clip(c) == 0.1);
 }
 
+TEST_CASE("the medium preset sits between small and paper in every family") {
+  rl::Td3Config c;
+  c.preset = "medium";
+  const policy::NetworkSpec s = rl::network_spec_for(c, 2);
+  CHECK(s.anymorph.d_model == 64);
+  CHECK(s.anymorph.ff == 128);
+  CHECK(s.anymorph.layers == 2);
+  CHECK(s.anymorph.D == policy::ModelConfig::small().D);  // tokens and phi as small's
+  CHECK(s.anymorph.M == policy::ModelConfig::small().M);
+  CHECK(s.amorpheus.d_model == 64);
+  CHECK(s.amorpheus.layers == 2);
+  CHECK(s.smp.hidden1 == 128);
+  CHECK(s.smp.hidden2 == 128);
+  for (const char* p : {"small", "medium", "paper"}) {
+    c.preset = p;
+    CHECK_NOTHROW(rl::network_spec_for(c, 2));
+  }
+  CHECK(rl::network_spec_for(c, 2).anymorph.d_model > 64);
+  c.preset = "huge";
+  CHECK_THROWS_WITH(rl::network_spec_for(c, 2), Catch::Contains("expected paper, medium"));
+}
+
 TEST_CASE("a baseline run resumed from its checkpoint reaches the same weights") {
   for (const std::string model : {"amorpheus", "smp"}) {
     INFO(model);

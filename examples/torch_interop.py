@@ -13,6 +13,7 @@ with torch.nn.Transformer's post-norm layers (ReLU, no dropout, final norms).
 """
 
 import argparse
+import math
 import os
 import sys
 
@@ -28,9 +29,10 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 class AnyMorphActor(nn.Module):
     """The actor, its parameters named as anymorph's safetensors names them."""
 
-    def __init__(self, V_obs, V_act, D, M, d, heads, ff, layers):
+    def __init__(self, V_obs, V_act, D, M, d, heads, ff, layers, obs_k_max=1000.0):
         super().__init__()
         self.M = M
+        self.obs_k_max = obs_k_max
         self.obs_embedding = nn.Embedding(V_obs, D)
         self.act_embedding = nn.Embedding(V_act, D)
         self.obs_proj = nn.Linear(D + M, d)
@@ -47,7 +49,9 @@ class AnyMorphActor(nn.Module):
         # already off by ~1e-4 rad); the features are then float.
         x = x.double()
         i = torch.arange(self.M // 2, dtype=torch.float64)
-        k = 0.1 * torch.pow(torch.tensor(10.0, dtype=torch.float64), 4.0 * i / (self.M // 2 - 1))
+        # M/2 frequencies spaced evenly in log from 0.1 to the top one (the paper's: 1000).
+        decades = 4.0 if self.obs_k_max == 1000 else math.log10(self.obs_k_max / 0.1)
+        k = 0.1 * torch.pow(torch.tensor(10.0, dtype=torch.float64), decades * i / (self.M // 2 - 1))
         z = x.unsqueeze(-1) * k
         return torch.stack([torch.cos(z), torch.sin(z)], -1).flatten(-2).float()
 
@@ -66,7 +70,8 @@ def torch_actor_from(actor):
     if md.get("model", "anymorph") != "anymorph":
         sys.exit(f"this example builds AnyMorph; the file holds a {md['model']} actor")
     net = AnyMorphActor(*(int(md[k]) for k in ("V_obs", "V_act", "D", "M", "d", "heads", "ff",
-                                               "layers")))
+                                               "layers")),
+                        obs_k_max=float(md.get("obs_k_max", 1000)))
     # Weights by name, both ways: anymorph's dict -> torch, strict (every name, every shape).
     net.load_state_dict({k: torch.from_numpy(v.copy()) for k, v in actor.state_dict().items()})
     return net.eval()
@@ -108,7 +113,7 @@ def main():
     ok = compare("loaded weights")
     # The other way: change the weights in PyTorch (one gradient step pushing every action
     # towards 0.5), hand them back to anymorph as a dict of arrays by name, compare again.
-    opt = torch.optim.SGD(net.parameters(), lr=0.01)
+    opt = torch.optim.SGD(net.parameters(), lr=0.001)
     loss = ((net(obs_ids, act_ids, torch.from_numpy(states)) - 0.5) ** 2).mean()
     loss.backward()
     opt.step()

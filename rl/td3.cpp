@@ -77,6 +77,7 @@ policy::ModelConfig preset_config(const std::string& preset) {
 policy::ModelConfig model_config_for(const Td3Config& cfg) {
   policy::ModelConfig c = preset_config(cfg.preset);
   c.act_k_max = cfg.critic_act_k_max;
+  c.obs_k_max = cfg.obs_k_max;
   c.validate();
   return c;
 }

@@ -23,9 +23,8 @@ struct Td3Config {
   std::string task = "cheetahs";    // benchmark task (morphologies/tasks.h)
   std::vector<std::string> morphs;  // explicit training morphologies (overrides the task)
   std::string model = "anymorph";   // family: anymorph, amorpheus or smp (policy/models/families.h)
-  std::string preset =
-      "small";  // model size: "paper", "medium", "small" or "tiny" (model_config_for)
-  std::string physics = "bullet";  // physics engine: bullet or mujoco (sim/physics.h)
+  std::string preset = "small";     // "paper", "medium", "small" or "tiny" (model_config_for)
+  std::string physics = "bullet";   // physics engine: bullet or mujoco (sim/physics.h)
   // Critic family (effective_critic): "auto" pairs the AnyMorph actor with Amorpheus's limb
   // critic, as the authors' runs did, and each baseline with its own; "anymorph" is the token
   // critic (docs/method.md, Token critic), which did not learn in our budgets; empty is the
@@ -33,6 +32,9 @@ struct Td3Config {
   std::string critic = "auto";
   // Token critic only: top phi frequency of its action features (policy::ModelConfig::act_k_max).
   double critic_act_k_max = 1000;
+  // AnyMorph actor and token critic: top phi frequency of the observation features
+  // (policy::ModelConfig::obs_k_max).
+  double obs_k_max = 1000;
   int64_t total_steps = 300'000;  // environment steps, summed over morphologies
   uint64_t seed = 0;
   int threads = 2;                    // environment and learner threads
@@ -100,6 +102,8 @@ void visit_fields(Cfg& c, Visitor&& v) {
     "critic), amorpheus, smp, or empty (the model's own)");
   v("critic_act_k_max", c.critic_act_k_max,
     "token critic: top phi frequency of the action features (the paper: 1000)");
+  v("obs_k_max", c.obs_k_max,
+    "AnyMorph: top phi frequency of the observation features (the paper: 1000)");
   v("steps", c.total_steps, "environment steps, summed over morphologies");
   v("seed", c.seed, "random seed");
   v("threads", c.threads, "threads for environments and learner");

@@ -185,7 +185,9 @@ void resume_from_checkpoint(Run& run) {
     throw std::runtime_error("cannot resume " + dir +
                              ": the checkpoint was written with another configuration (see " + dir +
                              "/config.toml); only --steps may change on resume");
-  if (ck.has("network") && ck.get("network") != run.network_record)
+  // Compared as parsed specs, so that a record from before a field existed reads as its default.
+  if (ck.has("network") && policy::spec_to_string(policy::spec_from_string(
+                               ck.get("network"), dir)) != run.network_record)
     throw std::runtime_error("cannot resume " + dir +
                              ": the checkpoint's network differs from this run's:\n" +
                              ck.get("network") + "versus\n" + run.network_record);

@@ -266,6 +266,9 @@ void save_model(const std::string& path, const Model<T>& model, DType dtype) {
   write_config_metadata(model.config(), st.metadata);
   // The actor has no action features: act_k_max is the critic's alone.
   if (model.kind() == Kind::Actor) st.metadata.erase("act_k_max");
+  // A file without the key means the paper's observation frequencies, so such files keep the
+  // bytes they had before the key existed.
+  if (model.config().obs_k_max == kPhiMaxFrequency) st.metadata.erase("obs_k_max");
   for (const TensorSpec& s : model.tensors().specs())
     st.add(s.name, dtype, s.shape, model.params().data() + s.offset);
   write_safetensors(path, st);

@@ -57,6 +57,9 @@ void ModelConfig::validate() const {
   if (!(act_k_max > kPhiMinFrequency) || !std::isfinite(act_k_max))
     throw std::invalid_argument("model: act_k_max = " + std::to_string(act_k_max) +
                                 " must be finite and above 0.1");
+  if (!(obs_k_max > kPhiMinFrequency) || !std::isfinite(obs_k_max))
+    throw std::invalid_argument("model: obs_k_max = " + std::to_string(obs_k_max) +
+                                " must be finite and above 0.1");
 }
 
 ModelLayout::ModelLayout(const ModelConfig& c, Kind k) : cfg(c), kind(k) {
@@ -344,7 +347,7 @@ void Model<T>::rows_pass(Matmul mm, Pass<T>& ws, const Inputs<T>& in, T* out,
   team_in.rows(B, Ns, [&](std::size_t r, int n) {
     T* xo = ws.xo.data() + r * wo;
     embedding_rows(ws.xo.data(), wo, obs_ids, Ns, r, n, P, L.obs_embedding);
-    phi_forward(xo + D, wo, in.state + r, n, M);
+    phi_forward(xo + D, wo, in.state + r, n, M, c.obs_k_max);
     linear_forward(mm, ws.src0.data() + r * d, xo, P, L.obs_proj, n);
     layernorm_forward(ws.src.data() + r * d, ws.src_m.data() + r, ws.src_s.data() + r,
                       ws.src0.data() + r * d, P, L.obs_norm, n);
@@ -459,7 +462,8 @@ void Model<T>::backward_pass(Matmul mm, Pass<T>& ws, const T* dout, const Backwa
             P + L.obs_proj.w, L.obs_proj.in, 1, false, nullptr, ws.dxo.data(), wo);
   }
   if (dP) embedding_backward(dP, ws.dxo.data(), wo, ws.obs_ids.data(), Ns, B, L.obs_embedding);
-  if (req.d_state) phi_backward(req.d_state, ws.dxo.data() + D, wo, ws.xo.data() + D, wo, Rs, M);
+  if (req.d_state)
+    phi_backward(req.d_state, ws.dxo.data() + D, wo, ws.xo.data() + D, wo, Rs, M, c.obs_k_max);
 }
 
 template <class T>

@@ -50,11 +50,15 @@ struct ModelConfig {
   // 1000 makes dQ/da, the actor's only signal, oscillate with the action; a few rad keeps it
   // smooth.
   double act_k_max = 1000;
+  // Top phi frequency of the observation features (the paper's 1000): above a few rad per unit,
+  // a feature changes sign between nearby states and the first layers must learn to ignore it.
+  double obs_k_max = 1000;
 
   template <class Self, class Visit>
   static void fields(Self& c, Visit&& v) {
     v("V_obs", c.V_obs), v("V_act", c.V_act), v("D", c.D), v("M", c.M), v("d", c.d_model);
     v("heads", c.heads), v("ff", c.ff), v("layers", c.layers), v("act_k_max", c.act_k_max);
+    v("obs_k_max", c.obs_k_max);
   }
 
   // The paper's sizes (Table "model hyperparameters").

@@ -537,6 +537,42 @@ TEST_CASE("actor and critic backward match finite differences", "[layers][model]
   }
 }
 
+TEST_CASE("the observation features' top frequency reaches the forward and the state gradient",
+          "[layers][model]") {
+  ModelConfig cfg{20, 9, 4, 8, 8, 2, 10, 1};
+  const std::vector<int64_t> obs = {3, 7, 0, 19, 7}, act = {8, 2, 5};
+  const int B = 2;
+  std::mt19937_64 g(11);
+  const std::vector<double> state0 = randn(B * 5, g, 0.5);
+  std::vector<double> out_paper(B * 3), out_low(B * 3);
+  for (double k_max : {1000.0, 5.0}) {
+    cfg.obs_k_max = k_max;
+    Model<double> m(cfg, Kind::Actor);
+    m.init(5);
+    for (double& p : m.params()) p *= 4;  // so that the head's output is not negligible
+    Workspace<double> ws;
+    std::vector<double> state = state0, cot = randn(B * 3, g), out(B * 3);
+    auto loss = [&] {
+      m.forward(ws, {obs, act, state.data(), nullptr, B}, out.data());
+      return dot(out, cot);
+    };
+    loss();
+    (k_max == 1000 ? out_paper : out_low) = out;
+    m.zero_grad();
+    std::vector<double> ds(state.size(), 0.0);
+    BackwardRequest<double> req;
+    req.d_state = ds.data();
+    m.backward(ws, cot.data(), req);
+    if (k_max == 5) check_gradient("actor d(state), k_max 5", state, ds, loss, 1e-6, 300, 1e-7);
+  }
+  // Same weights, other features: the outputs must differ.
+  double diff = 0;
+  for (int i = 0; i < B * 3; ++i) diff = std::max(diff, std::abs(out_paper[i] - out_low[i]));
+  CHECK(diff > 1e-6);
+  cfg.obs_k_max = 0.05;
+  CHECK_THROWS_WITH(cfg.validate(), Catch::Contains("obs_k_max"));
+}
+
 TEST_CASE("model forward rejects bad inputs with a clear message", "[model]") {
   Model<double> m(ModelConfig{20, 9, 4, 8, 8, 2, 10, 1}, Kind::Critic);
   Workspace<double> ws;

@@ -51,6 +51,22 @@ TEST_CASE("model checkpoints round trip with PyTorch names and metadata", "[safe
   std::filesystem::remove(p);
 }
 
+TEST_CASE("an actor's observation top frequency travels with its weights", "[safetensors]") {
+  ModelConfig c = kCfg;
+  c.obs_k_max = 7.5;
+  Model<double> m(c, Kind::Actor);
+  m.init(3);
+  const std::string p = tmp_path("obs_kmax.safetensors");
+  save_model(p, m, DType::F64);
+  SafeTensors st = read_safetensors(p);
+  CHECK(st.metadata.at("obs_k_max") == "7.5");
+  CHECK(checkpoint_config(st, p).first.obs_k_max == 7.5);
+  // Files from before the key existed hold the paper's frequencies.
+  st.metadata.erase("obs_k_max");
+  CHECK(checkpoint_config(st, p).first.obs_k_max == 1000);
+  std::filesystem::remove(p);
+}
+
 TEST_CASE("a critic's action top frequency travels with its weights", "[safetensors]") {
   ModelConfig c = kCfg;
   c.act_k_max = 2.5;

@@ -222,6 +222,19 @@ TEST_CASE("the medium preset sits between small and paper in every family") {
   CHECK_THROWS_WITH(rl::network_spec_for(c, 2), Catch::Contains("expected paper, medium"));
 }
 
+TEST_CASE("a checkpoint's network record from before obs_k_max reads as the paper's value") {
+  // Resuming compares the records as parsed specs (rl/trainer.cpp): an older run still resumes.
+  const std::string rec = policy::spec_to_string(rl::network_spec_for(rl::Td3Config{}, 2));
+  const auto at = rec.find("obs_k_max = 1000\n");
+  REQUIRE(at != std::string::npos);
+  const std::string older =
+      rec.substr(0, at) + rec.substr(at + std::string("obs_k_max = 1000\n").size());
+  CHECK(policy::spec_to_string(policy::spec_from_string(older, "older")) == rec);
+  rl::Td3Config low;
+  low.obs_k_max = 10;
+  CHECK(policy::spec_to_string(rl::network_spec_for(low, 2)) != rec);
+}
+
 TEST_CASE("a baseline run resumed from its checkpoint reaches the same weights") {
   for (const std::string model : {"amorpheus", "smp"}) {
     INFO(model);

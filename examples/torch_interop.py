@@ -111,9 +111,10 @@ def main():
 
     before = actor.act(env, states)
     ok = compare("loaded weights")
-    # The other way: change the weights in PyTorch (one gradient step pushing every action
-    # towards 0.5), hand them back to anymorph as a dict of arrays by name, compare again.
-    opt = torch.optim.SGD(net.parameters(), lr=0.001)
+    # The other way: change the weights in PyTorch (one small gradient step pushing every action
+    # towards 0.5), hand them back to anymorph as a dict of arrays by name, compare again. A large
+    # step saturates the actions and amplifies float rounding past the tolerance.
+    opt = torch.optim.SGD(net.parameters(), lr=1e-4)
     loss = ((net(obs_ids, act_ids, torch.from_numpy(states)) - 0.5) ** 2).mean()
     loss.backward()
     opt.step()

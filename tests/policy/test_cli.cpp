@@ -146,7 +146,7 @@ TEST_CASE("bench policy and bench gemm report the matmul precision they ran", "[
   const Run g = run("bench gemm --reps 1");
   INFO(g.out);
   CHECK(g.code == 0);
-  // one row per product shape, each with four positive timings and rates
+  // one row per product shape, each with two timings and two rates
   int rows = 0;
   std::istringstream lines(g.out);
   for (std::string line; std::getline(lines, line);) {
@@ -155,7 +155,10 @@ TEST_CASE("bench policy and bench gemm report the matmul precision they ran", "[
     for (std::string w; ws >> w;) f.push_back(w);
     if (f.size() < 8 || f[0] == "product" || f[0] == "gemm") continue;
     const std::size_t n = f.size();
-    for (std::size_t i = n - 4; i < n; ++i) CHECK(std::atof(f[i].c_str()) > 0);
+    // Times must be positive; rates are printed to 0.1 GFLOP/s, which a starved sanitizer
+    // build can round to 0.0.
+    for (std::size_t i : {n - 4, n - 2}) CHECK(std::atof(f[i].c_str()) > 0);
+    for (std::size_t i : {n - 3, n - 1}) CHECK(std::atof(f[i].c_str()) >= 0);
     ++rows;
   }
   CHECK(rows == 8);

@@ -257,6 +257,21 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
   int robot_link(const btMultiBodySolverConstraint& row) const {
     return row.m_multiBodyA ? row.m_linkA : row.m_multiBodyB ? row.m_linkB : -1;
   }
+  // One row made soft: regulariser R from the impedance and the row's weight w, target the
+  // velocity at the start of the step damped by B and pulled back by stiffness K over depth d
+  // (K = 0 for friction rows). One expression for both kinds, so that they round alike.
+  void soften_row(btMultiBodySolverConstraint& row, double imp, double w, double h, double B,
+                  double K, double d) const {
+    const btScalar* v_pre =
+        (row.m_multiBodyA ? row.m_multiBodyA : row.m_multiBodyB)->getVelocityVector();
+    const double A = 1 / row.m_jacDiagABInv;
+    const double R = std::max(1e-15, (1 - imp) / imp * w);
+    const double inv = 1 / (A + R);
+    const double vp = row_dot(row, v_pre, v_pre), vo = row_dot(row, v_old_->data(), v_old_->data());
+    row.m_jacDiagABInv = inv;
+    row.m_cfm = R * inv;
+    row.m_rhs = (-vp + (1 - h * B) * vo - h * K * imp * d) * inv;
+  }
   // Bullet's hard contact rows made MuJoCo's soft ones (SoftContact), the same pass on both
   // paths so that they stay equal bit for bit. A row Bullet disabled (no Jacobian: the idle
   // friction row) stays so; a point farther than the margin exerts nothing, as in MuJoCo.
@@ -283,16 +298,7 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
       }
       const double imp = sc.impedance(dist);
       imp_[i] = imp;
-      const btScalar* v_pre =
-          (row.m_multiBodyA ? row.m_multiBodyA : row.m_multiBodyB)->getVelocityVector();
-      const double A = 1 / row.m_jacDiagABInv;
-      const double R = std::max(1e-15, (1 - imp) / imp * sc.wn);
-      const double inv = 1 / (A + R);
-      const double vp = row_dot(row, v_pre, v_pre),
-                   vo = row_dot(row, v_old_->data(), v_old_->data());
-      row.m_jacDiagABInv = inv;
-      row.m_cfm = R * inv;
-      row.m_rhs = (-vp + (1 - h * sc.B) * vo - h * sc.K * imp * (dist - sc.margin)) * inv;
+      soften_row(row, imp, sc.wn, h, sc.B, sc.K, dist - sc.margin);
     }
     for (int i = 0; i < m_multiBodyFrictionContactConstraints.size(); ++i) {
       btMultiBodySolverConstraint& row = m_multiBodyFrictionContactConstraints[i];
@@ -307,16 +313,7 @@ class FloorContactSolver final : public btMultiBodyConstraintSolver {
         continue;
       }
       const SoftContact& sc = soft_[link];
-      const btScalar* v_pre =
-          (row.m_multiBodyA ? row.m_multiBodyA : row.m_multiBodyB)->getVelocityVector();
-      const double A = 1 / row.m_jacDiagABInv;
-      const double R = std::max(1e-15, (1 - imp) / imp * sc.wt);
-      const double inv = 1 / (A + R);
-      const double vp = row_dot(row, v_pre, v_pre),
-                   vo = row_dot(row, v_old_->data(), v_old_->data());
-      row.m_jacDiagABInv = inv;
-      row.m_cfm = R * inv;
-      row.m_rhs = (-vp + (1 - h * sc.B) * vo) * inv;
+      soften_row(row, imp, sc.wt, h, sc.B, 0, 0);
     }
   }
 

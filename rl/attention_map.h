@@ -9,14 +9,18 @@
 
 #include "morphologies/morphology.h"
 #include "policy/models/anymorph.h"
+#include "policy/models/network.h"
 #include "sim/model.h"
+#include "sim/observation.h"
 #include "sim/physics.h"
 
 namespace anymorph::rl {
 
 // "<body>:<value>" for the 19 values of each body (docs/benchmark.md, Observations), bodies in
-// pre-order: x y z vx vy vz wx wy wz rx ry rz limb0..limb3 angle lo hi.
-std::vector<std::string> sensor_names(const sim::Model& m);
+// pre-order: x y z vx vy vz wx wy wz rx ry rz limb0..limb3, then angle lo hi (benchmark layout)
+// or angle velocity zero (restricted).
+std::vector<std::string> sensor_names(const sim::Model& m,
+                                      sim::Observation layout = sim::Observation::benchmark);
 // The motors' names in action order.
 std::vector<std::string> motor_names(const sim::Model& m);
 
@@ -30,6 +34,9 @@ struct AttentionMap {
   int length = 0;
 };
 
+// The actor must have cross-attention (AnyMorph); the episode uses its observation layout.
+AttentionMap attention_map(const policy::Network<float>& actor, const morph::Morphology& m,
+                           sim::Physics physics, uint64_t seed, int max_episode_steps);
 AttentionMap attention_map(const policy::Model<float>& actor, const morph::Morphology& m,
                            sim::Physics physics, uint64_t seed, int max_episode_steps);
 

@@ -65,7 +65,7 @@ CriticProbeResult probe_critic(const std::string& run_dir, const CriticProbeOpti
   out.act_k_max = cfg.critic_act_k_max;
   for (std::size_t k = 0; k < morphs.size(); ++k) {
     // The probe seeds its episodes itself, so the runner's own seed goes unused.
-    sim::VecEnv envs({morphs[k]}, 1, 0, {resolve(cfg).physics});
+    sim::VecEnv envs({morphs[k]}, 1, 0, {resolve(cfg).physics, resolve(cfg).observation});
     const MorphSpec spec = spec_of(envs.env(0), morphs[k]);
     const int B = opt.states, A = spec.act_dim();
     const std::vector<float> s = visited_states(learner, cfg, envs, spec, B, opt.seed + k);

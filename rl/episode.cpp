@@ -20,7 +20,8 @@ EpisodeTrace run_episode(const policy::Network<float>& actor, const morph::Morph
                          const EpisodeOptions& opt) {
   if (opt.max_steps < 1) throw std::invalid_argument("episode time limit must be at least 1 step");
   // The episode is seeded here (start below), so the runner's own seed goes unused.
-  sim::VecEnv envs({m}, 1, 0, sim::EnvOptions{opt.physics});
+  sim::VecEnv envs({m}, 1, 0,
+                   sim::EnvOptions{opt.physics, sim::parse_observation(actor.observation())});
   const sim::Env& env = envs.env(0);
   const MorphSpec spec = spec_of(env, m);
   const int S = spec.obs_dim(), A = spec.act_dim();

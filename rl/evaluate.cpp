@@ -30,11 +30,14 @@ EvalResult evaluate(const policy::Network<float>* actor,
   res.policy = opt.policy;
   res.physics = sim::physics_name(opt.physics);
   const std::unique_ptr<policy::NetWorkspace> ws = actor ? actor->make_workspace() : nullptr;
+  // The actor reads the layout it was trained on; random and zero ignore the observation.
+  const sim::Observation layout =
+      actor ? sim::parse_observation(actor->observation()) : sim::Observation::benchmark;
   for (std::size_t mi = 0; mi < morphs.size(); ++mi) {
     const int E = opt.episodes;
     // One env per episode; the episodes are seeded here, so the runner's own seed goes unused.
     sim::VecEnv envs(std::vector<morph::Morphology>(E, morphs[mi]), std::max(1, opt.threads), 0,
-                     sim::EnvOptions{opt.physics});
+                     sim::EnvOptions{opt.physics, layout});
     const MorphSpec spec = spec_of(envs.env(0), morphs[mi]);
     const int S = spec.obs_dim(), A = spec.act_dim();
     MorphEval me;

@@ -55,6 +55,11 @@ ResolvedTd3 resolve(const Td3Config& cfg) {
     throw std::invalid_argument(std::string("--physics: ") + e.what());
   }
   sim::require_physics(r.physics);
+  try {
+    r.observation = sim::parse_observation(cfg.observation);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string("--observation: ") + e.what());
+  }
   return r;
 }
 
@@ -136,8 +141,10 @@ Td3Learner::Td3Learner(const Td3Config& cfg, const policy::NetworkSpec& spec)
     throw std::invalid_argument("Td3Learner: the config names model " + cfg.model +
                                 ", the network spec " + spec.family);
   for (policy::Network<float>* n : {actor_.get(), actor_target_.get(), critic1_.get(),
-                                    critic2_.get(), critic1_target_.get(), critic2_target_.get()})
+                                    critic2_.get(), critic1_target_.get(), critic2_target_.get()}) {
     n->set_matmul_precision(td3_.matmul_precision);
+    n->set_observation(sim::observation_name(td3_.observation));
+  }
   actor_->init(cfg.seed * 4 + 1);
   critic1_->init(cfg.seed * 4 + 2);
   critic2_->init(cfg.seed * 4 + 3);

@@ -14,6 +14,7 @@
 #include "policy/models/families.h"
 #include "policy/nn/optim.h"
 #include "rl/replay.h"
+#include "sim/observation.h"
 #include "sim/physics.h"
 
 namespace anymorph::rl {
@@ -25,6 +26,9 @@ struct Td3Config {
   std::string model = "anymorph";   // family: anymorph, amorpheus or smp (policy/models/families.h)
   std::string preset = "small";     // "paper", "medium", "small" or "tiny" (model_config_for)
   std::string physics = "bullet";   // physics engine: bullet or mujoco (sim/physics.h)
+  // Observation layout (sim/observation.h): "benchmark" (docs/benchmark.md) or "restricted" (each
+  // joint's raw angle and velocity, as the authors' AnyMorph runs).
+  std::string observation = "benchmark";
   // Critic family (effective_critic): "auto" pairs the AnyMorph actor with Amorpheus's limb
   // critic, as the authors' runs did, and each baseline with its own; "anymorph" is the token
   // critic (docs/method.md, Token critic), which did not learn in our budgets; empty is the
@@ -76,7 +80,8 @@ struct ResolvedTd3 {
   std::string critic_family;  // anymorph, amorpheus or smp (Td3Config::critic resolved)
   double lr = 0;              // Adam learning rate (Td3Config::lr resolved)
   double grad_clip = 0;       // gradient-norm clip, 0: none (Td3Config::grad_clip resolved)
-  sim::Physics physics = sim::Physics::bullet;  // Td3Config::physics parsed
+  sim::Physics physics = sim::Physics::bullet;                 // Td3Config::physics parsed
+  sim::Observation observation = sim::Observation::benchmark;  // Td3Config::observation parsed
 };
 // Checks model, critic, update_order and matmul_precision and resolves them with lr and
 // grad_clip; throws an error naming the flag of the first bad field.
@@ -97,6 +102,9 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("preset", c.preset, "model size: paper, medium (d 64, 2+2 layers) or small");
   v("physics", c.physics,
     "physics engine: bullet, or mujoco (MuJoCo 2.2, the physics of the published numbers)");
+  v("observation", c.observation,
+    "observation layout: benchmark, or restricted (each joint's raw angle and velocity, as the "
+    "authors' AnyMorph runs)");
   v("critic", c.critic,
     "critic: auto (AnyMorph: Amorpheus's limb critic; baselines: their own), anymorph (token "
     "critic), amorpheus, smp, or empty (the model's own)");

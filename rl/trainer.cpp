@@ -143,7 +143,7 @@ struct Run {
         K(int(morphs.size())),
         // The rounds seed every episode themselves (collect_round), so the runner's own seed
         // stream goes unused.
-        envs(morphs, c.threads, 0, sim::EnvOptions{td3.physics}),
+        envs(morphs, c.threads, 0, sim::EnvOptions{td3.physics, td3.observation}),
         specs(make_specs(envs, morphs)),
         buffers(make_buffers(replay_capacity(cfg, K), specs)),
         // SMP's message slots come from the training bodies; the checkpoint and the exported

@@ -14,6 +14,7 @@ Env::Env(const morph::Morphology& m, EnvOptions options)
     : model_(std::make_unique<Model>(compile_model(m))),
       world_(make_engine(*model_, m, options.physics)),
       physics_(options.physics),
+      layout_(options.observation),
       obs_tokens_(morph::observation_tokens(m)) {
   const Model& md = *model_;
   const std::vector<int> act = morph::action_tokens(m);
@@ -34,7 +35,7 @@ Env::~Env() = default;
 
 void Env::refresh() {
   world_->kinematics(kin_);
-  observe(*model_, kin_, q_, obs_);
+  observe(*model_, layout_, kin_, q_, qdot_, obs_);
 }
 
 const std::vector<double>& Env::reset(uint64_t seed) {

@@ -12,6 +12,7 @@
 #include "morphologies/morphology.h"
 #include "sim/engine.h"
 #include "sim/model.h"
+#include "sim/observation.h"
 #include "sim/physics.h"
 
 namespace anymorph::sim {
@@ -27,6 +28,7 @@ struct StepResult {
 
 struct EnvOptions {
   Physics physics = Physics::bullet;
+  Observation observation = Observation::benchmark;
 };
 
 class Env {
@@ -39,6 +41,7 @@ class Env {
   const Model& model() const { return *model_; }
   const std::string& name() const { return model_->name; }
   Physics physics() const { return physics_; }
+  Observation observation_layout() const { return layout_; }
   int obs_size() const { return static_cast<int>(obs_.size()); }
   int act_size() const { return model_->nu; }
   // One token per observation value (19 per body) and per action value (template order).
@@ -70,12 +73,13 @@ class Env {
   std::unique_ptr<Model> model_;  // heap-held so the world's reference survives a move
   std::unique_ptr<Engine> world_;
   Physics physics_ = Physics::bullet;
+  Observation layout_ = Observation::benchmark;
   std::vector<int> obs_tokens_, act_tokens_;
   // State.
   std::vector<double> q_, qdot_;     // (nq)
   std::vector<double> ctrl_;         // (nu) clipped action of the current step
   std::vector<BodyKinematics> kin_;  // (nbody) derived from q_, qdot_
-  std::vector<double> obs_;          // (19 nbody) derived from kin_, q_
+  std::vector<double> obs_;          // (19 nbody) derived from kin_, q_, qdot_
   int steps_ = 0;
   bool done_ = false;
 };

@@ -3,8 +3,21 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <stdexcept>
+#include <string>
 
 namespace anymorph::sim {
+
+Observation parse_observation(std::string_view name) {
+  if (name == "benchmark") return Observation::benchmark;
+  if (name == "restricted") return Observation::restricted;
+  throw std::invalid_argument("unknown observation '" + std::string(name) +
+                              "' (choose benchmark or restricted)");
+}
+
+const char* observation_name(Observation o) {
+  return o == Observation::restricted ? "restricted" : "benchmark";
+}
 
 Eigen::Vector3d exp_map(const Eigen::Quaterniond& q_in) {
   Eigen::Quaterniond q = q_in.normalized();
@@ -15,8 +28,8 @@ Eigen::Vector3d exp_map(const Eigen::Quaterniond& q_in) {
   return v / s * (2 * std::atan2(s, q.w()));
 }
 
-void observe(const Model& m, std::span<const BodyKinematics> kin, std::span<const double> q,
-             std::span<double> out) {
+void observe(const Model& m, Observation layout, std::span<const BodyKinematics> kin,
+             std::span<const double> q, std::span<const double> qdot, std::span<double> out) {
   const double rad2deg = 180 / std::numbers::pi;
   const double torso_x = kin[0].pos.x();
   for (int b = 0; b < m.nbody; ++b) {
@@ -30,6 +43,12 @@ void observe(const Model& m, std::span<const BodyKinematics> kin, std::span<cons
     const Eigen::Vector3d e = exp_map(k.quat);
     for (int i = 0; i < 3; ++i) o[9 + i] = e[i];
     for (int i = 0; i < 4; ++i) o[12 + i] = m.limb_type[b] == i ? 1.0 : 0.0;
+    if (layout == Observation::restricted) {
+      o[16] = q[hinge_dof(b)];
+      o[17] = qdot[hinge_dof(b)];
+      o[18] = 0;
+      continue;
+    }
     if (b == 0) {
       o[16] = o[17] = o[18] = 0;
       continue;

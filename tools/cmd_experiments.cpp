@@ -206,12 +206,12 @@ void add_attention_command(CLI::App& app) {
     if (cfg.model != "anymorph")
       throw std::invalid_argument("attention maps are AnyMorph's cross-attention: " + a->run +
                                   " is a " + cfg.model + " run, which has none");
-    const policy::Model<float> actor = rl::load_actor(a->run);
+    const std::unique_ptr<policy::Network<float>> actor = rl::load_policy(a->run);
     const morph::Morphology m = morph::resolve_morphology(a->morph);
     const std::string out = a->out.empty() ? a->run + "/attention_" + m.name + ".png" : a->out;
     require_png(out, "--out");
     make_parent(out);
-    const rl::AttentionMap am = rl::attention_map(actor, m, rl::choose_physics(a->physics, a->run),
+    const rl::AttentionMap am = rl::attention_map(*actor, m, rl::choose_physics(a->physics, a->run),
                                                   a->seed, rl::kBenchmarkEpisodeSteps);
     rl::write_text_file(stem_of(out) + ".csv", rl::attention_csv(am));
     draw::plot_attention(am, out);

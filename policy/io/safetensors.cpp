@@ -259,7 +259,7 @@ void write_safetensors(const std::string& path, const SafeTensors& st) {
 }
 
 template <class T>
-void save_model(const std::string& path, const Model<T>& model, DType dtype) {
+SafeTensors model_safetensors(const Model<T>& model, DType dtype) {
   if (dtype == DType::I64) throw std::invalid_argument("save_model: weights are F32 or F64");
   SafeTensors st;
   st.metadata = {{"kind", kind_name(model.kind())}};
@@ -271,7 +271,14 @@ void save_model(const std::string& path, const Model<T>& model, DType dtype) {
   if (model.config().obs_k_max == kPhiMaxFrequency) st.metadata.erase("obs_k_max");
   for (const TensorSpec& s : model.tensors().specs())
     st.add(s.name, dtype, s.shape, model.params().data() + s.offset);
-  write_safetensors(path, st);
+  return st;
+}
+template SafeTensors model_safetensors<float>(const Model<float>&, DType);
+template SafeTensors model_safetensors<double>(const Model<double>&, DType);
+
+template <class T>
+void save_model(const std::string& path, const Model<T>& model, DType dtype) {
+  write_safetensors(path, model_safetensors(model, dtype));
 }
 template void save_model<float>(const std::string&, const Model<float>&, DType);
 template void save_model<double>(const std::string&, const Model<double>&, DType);

@@ -46,6 +46,9 @@ void write_safetensors(const std::string& path, const SafeTensors& st);
 // V_obs, V_act, D, M, d, heads, ff, layers (torch_ref.py's keys).
 template <class T>
 void save_model(const std::string& path, const Model<T>& model, DType dtype = DType::F32);
+// What save_model writes, before it is written (callers may add metadata).
+template <class T>
+SafeTensors model_safetensors(const Model<T>& model, DType dtype = DType::F32);
 // The config and kind a checkpoint describes: from __metadata__, or inferred from the shapes
 // (heads then defaults to 2, the paper's value).
 std::pair<ModelConfig, Kind> checkpoint_config(const SafeTensors& st, const std::string& path);

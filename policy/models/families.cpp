@@ -101,14 +101,16 @@ template NetworkSpec spec_of_network<double>(const Network<double>&);
 
 // --- files ---------------------------------------------------------------------------------------
 void save_network(const std::string& path, const Network<float>& net) {
-  if (const auto* a = dynamic_cast<const AnyMorphNetwork<float>*>(&net)) {
-    save_model(path, a->model(), DType::F32);  // the file AnyMorph has always written
-    return;
-  }
   SafeTensors st;
-  st.metadata = net.metadata();
-  for (const TensorSpec& s : net.tensors().specs())
-    st.add(s.name, DType::F32, s.shape, net.params().data() + s.offset);
+  if (const auto* a = dynamic_cast<const AnyMorphNetwork<float>*>(&net)) {
+    st = model_safetensors(a->model(), DType::F32);  // the file AnyMorph has always written
+  } else {
+    st.metadata = net.metadata();
+    for (const TensorSpec& s : net.tensors().specs())
+      st.add(s.name, DType::F32, s.shape, net.params().data() + s.offset);
+  }
+  // Files without the key mean the benchmark's layout, so they keep their bytes.
+  if (net.observation() != "benchmark") st.metadata["observation"] = net.observation();
   write_safetensors(path, st);
 }
 
@@ -176,6 +178,13 @@ std::unique_ptr<Network<float>> load_network(const std::string& path, const Kind
     }
   } catch (const std::invalid_argument& e) {  // a config's validate()
     throw std::runtime_error(path + ": " + e.what());
+  }
+  if (const auto o = st.metadata.find("observation"); o != st.metadata.end()) {
+    try {
+      net->set_observation(o->second);
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(path + ": __metadata__ 'observation': " + e.what());
+    }
   }
   if (expect && net->kind() != *expect)
     throw std::runtime_error(path + " holds a " + family + " " + kind_name(net->kind()) + ", not " +

@@ -125,7 +125,29 @@ class Network {
   // How float products round (gemm.h); `highest` unless set. Not saved with the weights.
   virtual MatmulPrecision matmul_precision() const = 0;
   virtual void set_matmul_precision(MatmulPrecision p) = 0;
+
+  // The observation layout the network reads (sim::Observation's name, kObservationLayouts):
+  // environments that feed it use this layout, and its file keeps it.
+  const std::string& observation() const { return observation_; }
+  void set_observation(const std::string& layout);
+
+ private:
+  std::string observation_ = "benchmark";
 };
+
+// The names of sim::Observation's layouts (policy does not depend on sim).
+inline constexpr const char* kObservationLayouts[] = {"benchmark", "restricted"};
+
+template <class T>
+void Network<T>::set_observation(const std::string& layout) {
+  for (const char* name : kObservationLayouts)
+    if (layout == name) {
+      observation_ = layout;
+      return;
+    }
+  throw std::invalid_argument("unknown observation layout '" + layout +
+                              "' (choose benchmark or restricted)");
+}
 
 // The plumbing the limb-based baselines share: a layout (config, kind, tensors) built from the
 // config, and flat parameter and gradient buffers over its tensors. A family derives from it and

@@ -36,10 +36,10 @@ class Env:
     """One anymorph body as a Gymnasium-style environment (use anymorph.make)."""
 
     def __init__(self, morph, physics="bullet", max_episode_steps=1000, seed=None,
-                 render_mode=None, width=640, height=420):
+                 render_mode=None, width=640, height=420, observation="benchmark"):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: anymorph renders 'rgb_array' only")
-        self._core = _core.CoreEnv(morph, physics, max_episode_steps)
+        self._core = _core.CoreEnv(morph, physics, max_episode_steps, observation)
         self._seed = _check_seed(seed, "make") if seed is not None else _entropy_seed()
         self._episode = 0
         self.render_mode = render_mode
@@ -103,6 +103,12 @@ class Env:
         return self._core.physics
 
     @property
+    def observation_layout(self):
+        """The observation layout: "benchmark", or "restricted" (each joint's raw angle and
+        velocity in values 17-18 of its body, 0 in value 19)."""
+        return self._core.observation_layout
+
+    @property
     def obs_tokens(self):
         """One token id per observation value (19 per body), int64."""
         return self._core.obs_tokens
@@ -151,9 +157,10 @@ class Env:
 class VectorEnv:
     """Many bodies stepped together, auto-resetting (use anymorph.make_vec)."""
 
-    def __init__(self, morphs, physics="bullet", max_episode_steps=1000, seed=None, threads=2):
+    def __init__(self, morphs, physics="bullet", max_episode_steps=1000, seed=None, threads=2,
+                 observation="benchmark"):
         morphs = list(morphs)
-        self._core = _core.CoreVecEnv(morphs, physics, max_episode_steps, threads)
+        self._core = _core.CoreVecEnv(morphs, physics, max_episode_steps, threads, observation)
         self.num_envs = self._core.num_envs
         self._seed = _check_seed(seed, "make_vec") if seed is not None else _entropy_seed()
         self._started = False
@@ -227,19 +234,27 @@ class VectorEnv:
         self.close()
         return False
 
+    @property
+    def observation_layout(self):
+        """The observation layout of every body: "benchmark" or "restricted"."""
+        return self._core.observation_layout
+
     def __repr__(self):
         return f"<anymorph.VectorEnv {self.num_envs} bodies: {', '.join(self.names)}>"
 
 
 def make(name_or_mjcf_path, physics="bullet", max_episode_steps=1000, seed=None,
-         render_mode=None, width=640, height=420):
+         render_mode=None, width=640, height=420, observation="benchmark"):
     """One environment: a benchmark name, an MJCF path, or an anymorph.Morphology.
-    seed=None draws one from the OS (as Gymnasium does); reset(seed=...) overrides it."""
-    return Env(name_or_mjcf_path, physics, max_episode_steps, seed, render_mode, width, height)
+    seed=None draws one from the OS (as Gymnasium does); reset(seed=...) overrides it.
+    observation: "benchmark" or "restricted"; an actor needs the layout it was trained on
+    (actor.observation_layout)."""
+    return Env(name_or_mjcf_path, physics, max_episode_steps, seed, render_mode, width, height,
+               observation)
 
 
 def make_vec(morphs=None, *, task=None, split="train", physics="bullet", max_episode_steps=1000,
-             seed=None, threads=2):
+             seed=None, threads=2, observation="benchmark"):
     """A vector env over a list of bodies (names, MJCF paths, Morphology objects), or over one
     split of a benchmark task: make_vec(task="cheetahs", split="train")."""
     if morphs is None:
@@ -252,4 +267,4 @@ def make_vec(morphs=None, *, task=None, split="train", physics="bullet", max_epi
         raise ValueError("make_vec: give a list of bodies or task=, not both")
     elif isinstance(morphs, (str, os.PathLike)):
         morphs = [morphs]
-    return VectorEnv(morphs, physics, max_episode_steps, seed, threads)
+    return VectorEnv(morphs, physics, max_episode_steps, seed, threads, observation)

@@ -43,13 +43,14 @@ class MorphHandle {
 MorphHandle to_morph(const py::handle& obj);
 MorphHandle resolve(const std::string& name_or_path);
 
-// sim::Env construction options from the `physics=` string (sim/physics.h): an unknown name is
-// a ValueError naming the choices, a backend this build lacks a RuntimeError naming its package.
+// sim::Env construction options from the `physics=` and `observation=` strings (sim/physics.h,
+// sim/observation.h): an unknown name is a ValueError naming the choices, a backend this build
+// lacks a RuntimeError naming its package.
 struct PhysicsChoice {
   std::string name = "bullet";
   sim::EnvOptions options;
 };
-PhysicsChoice parse_physics(const std::string& name);
+PhysicsChoice parse_physics(const std::string& name, const std::string& observation = "benchmark");
 
 // A read-only numpy view of `n` values at `data`, kept alive by `owner`.
 template <class T>

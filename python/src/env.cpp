@@ -13,8 +13,11 @@ namespace {
 
 class CoreEnv {
  public:
-  CoreEnv(MorphHandle h, const std::string& physics, int max_episode_steps)
-      : h_(std::move(h)), physics_(parse_physics(physics)), max_steps_(max_episode_steps) {
+  CoreEnv(MorphHandle h, const std::string& physics, int max_episode_steps,
+          const std::string& observation)
+      : h_(std::move(h)),
+        physics_(parse_physics(physics, observation)),
+        max_steps_(max_episode_steps) {
     if (max_episode_steps < 1 || max_episode_steps > sim::Rules{}.max_steps)
       throw std::invalid_argument(
           "morphology '" + h_.m->name + "': max_episode_steps must be in [1, " +
@@ -116,10 +119,12 @@ class CoreEnv {
 
 void init_env(py::module_& m) {
   py::class_<CoreEnv>(m, "CoreEnv", "one environment (use anymorph.make)")
-      .def(py::init([](const py::handle& morph, const std::string& physics, int max_steps) {
-             return std::make_unique<CoreEnv>(to_morph(morph), physics, max_steps);
+      .def(py::init([](const py::handle& morph, const std::string& physics, int max_steps,
+                       const std::string& observation) {
+             return std::make_unique<CoreEnv>(to_morph(morph), physics, max_steps, observation);
            }),
-           py::arg("morph"), py::arg("physics") = "bullet", py::arg("max_episode_steps") = 1000)
+           py::arg("morph"), py::arg("physics") = "bullet", py::arg("max_episode_steps") = 1000,
+           py::arg("observation") = "benchmark")
       .def("reset", &CoreEnv::reset, py::arg("seed"))
       .def("step", &CoreEnv::step, py::arg("action"))
       .def("render", &CoreEnv::render, py::arg("width") = 640, py::arg("height") = 420)
@@ -128,6 +133,9 @@ void init_env(py::module_& m) {
       .def_property_readonly("morphology", &CoreEnv::morph)
       .def_property_readonly("name", [](CoreEnv& e) { return e.morph().m->name; })
       .def_property_readonly("physics", &CoreEnv::physics)
+      .def_property_readonly(
+          "observation_layout",
+          [](CoreEnv& e) { return sim::observation_name(e.env().observation_layout()); })
       .def_property_readonly("max_episode_steps", &CoreEnv::max_episode_steps)
       .def_property_readonly("obs_size", [](CoreEnv& e) { return e.env().obs_size(); })
       .def_property_readonly("act_size", [](CoreEnv& e) { return e.env().act_size(); })

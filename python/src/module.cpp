@@ -10,10 +10,11 @@
 
 namespace anymorph::python {
 
-PhysicsChoice parse_physics(const std::string& name) {
+PhysicsChoice parse_physics(const std::string& name, const std::string& observation) {
   PhysicsChoice p;
   p.options.physics = sim::parse_physics(name);  // std::invalid_argument -> ValueError
-  sim::require_physics(p.options.physics);       // not compiled in: std::runtime_error
+  p.options.observation = sim::parse_observation(observation);
+  sim::require_physics(p.options.physics);  // not compiled in: std::runtime_error
   p.name = sim::physics_name(p.options.physics);
   return p;
 }

@@ -157,6 +157,9 @@ void init_policy(py::module_& m) {
       .def("save", &Actor::save, py::arg("path"), "Writes the weights as safetensors")
       .def_property_readonly("family", [](const Actor& a) { return a.net().family(); })
       .def_property_readonly(
+          "observation_layout", [](const Actor& a) { return a.net().observation(); },
+          "the observation layout it was trained on: feed it envs made with this observation=")
+      .def_property_readonly(
           "metadata", [](const Actor& a) { return a.net().metadata(); },
           "the sizes, as the safetensors __metadata__ holds them")
       .def_property_readonly("source", &Actor::source)

@@ -35,14 +35,14 @@ std::vector<morph::Morphology> bodies_of(const std::vector<MorphHandle>& hs) {
 class CoreVecEnv {
  public:
   CoreVecEnv(const std::vector<MorphHandle>& morphs, const std::string& physics,
-             int max_episode_steps, int threads)
+             int max_episode_steps, int threads, const std::string& observation)
       : morphs_(morphs), max_steps_(max_episode_steps) {
     if (morphs.empty()) throw std::invalid_argument("make_vec: no morphologies");
     if (max_episode_steps < 1 || max_episode_steps > sim::Rules{}.max_steps)
       throw std::invalid_argument("make_vec: max_episode_steps must be in [1, " +
                                   std::to_string(sim::Rules{}.max_steps) + "], got " +
                                   std::to_string(max_episode_steps));
-    vec_.emplace(bodies_of(morphs), threads, 0, parse_physics(physics).options);
+    vec_.emplace(bodies_of(morphs), threads, 0, parse_physics(physics, observation).options);
     const int n = num_envs();
     offset_.assign(n + 1, 0);
     for (int i = 0; i < n; ++i) offset_[i + 1] = offset_[i] + vec_->env(i).obs_size();
@@ -203,18 +203,21 @@ class CoreVecEnv {
 void init_vec_env(py::module_& m) {
   py::class_<CoreVecEnv>(m, "CoreVecEnv", "many environments (use anymorph.make_vec)")
       .def(py::init([](const py::sequence& morphs, const std::string& physics, int max_steps,
-                       int threads) {
+                       int threads, const std::string& observation) {
              std::vector<MorphHandle> hs;
              for (const py::handle& h : morphs) hs.push_back(to_morph(h));
-             return std::make_unique<CoreVecEnv>(hs, physics, max_steps, threads);
+             return std::make_unique<CoreVecEnv>(hs, physics, max_steps, threads, observation);
            }),
            py::arg("morphs"), py::arg("physics") = "bullet", py::arg("max_episode_steps") = 1000,
-           py::arg("threads") = 2)
+           py::arg("threads") = 2, py::arg("observation") = "benchmark")
       .def("reset", &CoreVecEnv::reset, py::arg("seed") = py::none())
       .def("step", &CoreVecEnv::step, py::arg("actions"))
       .def("close", &CoreVecEnv::close)
       .def_property_readonly("num_envs", [](const CoreVecEnv& v) { return v.num_envs(); })
       .def_property_readonly("seed", &CoreVecEnv::seed)
+      .def_property_readonly(
+          "observation_layout",
+          [](CoreVecEnv& v) { return sim::observation_name(v.env(0).observation_layout()); })
       .def("episodes", &CoreVecEnv::episodes, py::arg("i"), "episodes env i has started")
       .def("morphology", &CoreVecEnv::morph, py::arg("i"))
       .def(

@@ -161,6 +161,29 @@ def test_physics_argument_passes_through():
             anymorph.make("hopper_5", physics="mujoco")
 
 
+def test_restricted_observation_gives_joint_velocities():
+    bench = anymorph.make("cheetah_3_back", seed=4)
+    restricted = anymorph.make("cheetah_3_back", seed=4, observation="restricted")
+    assert (bench.observation_layout, restricted.observation_layout) == ("benchmark", "restricted")
+    a = np.full(bench.action_space.shape, 0.5, np.float32)
+    last = {}
+    for env in (bench, restricted):
+        env.reset()
+        for _ in range(3):
+            obs, *_ = env.step(a)
+        last[env.observation_layout] = obs.reshape(-1, 19)
+    b, r = last["benchmark"], last["restricted"]
+    # Values 1-16 of every body agree; 17-19 are the angle, the joint's velocity and 0.
+    assert np.array_equal(b[:, :16], r[:, :16])
+    assert np.all(r[:, 18] == 0)
+    assert np.abs(r[:, 17]).max() > 0.1
+    assert np.all(b[1:, 17] > 0)  # the benchmark's joint range, constant
+    vec = anymorph.make_vec(["cheetah_3_back", "hopper_3"], observation="restricted", seed=0)
+    assert vec.observation_layout == "restricted"
+    with pytest.raises(ValueError, match="benchmark or restricted"):
+        anymorph.make("cheetah_3_back", observation="full")
+
+
 @pytest.mark.skipif("mujoco" not in anymorph.physics_choices(), reason="built without MuJoCo")
 def test_mujoco_episodes_equal_the_cli():
     out = cli("sim", "run", "--morph", "walker_7_main", "--steps", 600, "--policy", "zero",

@@ -161,6 +161,7 @@ def test_bad_actor_files_raise(tmp_path, cheetah_actor_path):
 def test_run_directory_loads_its_actor():
     a = anymorph.load_actor(str(PRETRAINED / "walkers"))
     b = anymorph.load_actor(str(PRETRAINED / "walkers" / "actor.safetensors"))
+    assert a.observation_layout == b.observation_layout == "benchmark"
     obs = anymorph.make("walker_7_main", seed=0).reset()[0]
     assert np.array_equal(a.act("walker_7_main", obs), b.act("walker_7_main", obs))
 

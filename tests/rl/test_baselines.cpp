@@ -9,6 +9,10 @@
 #include "cli_run.h"
 #include "morphologies/library.h"
 #include "morphologies/tasks.h"
+#include "policy/io/safetensors.h"
+#include "rl/attention_map.h"
+#include "rl/episode.h"
+#include "rl/evaluate.h"
 #include "rl/run_io.h"
 #include "rl/trainer.h"
 #include "sim/env.h"
@@ -166,6 +170,55 @@ TEST_CASE("resolve reads a config's strings and defaults once, naming the flag o
   bad = c;
   bad.model = "mlp";
   CHECK_THROWS_WITH(rl::resolve(bad), Catch::Contains("--model"));
+  bad = c;
+  bad.observation = "full";
+  CHECK_THROWS_WITH(rl::resolve(bad), Catch::Contains("--observation"));
+  CHECK(rl::resolve(c).observation == sim::Observation::benchmark);
+}
+
+TEST_CASE("a restricted-observation run's actor carries its layout into evaluation") {
+  for (const std::string model : {"anymorph", "smp"}) {
+    INFO(model);
+    const auto dir = fresh_dir("restricted_" + model);
+    rl::Td3Config cfg = tiny_config(model);
+    cfg.observation = "restricted";
+    rl::train(cfg, quiet_options(dir));
+    const std::string file = (dir / "actor.safetensors").string();
+    CHECK(policy::read_safetensors(file).metadata.at("observation") == "restricted");
+    const auto actor = rl::load_policy(dir.string());
+    CHECK(actor->observation() == "restricted");
+    // Evaluation feeds the actor the layout it learned on: the same weights read the
+    // benchmark layout act differently.
+    rl::EvalOptions eo;
+    eo.episodes = 1;
+    eo.threads = 1;
+    eo.max_episode_steps = 50;
+    const std::vector<morph::Morphology> body{morph::make_benchmark("cheetah_2_back")};
+    const double own = rl::evaluate(actor.get(), body, eo).overall.mean;
+    auto other = rl::load_policy(dir.string());
+    other->set_observation("benchmark");
+    CHECK(rl::evaluate(other.get(), body, eo).overall.mean != own);
+    rl::EpisodeOptions po;
+    po.max_steps = 50;
+    po.seed = eo.seed;  // evaluate's first episode seed for the first body
+    CHECK(rl::run_episode(*actor, body[0], po).ret == Approx(own).epsilon(1e-9));
+    const std::vector<std::string> names =
+        rl::sensor_names(sim::compile_model(body[0]), sim::Observation::restricted);
+    CHECK(names[17] == "torso:velocity");
+    CHECK(names[19 + 18] == "bthigh:zero");
+    // A file of the benchmark layout has no key, as files made before the layout existed.
+    policy::save_network(file, *other);
+    CHECK(policy::read_safetensors(file).metadata.count("observation") == 0);
+    CHECK(rl::load_policy(dir.string())->observation() == "benchmark");
+    // A layout this build does not know is an error naming the file and the key.
+    policy::SafeTensors st = policy::read_safetensors(file);
+    st.metadata["observation"] = "everything";
+    policy::write_safetensors(file, st);
+    CHECK_THROWS_WITH(rl::load_policy(dir.string()),
+                      Catch::Contains(file) && Catch::Contains("'observation'") &&
+                          Catch::Contains("benchmark or restricted"));
+    fs::remove_all(dir);
+  }
 }
 
 TEST_CASE("the training defaults are the settings that learned (docs/defaults.md)") {

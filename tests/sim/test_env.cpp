@@ -130,6 +130,41 @@ TEST_CASE("joint angle normalised to its range in degrees") {
   CHECK(w.observation()[19 * l2 + 17] == Approx(105.0 / 360).epsilon(1e-12));
 }
 
+TEST_CASE("the restricted layout gives each hinge's raw angle and velocity, the rest unchanged") {
+  for (const char* name : {"cheetah_7_full", "walker_7_main", "humanoid_2d_9_full", "hopper_5"}) {
+    INFO(name);
+    const morph::Morphology m = morph::make_benchmark(name);
+    Env bench(m), restricted(m, {.observation = Observation::restricted});
+    CHECK(restricted.observation_layout() == Observation::restricted);
+    bench.reset(5);
+    restricted.reset(5);
+    // A moving state, so that the velocities are not zero.
+    const std::vector<double> act(bench.act_size(), 0.7);
+    for (int t = 0; t < 5; ++t) {
+      bench.step(act);
+      restricted.step(act);
+    }
+    const Model& md = restricted.model();
+    const auto& ob = bench.observation();
+    const auto& o = restricted.observation();
+    REQUIRE(o.size() == ob.size());
+    for (int b = 0; b < md.nbody; ++b) {
+      INFO(md.body_name[b]);
+      for (int i = 0; i < 16; ++i) CHECK(o[19 * b + i] == ob[19 * b + i]);
+      CHECK(o[19 * b + 16] == restricted.q()[hinge_dof(b)]);
+      CHECK(o[19 * b + 17] == restricted.qdot()[hinge_dof(b)]);
+      CHECK(o[19 * b + 18] == 0);
+    }
+    // The velocities are there: some hinge moves.
+    double fastest = 0;
+    for (int b = 0; b < md.nbody; ++b) fastest = std::max(fastest, std::abs(o[19 * b + 17]));
+    CHECK(fastest > 0.1);
+  }
+  CHECK(parse_observation("restricted") == Observation::restricted);
+  CHECK(std::string(observation_name(Observation::benchmark)) == "benchmark");
+  CHECK_THROWS_WITH(parse_observation("full"), Catch::Contains("benchmark or restricted"));
+}
+
 TEST_CASE("same seed, same trajectory; reset restores without rebuilding") {
   const morph::Morphology m = morph::make_benchmark("cheetah_5_front");
   Env a(m), b(m);

@@ -49,6 +49,21 @@ TEST_CASE("every benchmark body has the same observation layout and tokens on bo
   }
 }
 
+TEST_CASE("the restricted layout reads the same state the same way on both backends") {
+  const morph::Morphology m = morph::make_benchmark("walker_6_main");
+  sim::Env bullet(m, {.observation = sim::Observation::restricted}),
+      mujoco(m, {.physics = sim::Physics::mujoco, .observation = sim::Observation::restricted});
+  const auto& ob = bullet.reset(11);
+  const auto& om = mujoco.reset(11);
+  double worst = 0, fastest = 0;
+  for (int i = 0; i < bullet.obs_size(); ++i) {
+    worst = std::max(worst, std::abs(ob[i] - om[i]));
+    if (i % 19 == 17) fastest = std::max(fastest, std::abs(om[i]));
+  }
+  CHECK(worst < 1e-6);
+  CHECK(fastest > 1e-4);  // the reset's velocity noise shows in the joint velocities
+}
+
 TEST_CASE(
     "a zero-action MuJoCo episode of a walker matches a direct rollout of the exported file") {
   const morph::Morphology m = morph::make_benchmark("walker_5_main");

@@ -370,7 +370,7 @@ std::string summary_markdown(const ExperimentResult& r) {
     if (std::find(models.begin(), models.end(), c.model) == models.end()) models.push_back(c.model);
   std::string md = "# Experiment: " + task + "\n\n";
   md += std::to_string(o.base.total_steps) + " environment steps per cell (preset " +
-        o.base.preset + ", physics " + o.base.physics +
+        o.base.preset + ", physics " + o.base.physics + ", observation " + o.base.observation +
         "). Returns are deterministic evaluations, " + std::to_string(o.eval_episodes) +
         " episodes of up to " + std::to_string(kBenchmarkEpisodeSteps) +
         " steps per morphology, averaged over the split's morphologies. Actor rows: mean and 95% "

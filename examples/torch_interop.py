@@ -89,7 +89,7 @@ def main():
     net = torch_actor_from(actor)
 
     # Real observations: a few steps of the actor itself on the body.
-    env = anymorph.make(args.morph, seed=0)
+    env = anymorph.make(args.morph, seed=0, observation=actor.observation_layout)
     obs, _ = env.reset()
     batch = [obs]
     for _ in range(7):

@@ -31,7 +31,7 @@ def read_safetensors(path):
 
 def episode_return(actor, name, seed):
     """One deterministic episode, as `anymorph act` / eval run it (seed = its episode seed)."""
-    env = anymorph.make(name)
+    env = anymorph.make(name, observation=actor.observation_layout)
     obs, _ = env.reset(seed=seed)
     ret, n = 0.0, 0
     while True:

@@ -164,8 +164,14 @@ std::string config_flags(const Td3Config& cfg, const std::vector<std::string>& s
   return out;
 }
 
+Td3Config record_defaults() {
+  Td3Config c;
+  c.observation = "benchmark";
+  return c;
+}
+
 Td3Config parse_config_toml(const std::string& text, const std::string& source) {
-  Td3Config cfg;
+  Td3Config cfg = record_defaults();
   std::istringstream is(text);
   std::string line;
   int lineno = 0;

@@ -23,7 +23,12 @@ std::string config_to_json(const Td3Config& cfg);
 // The command-line flags that give `cfg` from the defaults (`--name value` for every field that
 // differs, the fields in `skip` left out): how a summary says which command reproduces a run.
 std::string config_flags(const Td3Config& cfg, const std::vector<std::string>& skip = {});
-// Parses config_to_toml's format; `source` names the file in errors (line and key).
+// What a config file means by the keys it leaves out: the defaults, except where a default changed
+// after the key was added. Files from before then lack the key and had the old value (the
+// benchmark observation layout), so that old runs resume and their config.toml reruns them.
+Td3Config record_defaults();
+// Parses config_to_toml's format, keys left out as record_defaults(); `source` names the file in
+// errors (line and key).
 Td3Config parse_config_toml(const std::string& text, const std::string& source);
 // `run_dir`/config.toml; a clear error when the directory or the file is missing.
 Td3Config read_run_config(const std::string& run_dir);

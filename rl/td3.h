@@ -26,9 +26,9 @@ struct Td3Config {
   std::string model = "anymorph";   // family: anymorph, amorpheus or smp (policy/models/families.h)
   std::string preset = "small";     // "paper", "medium", "small" or "tiny" (model_config_for)
   std::string physics = "bullet";   // physics engine: bullet or mujoco (sim/physics.h)
-  // Observation layout (sim/observation.h): "benchmark" (docs/benchmark.md) or "restricted" (each
-  // joint's raw angle and velocity, as the authors' AnyMorph runs).
-  std::string observation = "benchmark";
+  // Observation layout (sim/observation.h): "restricted" (each joint's raw angle and velocity, as
+  // the authors' AnyMorph runs; docs/defaults.md) or "benchmark" (docs/benchmark.md).
+  std::string observation = "restricted";
   // Critic family (effective_critic): "auto" pairs the AnyMorph actor with Amorpheus's limb
   // critic, as the authors' runs did, and each baseline with its own; "anymorph" is the token
   // critic (docs/method.md, Token critic), which did not learn in our budgets; empty is the
@@ -103,8 +103,8 @@ void visit_fields(Cfg& c, Visitor&& v) {
   v("physics", c.physics,
     "physics engine: bullet, or mujoco (MuJoCo 2.2, the physics of the published numbers)");
   v("observation", c.observation,
-    "observation layout: benchmark, or restricted (each joint's raw angle and velocity, as the "
-    "authors' AnyMorph runs)");
+    "observation layout: restricted (each joint's raw angle and velocity, as the authors' "
+    "AnyMorph runs) or benchmark (the normalised angle and the joint's range)");
   v("critic", c.critic,
     "critic: auto (AnyMorph: Amorpheus's limb critic; baselines: their own), anymorph (token "
     "critic), amorpheus, smp, or empty (the model's own)");

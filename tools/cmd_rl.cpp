@@ -48,7 +48,8 @@ struct ConfigFlags {
     });
     cmd.add_option("--config", config_file,
                    "read hyperparameters from a key = value file "
-                   "(a run's config.toml); flags given here override it")
+                   "(a run's config.toml; a file without 'observation' predates it and means "
+                   "benchmark); flags given here override it")
         ->check(CLI::ExistingFile);
   }
 

@@ -173,7 +173,7 @@ TEST_CASE("resolve reads a config's strings and defaults once, naming the flag o
   bad = c;
   bad.observation = "full";
   CHECK_THROWS_WITH(rl::resolve(bad), Catch::Contains("--observation"));
-  CHECK(rl::resolve(c).observation == sim::Observation::benchmark);
+  CHECK(rl::resolve(c).observation == sim::Observation::restricted);
 }
 
 TEST_CASE("a restricted-observation run's actor carries its layout into evaluation") {
@@ -242,6 +242,7 @@ TEST_CASE("the training defaults are the settings that learned (docs/defaults.md
   CHECK(c.start_steps == 5'000);
   CHECK(c.total_steps == 300'000);
   CHECK(c.preset == "small");
+  CHECK(c.observation == "restricted");
   CHECK(c.critic_act_k_max == 1000);
   CHECK(c.max_episode_steps == 1000);
   // Unchanged from the paper.

@@ -258,3 +258,48 @@ TEST_CASE("training at medium matmul precision: bf16 products everywhere, determ
   CHECK_THROWS_WITH(rl::Td3Learner(bad, rl::model_config_for(bad)),
                     Catch::Contains("fast") && Catch::Contains("highest"));
 }
+
+TEST_CASE("a run recorded before the observation layout existed reads and resumes as benchmark") {
+  const auto dir = fresh_dir("pre_layout");
+  rl::Td3Config cfg = tiny_config();
+  cfg.observation = "benchmark";
+  cfg.total_steps = 200;
+  rl::train(cfg, quiet_options(dir));
+  // Remove the key from both records, as a run of an older build has them.
+  auto drop_layout = [](std::string text) {
+    std::string out, line;
+    std::istringstream is(text);
+    while (std::getline(is, line))
+      if (line.rfind("observation", 0) != 0 && line.find("observation layout") == std::string::npos)
+        out += line + "\n";
+    return out;
+  };
+  const std::string toml = (dir / "config.toml").string();
+  const std::string old_toml = drop_layout(slurp(dir / "config.toml"));
+  REQUIRE(old_toml.find("observation =") == std::string::npos);
+  std::ofstream(toml, std::ios::trunc) << old_toml;
+  const std::string ckpt = (dir / "checkpoint.bin").string();
+  rl::Checkpoint ck = rl::Checkpoint::load(ckpt);
+  ck.put("config", drop_layout(ck.get("config")));
+  ck.save(ckpt);
+  // Without the key, a config file means the benchmark layout (it was written before the default
+  // changed); with it, what it says.
+  CHECK(rl::read_run_config(dir.string()).observation == "benchmark");
+  CHECK(rl::parse_config_toml(old_toml, "old").observation == "benchmark");
+  CHECK(rl::parse_config_toml(old_toml + "observation = \"restricted\"\n", "new").observation ==
+        "restricted");
+  CHECK(rl::Td3Config{}.observation == "restricted");
+  // `train --resume` continues it with its own config.
+  rl::Td3Config resumed = rl::read_run_config(dir.string());
+  resumed.total_steps = 300;
+  rl::TrainOptions opt = quiet_options(dir);
+  opt.resume = true;
+  CHECK(rl::train(resumed, opt).env_steps == 300);
+  CHECK(rl::load_policy(dir.string())->observation() == "benchmark");
+  // Resuming it with the new default is another experiment, refused.
+  rl::Td3Config other = resumed;
+  other.observation = "restricted";
+  other.total_steps = 400;
+  CHECK_THROWS_WITH(rl::train(other, opt), Catch::Contains("another configuration"));
+  fs::remove_all(dir);
+}

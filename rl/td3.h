@@ -80,8 +80,8 @@ struct ResolvedTd3 {
   std::string critic_family;  // anymorph, amorpheus or smp (Td3Config::critic resolved)
   double lr = 0;              // Adam learning rate (Td3Config::lr resolved)
   double grad_clip = 0;       // gradient-norm clip, 0: none (Td3Config::grad_clip resolved)
-  sim::Physics physics = sim::Physics::bullet;                 // Td3Config::physics parsed
-  sim::Observation observation = sim::Observation::benchmark;  // Td3Config::observation parsed
+  sim::Physics physics = sim::Physics::bullet;                  // Td3Config::physics parsed
+  sim::Observation observation = sim::Observation::restricted;  // Td3Config::observation parsed
 };
 // Checks model, critic, update_order and matmul_precision and resolves them with lr and
 // grad_clip; throws an error naming the flag of the first bad field.

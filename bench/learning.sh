@@ -5,7 +5,7 @@
 # bodies, beside the random and zero policies) once it reaches STEPS; OUT/<task>/summary.md
 # covers every cell of the task. `bench/learning.sh collect` then copies the small files that
 # results need (configs, logs, evaluations, actors, summaries, plots; never checkpoints) into
-# bench/results/learning/.
+# bench/results/learning/ and rebuilds DEST/results.md, the page over every task there.
 # PHYSICS=mujoco trains and evaluates on MuJoCo (give each physics its own OUT).
 #   TASKS="cheetahs walkers" MODELS="anymorph smp" SEEDS="0 1 2" MINUTES=60 bench/learning.sh
 set -euo pipefail
@@ -42,6 +42,7 @@ if [ "${1:-}" = collect ]; then
     done
     echo "collected $OUT/$task -> $DEST/$task"
   done
+  "$BIN" results --root "$DEST" --title "The learning table ($PHYSICS)"
   exit 0
 fi
 

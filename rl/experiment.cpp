@@ -103,17 +103,6 @@ void evaluate_baselines(const ExperimentOptions& opt) {
     }
 }
 
-std::string pm(const MeanCI& m) {
-  char buf[64];
-  if (m.n >= 2)
-    std::snprintf(buf, sizeof buf, "%.1f ± %.1f", m.mean, m.half_width);
-  else if (m.n == 1)
-    std::snprintf(buf, sizeof buf, "%.1f", m.mean);
-  else
-    return "-";
-  return buf;
-}
-
 std::string join(const std::vector<std::string>& v, const char* sep = ", ") {
   std::string s;
   for (const auto& x : v) s += (s.empty() ? "" : sep) + x;
@@ -185,6 +174,12 @@ std::vector<CellRun> collect_cells(const std::string& out_dir) {
   return cells;
 }
 
+Baselines read_baselines(const std::string& out_dir) {
+  const std::string b = out_dir + "/baselines/eval_";
+  return {read_eval_summary(b + "train_random.json"), read_eval_summary(b + "train_zero.json"),
+          read_eval_summary(b + "test_random.json"), read_eval_summary(b + "test_zero.json")};
+}
+
 ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker& pictures) {
   check_options(opt);
   fs::create_directories(opt.out_dir);
@@ -229,10 +224,7 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
   ExperimentResult res;
   res.opt = opt;
   res.runs = collect_cells(opt.out_dir);
-  const std::string b = opt.out_dir + "/baselines/eval_";
-  res.baselines = {
-      read_eval_summary(b + "train_random.json"), read_eval_summary(b + "train_zero.json"),
-      read_eval_summary(b + "test_random.json"), read_eval_summary(b + "test_zero.json")};
+  res.baselines = read_baselines(opt.out_dir);
   if (pictures) res.pictures = pictures(res);
   write_text_file(opt.out_dir + "/summary.md", summary_markdown(res));
   return res;
@@ -267,12 +259,14 @@ std::string returns_section(const ExperimentResult& r, const std::vector<std::st
     char w[32];
     std::snprintf(w, sizeof w, "%.2f", wall.empty() ? 0.0 : mean_ci95(wall).mean);
     md += "| " + model + " | " + std::to_string(finished) + " | " + std::to_string(steps) + " | " +
-          (wall.empty() ? "-" : w) + " | " + pm(mean_ci95(tr)) + " | " + pm(mean_ci95(te)) + " |\n";
+          (wall.empty() ? "-" : w) + " | " + format_mean_ci(mean_ci95(tr)) + " | " +
+          format_mean_ci(mean_ci95(te)) + " |\n";
   }
   const Baselines& b = r.baselines;
-  md += "| random | | | | " + pm(b.train_random.episodes) + " | " + pm(b.test_random.episodes) +
-        " |\n";
-  md += "| zero | | | | " + pm(b.train_zero.episodes) + " | " + pm(b.test_zero.episodes) + " |\n";
+  md += "| random | | | | " + format_mean_ci(b.train_random.episodes) + " | " +
+        format_mean_ci(b.test_random.episodes) + " |\n";
+  md += "| zero | | | | " + format_mean_ci(b.train_zero.episodes) + " | " +
+        format_mean_ci(b.test_zero.episodes) + " |\n";
   return md;
 }
 
@@ -293,7 +287,7 @@ std::string zero_shot_section(const ExperimentResult& r, const std::vector<std::
         for (std::size_t i = 0; c->finished && i < c->test.morphs.size(); ++i)
           if (c->test.morphs[i] == name) v.push_back(c->test.morph_means[i]);
       md += ' ';
-      md += pm(mean_ci95(v));
+      md += format_mean_ci(mean_ci95(v));
       md += " |";
     }
     char buf[64];
@@ -321,7 +315,7 @@ std::string robustness_section(const ExperimentResult& r, const std::vector<std:
       per_seed.push_back(c->robust.auc.mean);
       order = c->robust.order_by;
     }
-    md += "| " + model + " | " + order + " | " + pm(mean_ci95(per_seed)) + " |\n";
+    md += "| " + model + " | " + order + " | " + format_mean_ci(mean_ci95(per_seed)) + " |\n";
   }
   return md;
 }

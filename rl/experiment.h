@@ -74,6 +74,8 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
 // Every cell under `out_dir` (directories <model>/seed<k> holding a config.toml).
 std::vector<CellRun> collect_cells(const std::string& out_dir);
 EvalSummary read_eval_summary(const std::string& path);
+// OUT/baselines/eval_<split>_<policy>.json; absent files read as not present.
+Baselines read_baselines(const std::string& out_dir);
 
 // summary.md: per model, training and zero-shot return (mean and 95% CI over finished seeds)
 // beside the random and zero policies, steps and wall time; zero-shot per held-out morphology;

@@ -1,6 +1,7 @@
 #include "rl/stats.h"
 
 #include <cmath>
+#include <cstdio>
 
 namespace anymorph::rl {
 
@@ -28,6 +29,17 @@ MeanCI mean_ci95(std::span<const double> xs) {
   const double sd = std::sqrt(v / (r.n - 1));
   r.half_width = t_quantile_975(r.n - 1) * sd / std::sqrt(double(r.n));
   return r;
+}
+
+std::string format_mean_ci(const MeanCI& m) {
+  char buf[64];
+  if (m.n >= 2)
+    std::snprintf(buf, sizeof buf, "%.1f ± %.1f", m.mean, m.half_width);
+  else if (m.n == 1)
+    std::snprintf(buf, sizeof buf, "%.1f", m.mean);
+  else
+    return "-";
+  return buf;
 }
 
 }  // namespace anymorph::rl

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <span>
+#include <string>
 
 namespace anymorph::rl {
 
@@ -12,6 +13,9 @@ struct MeanCI {
 };
 
 MeanCI mean_ci95(std::span<const double> xs);
+
+// "m ± h" with one decimal, "m" for one sample, "-" for none: the tables' cell format.
+std::string format_mean_ci(const MeanCI& m);
 
 // Two-sided 97.5% quantile of Student's t with `dof` degrees of freedom.
 double t_quantile_975(int dof);

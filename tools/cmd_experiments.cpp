@@ -21,6 +21,7 @@
 #include "rl/episode.h"
 #include "rl/evaluate.h"
 #include "rl/experiment.h"
+#include "rl/results_page.h"
 #include "rl/robustness.h"
 #include "rl/run_io.h"
 #include "rl/trainer.h"
@@ -445,6 +446,31 @@ void add_experiment_command(CLI::App& app) {
   });
 }
 
+// anymorph results: the learning table over every experiment directory under a root.
+void add_results_command(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand(
+      "results",
+      "One page over every task under ROOT (ROOT/<task>/ as `anymorph experiment --out` wrote "
+      "it): returns per task x model beside random and zero, the paper's ordering, the cost and "
+      "each row's command; written to ROOT/results.md");
+  auto root = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  auto title = std::make_shared<std::string>("The learning table");
+  cmd->add_option("--root", *root, "directory holding one experiment directory per task")
+      ->required();
+  cmd->add_option("--out", *out, "page to write (default ROOT/results.md)");
+  cmd->add_option("--title", *title, "the page's heading")->capture_default_str();
+  cmd->callback([root, out, title]() {
+    const std::vector<rl::TaskCells> tasks = rl::collect_tasks(*root);
+    const std::string path = out->empty() ? *root + "/results.md" : *out;
+    rl::write_text_file(path, rl::results_page(tasks, *title));
+    std::size_t cells = 0;
+    for (const auto& t : tasks) cells += t.cells.size();
+    std::printf("%zu tasks, %zu cells under %s; wrote %s\n", tasks.size(), cells, root->c_str(),
+                path.c_str());
+  });
+}
+
 }  // namespace
 
 void add_experiment_commands(CLI::App& app) {
@@ -453,6 +479,7 @@ void add_experiment_commands(CLI::App& app) {
   add_plot_command(app);
   add_render_command(app);
   add_experiment_command(app);
+  add_results_command(app);
 }
 
 }  // namespace anymorph::tools

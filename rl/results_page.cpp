@@ -1,0 +1,224 @@
+#include "rl/results_page.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <stdexcept>
+
+#include "morphologies/tasks.h"
+#include "rl/run_io.h"
+
+namespace anymorph::rl {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string fixed(double x, int decimals = 1) {
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, x);
+  return buf;
+}
+
+std::string with_commas(int64_t n) {
+  std::string s = std::to_string(n), out;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    if (i > 0 && (s.size() - i) % 3 == 0) out += ',';
+    out += s[i];
+  }
+  return out;
+}
+
+// Models with a cell in the task, in known_models() order.
+std::vector<std::string> models_of(const TaskCells& t) {
+  std::vector<std::string> models;
+  for (const auto& m : known_models())
+    for (const auto& c : t.cells)
+      if (c.model == m) {
+        models.push_back(m);
+        break;
+      }
+  return models;
+}
+
+// The command that runs (or continues) every cell of one row.
+std::string row_command(const TaskCells& t, const std::string& model) {
+  const CellRun* first = nullptr;
+  std::string seeds;
+  for (const auto& c : t.cells) {
+    if (c.model != model) continue;
+    if (!first) first = &c;
+    if (!seeds.empty()) seeds += ',';
+    seeds += std::to_string(c.seed);
+  }
+  const Td3Config cfg = read_run_config(first->dir);
+  const std::string flags = config_flags(cfg, {"task", "model", "seed", "steps", "critic"});
+  std::string cmd = "anymorph experiment";
+  if (cfg.morphs.empty()) cmd += " --task " + cfg.task;
+  cmd += " --models " + model + " --seeds " + seeds + " --steps " + std::to_string(cfg.total_steps);
+  if (model == "anymorph" && !cfg.critic.empty()) cmd += " --critic " + cfg.critic;
+  if (!flags.empty()) cmd += " " + flags;
+  return cmd + " --no-robustness --out OUT/" + t.task;
+}
+
+}  // namespace
+
+std::vector<TaskCells> collect_tasks(const std::string& root) {
+  if (!fs::is_directory(root))
+    throw std::runtime_error("results page: '" + root + "' is not a directory");
+  std::vector<TaskCells> tasks;
+  for (const auto& e : fs::directory_iterator(root)) {
+    if (!e.is_directory()) continue;
+    TaskCells t;
+    t.dir = e.path().string();
+    t.task = e.path().filename().string();
+    t.cells = collect_cells(t.dir);
+    if (t.cells.empty()) continue;
+    t.baselines = read_baselines(t.dir);
+    tasks.push_back(std::move(t));
+  }
+  if (tasks.empty())
+    throw std::runtime_error("results page: no experiment cells under '" + root +
+                             "' (expected <task>/<model>/seed<k>/config.toml)");
+  const std::vector<std::string> order = morph::task_names();
+  auto rank = [&](const std::string& n) {
+    return std::find(order.begin(), order.end(), n) - order.begin();
+  };
+  std::sort(tasks.begin(), tasks.end(), [&](const TaskCells& a, const TaskCells& b) {
+    return std::pair(rank(a.task), a.task) < std::pair(rank(b.task), b.task);
+  });
+  return tasks;
+}
+
+ModelRow model_row(const TaskCells& t, const std::string& model) {
+  ModelRow r;
+  r.model = model;
+  std::vector<double> tr, te, wall;
+  for (const auto& c : t.cells) {
+    if (c.model != model) continue;
+    ++r.cells;
+    r.wall_h_total += c.wall_s / 3600;
+    if (!c.finished) continue;
+    ++r.finished;
+    r.env_steps = std::max(r.env_steps, c.env_steps);
+    wall.push_back(c.wall_s / 3600);
+    if (c.train.present) tr.push_back(c.train.overall);
+    if (c.test.present) te.push_back(c.test.overall);
+  }
+  r.wall_h_mean = mean_ci95(wall).mean;
+  r.train = mean_ci95(tr);
+  r.test = mean_ci95(te);
+  return r;
+}
+
+OrderingCheck ordering_check(const TaskCells& t) {
+  OrderingCheck k;
+  const ModelRow a = model_row(t, "anymorph");
+  const Baselines& b = t.baselines;
+  if (a.test.n >= 2 && b.test_random.present && b.test_zero.present) {
+    k.zero_shot_known = true;
+    const double lower = a.test.mean - a.test.half_width;
+    k.zero_shot_above = lower > b.test_random.overall && lower > b.test_zero.overall;
+  }
+  const ModelRow* best = nullptr;
+  ModelRow rows[2] = {model_row(t, "amorpheus"), model_row(t, "smp")};
+  for (const auto& r : rows)
+    if (r.train.n > 0 && (!best || r.train.mean > best->train.mean)) best = &r;
+  if (a.train.n > 0 && best) {
+    k.training_known = true;
+    k.best_baseline = best->model;
+    k.training_gap = a.train.mean - best->train.mean;
+    const bool overlap =
+        a.train.mean + a.train.half_width >= best->train.mean - best->train.half_width;
+    k.training_verdict = k.training_gap >= 0 ? "ahead" : overlap ? "level" : "behind";
+  }
+  return k;
+}
+
+std::string results_page(const std::vector<TaskCells>& tasks, const std::string& title) {
+  std::string md = "# " + title + "\n\n";
+  const Td3Config first = read_run_config(tasks.front().cells.front().dir);
+  md += "Physics " + first.physics + ", preset " + first.preset + ", observation " +
+        first.observation +
+        " (of the first cell; each row's command gives its own). Returns are deterministic "
+        "evaluations, 10 episodes of up to 1,000 steps per body, averaged over the split's "
+        "bodies. Model rows: mean and 95% CI (Student's t) over finished seeds; random and zero "
+        "rows: CI over their pooled episodes. Cells short of their step budget count towards "
+        "the cost only.\n\n";
+
+  md +=
+      "## Returns\n\n| task | policy | finished seeds | env steps | wall time per seed (h) | "
+      "training return | zero-shot return |\n|---|---|---|---|---|---|---|\n";
+  for (const auto& t : tasks) {
+    for (const auto& m : models_of(t)) {
+      const ModelRow r = model_row(t, m);
+      md += "| " + t.task + " | " + m + " | " + std::to_string(r.finished) + " of " +
+            std::to_string(r.cells) + " | " + (r.finished ? with_commas(r.env_steps) : "-") +
+            " | " + (r.finished ? fixed(r.wall_h_mean, 2) : "-") + " | " + format_mean_ci(r.train) +
+            " | " + format_mean_ci(r.test) + " |\n";
+    }
+    const Baselines& b = t.baselines;
+    md += "| " + t.task + " | random | | | | " + format_mean_ci(b.train_random.episodes) + " | " +
+          format_mean_ci(b.test_random.episodes) + " |\n";
+    md += "| " + t.task + " | zero | | | | " + format_mean_ci(b.train_zero.episodes) + " | " +
+          format_mean_ci(b.test_zero.episodes) + " |\n";
+  }
+
+  md +=
+      "\n## The paper's ordering\n\nZero-shot: AnyMorph's lower 95% bound over seeds above both "
+      "the random and the zero policy's mean (needs two finished seeds). Training: AnyMorph's "
+      "mean against the better baseline's; \"level\" when the two intervals overlap.\n\n"
+      "| task | zero-shot above random and zero | training return against the better "
+      "baseline |\n|---|---|---|\n";
+  for (const auto& t : tasks) {
+    const OrderingCheck k = ordering_check(t);
+    std::string zs;
+    if (!t.baselines.test_zero.present)
+      zs = "no held-out bodies";
+    else if (!k.zero_shot_known)
+      zs = "not known (fewer than two finished seeds)";
+    else
+      zs = k.zero_shot_above ? "yes" : "no";
+    std::string tr = "not known (AnyMorph or both baselines unfinished)";
+    if (k.training_known) {
+      const double base = model_row(t, k.best_baseline).train.mean;
+      tr = k.training_verdict + ": " + (k.training_gap >= 0 ? "+" : "") + fixed(k.training_gap) +
+           " against " + k.best_baseline;
+      if (base > 0)
+        tr += " (" + std::string(k.training_gap >= 0 ? "+" : "") +
+              fixed(100 * k.training_gap / base, 0) + "%)";
+    }
+    md += "| " + t.task + " | " + zs + " | " + tr + " |\n";
+  }
+
+  double cost = 0;
+  int cells = 0, finished = 0;
+  for (const auto& t : tasks)
+    for (const auto& c : t.cells) {
+      cost += c.wall_s / 3600;
+      ++cells;
+      finished += c.finished;
+    }
+  md += "\n## Cost\n\n" + std::to_string(cells) + " cells, " + std::to_string(finished) +
+        " finished, " + fixed(cost, 1) +
+        " hours of training wall time in all (one thread per cell; evaluations not "
+        "included).\n";
+
+  md +=
+      "\n## Reproduce\n\nEach row's cells, in any directory OUT; the same command continues "
+      "cells stopped by `--max-minutes`, and `anymorph results --root OUT` rebuilds this "
+      "page.\n\n```sh\n";
+  for (const auto& t : tasks)
+    for (const auto& m : models_of(t)) md += row_command(t, m) + "\n";
+  md += "```\n";
+
+  std::string pictures;
+  for (const auto& t : tasks)
+    for (const char* p : {"training_curves.png", "zero_shot.png"})
+      if (fs::exists(fs::path(t.dir) / "plots" / p))
+        pictures += "![" + t.task + ": " + p + "](" + t.task + "/plots/" + p + ")\n\n";
+  if (!pictures.empty()) md += "\n## Pictures\n\n" + pictures;
+  return md;
+}
+
+}  // namespace anymorph::rl

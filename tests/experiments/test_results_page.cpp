@@ -1,0 +1,121 @@
+// The learning table across tasks: the ordering checks on hand-made cells, and the page the real
+// binary writes over experiment directories.
+#include <catch2/catch.hpp>
+#include <filesystem>
+
+#include "cli_run.h"
+#include "rl/results_page.h"
+#include "test_dirs.h"
+
+namespace fs = std::filesystem;
+using anymorph::rl::CellRun;
+using anymorph::rl::TaskCells;
+
+namespace {
+
+// Finished cells of one model with the given per-seed training and zero-shot returns.
+void add_cells(TaskCells& t, const std::string& model, const std::vector<double>& train,
+               const std::vector<double>& test) {
+  for (std::size_t s = 0; s < train.size(); ++s) {
+    CellRun c;
+    c.model = model;
+    c.seed = s;
+    c.finished = true;
+    c.env_steps = c.total_steps = 1000;
+    c.wall_s = 1800;
+    c.train.present = true;
+    c.train.overall = train[s];
+    if (s < test.size()) {
+      c.test.present = true;
+      c.test.overall = test[s];
+    }
+    t.cells.push_back(c);
+  }
+}
+
+TaskCells with_baselines(double random_test, double zero_test) {
+  TaskCells t;
+  t.task = "cheetahs";
+  t.baselines.test_random.present = t.baselines.test_zero.present = true;
+  t.baselines.test_random.overall = random_test;
+  t.baselines.test_zero.overall = zero_test;
+  return t;
+}
+
+}  // namespace
+
+TEST_CASE("ordering: zero-shot needs the lower bound above random and zero, over two seeds") {
+  TaskCells t = with_baselines(-200, 0);
+  add_cells(t, "anymorph", {100, 110, 120}, {50, 60, 70});  // 60 +- 24.8
+  auto k = anymorph::rl::ordering_check(t);
+  CHECK(k.zero_shot_known);
+  CHECK(k.zero_shot_above);
+  t.baselines.test_zero.overall = 40;  // above the lower bound 35.2, below the mean
+  CHECK_FALSE(anymorph::rl::ordering_check(t).zero_shot_above);
+  // One seed has no interval.
+  TaskCells one = with_baselines(-200, 0);
+  add_cells(one, "anymorph", {100}, {500});
+  CHECK_FALSE(anymorph::rl::ordering_check(one).zero_shot_known);
+  // No baseline: the training comparison is unknown.
+  CHECK_FALSE(k.training_known);
+}
+
+TEST_CASE("ordering: training return against the better baseline is ahead, level or behind") {
+  TaskCells t = with_baselines(-200, 0);
+  add_cells(t, "anymorph", {100, 110, 120}, {});
+  add_cells(t, "amorpheus", {50, 60, 70}, {});
+  add_cells(t, "smp", {200, 210, 220}, {});
+  auto k = anymorph::rl::ordering_check(t);
+  REQUIRE(k.training_known);
+  CHECK(k.best_baseline == "smp");
+  CHECK(k.training_gap == Approx(-100));
+  CHECK(k.training_verdict == "behind");  // 110 +- 24.8 against 210 +- 24.8
+  TaskCells level = with_baselines(-200, 0);
+  add_cells(level, "anymorph", {100, 110, 120}, {});
+  add_cells(level, "smp", {120, 140, 160}, {});  // 140 +- 49.7 overlaps
+  CHECK(anymorph::rl::ordering_check(level).training_verdict == "level");
+  TaskCells ahead = with_baselines(-200, 0);
+  add_cells(ahead, "anymorph", {300}, {});
+  add_cells(ahead, "amorpheus", {200, 210}, {});
+  const auto a = anymorph::rl::ordering_check(ahead);
+  CHECK(a.training_verdict == "ahead");
+  CHECK(a.best_baseline == "amorpheus");
+  CHECK(a.training_gap == Approx(95));
+}
+
+TEST_CASE("results: one page over every task directory, and clear errors without cells") {
+  const fs::path root = anymorph::test::fresh_dir("results_page");
+  fs::create_directories(root / "cheetahs");
+  const std::string args =
+      "experiment --morphs cheetah_3_front --steps 40 --preset tiny --start-steps 20 "
+      "--max-episode-steps 20 --batch-size 8 --replay-total 1000 --threads 1 --episodes 1 "
+      "--no-robustness --quiet --seeds 0,1 --models anymorph,smp --out " +
+      (root / "cheetahs").string();
+  const auto e = anymorph::test::run(args);
+  INFO(e.out);
+  REQUIRE(e.code == 0);
+  fs::create_directories(root / "notes");  // a directory without cells is not a task
+  const auto r = anymorph::test::run("results --root " + root.string());
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("1 tasks, 4 cells under"));
+  const std::string md = anymorph::test::slurp(root / "results.md");
+  CHECK_THAT(md, Catch::Contains("| cheetahs | anymorph | 2 of 2 | 40 |"));
+  CHECK_THAT(md, Catch::Contains("| cheetahs | smp | 2 of 2 | 40 |"));
+  CHECK_THAT(md, Catch::Contains("| cheetahs | zero | | | | "));
+  CHECK_THAT(md, Catch::Contains("| cheetahs | no held-out bodies | "));
+  CHECK_THAT(md, Catch::Contains(" against smp"));
+  CHECK_THAT(md, Catch::Contains("4 cells, 4 finished"));
+  CHECK_THAT(md, Catch::Contains("anymorph experiment --models smp --seeds 0,1 --steps 40 "));
+  CHECK_THAT(md, Catch::Contains("--out OUT/cheetahs"));
+  CHECK_THAT(md, !Catch::Contains("notes"));
+
+  const fs::path empty = anymorph::test::fresh_dir("results_page_empty");
+  fs::create_directories(empty / "cheetahs");
+  const auto none = anymorph::test::run("results --root " + empty.string());
+  CHECK(none.code == 1);
+  CHECK_THAT(none.out, Catch::Contains("no experiment cells under '" + empty.string() + "'"));
+  const auto missing = anymorph::test::run("results --root " + (empty / "nope").string());
+  CHECK(missing.code == 1);
+  CHECK_THAT(missing.out, Catch::Contains("is not a directory"));
+}

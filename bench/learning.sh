@@ -6,8 +6,11 @@
 # covers every cell of the task. `bench/learning.sh collect` then copies the small files that
 # results need (configs, logs, evaluations, actors, summaries, plots; never checkpoints) into
 # bench/results/learning/ and rebuilds DEST/results.md, the page over every task there.
+# UNTIL=06:20 instead gives each cell the time left before then, so a long queue of cells fills a
+# sitting and stops with it (cells that would get under MIN_MINUTES are skipped, not started).
 # PHYSICS=mujoco trains and evaluates on MuJoCo (give each physics its own OUT).
 #   TASKS="cheetahs walkers" MODELS="anymorph smp" SEEDS="0 1 2" MINUTES=60 bench/learning.sh
+#   CELLS="humanoids:anymorph:0 cheetahs:smp:1" JOBS=1 UNTIL=06:20 bench/learning.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/tools/anymorph}
@@ -19,6 +22,8 @@ STEPS=${STEPS:-300000}
 MINUTES=${MINUTES:-60}
 JOBS=${JOBS:-2}
 PHYSICS=${PHYSICS:-bullet}
+UNTIL=${UNTIL:-}              # a time of day (date -d): cells queue until then, each with the rest
+MIN_MINUTES=${MIN_MINUTES:-8} # a cell with less time than this left before UNTIL is not started
 DEST=${DEST:-bench/results/learning/$PHYSICS}
 
 if [ "${1:-}" = collect ]; then
@@ -47,14 +52,36 @@ if [ "${1:-}" = collect ]; then
 fi
 
 cells=()
-for task in $TASKS; do for model in $MODELS; do for seed in $SEEDS; do
-  cells+=("$task $model $seed")
-done; done; done
-printf '%s\n' "${cells[@]}" | xargs -P "$JOBS" -L 1 sh -c '
-  task=$0 model=$1 seed=$2
-  mkdir -p "'"$OUT"'/$task"
-  "'"$BIN"'" experiment --task "$task" --models "$model" --seeds "$seed" --steps "'"$STEPS"'" \
-    --physics "'"$PHYSICS"'" \
-    --threads 1 --max-minutes "'"$MINUTES"'" --no-robustness --quiet --out "'"$OUT"'/$task" \
-    >> "'"$OUT"'/$task/$model.seed$seed.txt" 2>&1 || echo "cell $task $model $seed failed (see '"$OUT"'/$task/$model.seed$seed.txt)"'
+if [ -n "${CELLS:-}" ]; then  # an explicit queue, e.g. CELLS="walkers:anymorph:1 cheetahs:smp:0"
+  for c in $CELLS; do cells+=("${c//:/ }"); done
+else
+  for task in $TASKS; do for model in $MODELS; do for seed in $SEEDS; do
+    cells+=("$task $model $seed")
+  done; done; done
+fi
+# One cell; its time limit is MINUTES, or what is left before UNTIL when that is given.
+run_cell() {
+  local task=$1 model=$2 seed=$3 minutes=$MINUTES log
+  if [ -n "$UNTIL" ]; then
+    minutes=$(( (UNTIL_S - $(date +%s)) / 60 ))
+    if [ "$minutes" -lt "$MIN_MINUTES" ]; then
+      echo "cell $task $model $seed skipped: $minutes minutes left before $UNTIL"
+      return 0
+    fi
+  fi
+  mkdir -p "$OUT/$task"
+  log="$OUT/$task/$model.seed$seed.txt"
+  echo "$(date -u +%FT%TZ) cell $task $model $seed: up to $minutes minutes" >> "$log"
+  "$BIN" experiment --task "$task" --models "$model" --seeds "$seed" --steps "$STEPS" \
+    --physics "$PHYSICS" --threads 1 --max-minutes "$minutes" --no-robustness --quiet \
+    --out "$OUT/$task" >> "$log" 2>&1 || echo "cell $task $model $seed failed (see $log)"
+}
+export -f run_cell
+UNTIL_S=
+if [ -n "$UNTIL" ]; then  # resolved once, so "+90 minutes" means 90 minutes from now
+  UNTIL_S=$(date -d "$UNTIL" +%s) || { echo "UNTIL='$UNTIL' is not a time date -d reads" >&2; exit 1; }
+fi
+export BIN OUT STEPS MINUTES UNTIL UNTIL_S MIN_MINUTES PHYSICS
+printf '%s\n' "${cells[@]}" | xargs -P "$JOBS" -L 1 bash -c 'run_cell "$@"' _
 for task in $TASKS; do [ -f "$OUT/$task/summary.md" ] && echo "summary: $OUT/$task/summary.md"; done
+true

@@ -150,17 +150,21 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
       "## Returns\n\n| task | policy | finished seeds | env steps | wall time per seed (h) | "
       "training return | zero-shot return |\n|---|---|---|---|---|---|---|\n";
   for (const auto& t : tasks) {
+    // The task's own page (per-body returns, cells) when there is one.
+    const std::string name = fs::exists(fs::path(t.dir) / "summary.md")
+                                 ? "[" + t.task + "](" + t.task + "/summary.md)"
+                                 : t.task;
     for (const auto& m : models_of(t)) {
       const ModelRow r = model_row(t, m);
-      md += "| " + t.task + " | " + m + " | " + std::to_string(r.finished) + " of " +
+      md += "| " + name + " | " + m + " | " + std::to_string(r.finished) + " of " +
             std::to_string(r.cells) + " | " + (r.finished ? with_commas(r.env_steps) : "-") +
             " | " + (r.finished ? fixed(r.wall_h_mean, 2) : "-") + " | " + format_mean_ci(r.train) +
             " | " + format_mean_ci(r.test) + " |\n";
     }
     const Baselines& b = t.baselines;
-    md += "| " + t.task + " | random | | | | " + format_mean_ci(b.train_random.episodes) + " | " +
+    md += "| " + name + " | random | | | | " + format_mean_ci(b.train_random.episodes) + " | " +
           format_mean_ci(b.test_random.episodes) + " |\n";
-    md += "| " + t.task + " | zero | | | | " + format_mean_ci(b.train_zero.episodes) + " | " +
+    md += "| " + name + " | zero | | | | " + format_mean_ci(b.train_zero.episodes) + " | " +
           format_mean_ci(b.test_zero.episodes) + " |\n";
   }
 

@@ -100,9 +100,10 @@ TEST_CASE("results: one page over every task directory, and clear errors without
   REQUIRE(r.code == 0);
   CHECK_THAT(r.out, Catch::Contains("1 tasks, 4 cells under"));
   const std::string md = anymorph::test::slurp(root / "results.md");
-  CHECK_THAT(md, Catch::Contains("| cheetahs | anymorph | 2 of 2 | 40 |"));
-  CHECK_THAT(md, Catch::Contains("| cheetahs | smp | 2 of 2 | 40 |"));
-  CHECK_THAT(md, Catch::Contains("| cheetahs | zero | | | | "));
+  // Each task links its own summary.md.
+  CHECK_THAT(md, Catch::Contains("| [cheetahs](cheetahs/summary.md) | anymorph | 2 of 2 | 40 |"));
+  CHECK_THAT(md, Catch::Contains("| [cheetahs](cheetahs/summary.md) | smp | 2 of 2 | 40 |"));
+  CHECK_THAT(md, Catch::Contains("| [cheetahs](cheetahs/summary.md) | zero | | | | "));
   CHECK_THAT(md, Catch::Contains("| cheetahs | no held-out bodies | "));
   CHECK_THAT(md, Catch::Contains(" against smp"));
   CHECK_THAT(md, Catch::Contains("4 cells, 4 finished"));

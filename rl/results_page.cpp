@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <stdexcept>
 
 #include "morphologies/tasks.h"
@@ -61,6 +63,31 @@ std::string row_command(const TaskCells& t, const std::string& model) {
   return cmd + " --no-robustness --out OUT/" + t.task;
 }
 
+// The first paragraph of a markdown file, its lines joined by spaces (a table cell holds one
+// line); empty when the file is absent.
+std::string first_paragraph(const fs::path& file) {
+  std::ifstream in(file);
+  std::string line, out;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.find_first_not_of(" \t") == std::string::npos) {
+      if (out.empty()) continue;
+      break;
+    }
+    if (line.front() == '#' && out.empty()) continue;  // a heading is not the paragraph
+    for (char& ch : line)
+      if (ch == '|') ch = '/';  // would split the table cell
+    if (!out.empty()) out += ' ';
+    out += line.substr(line.find_first_not_of(" \t"));
+  }
+  return out;
+}
+
+std::string cell_state(const CellRun& c) {
+  if (c.finished) return "finished";
+  return "stopped at " + with_commas(c.env_steps) + " of " + with_commas(c.total_steps);
+}
+
 }  // namespace
 
 std::vector<TaskCells> collect_tasks(const std::string& root) {
@@ -75,6 +102,7 @@ std::vector<TaskCells> collect_tasks(const std::string& root) {
     t.cells = collect_cells(t.dir);
     if (t.cells.empty()) continue;
     t.baselines = read_baselines(t.dir);
+    t.notes = first_paragraph(e.path() / "notes.md");
     tasks.push_back(std::move(t));
   }
   if (tasks.empty())
@@ -169,11 +197,28 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
   }
 
   md +=
+      "\n## Every cell\n\nOne row per task x model x seed. A stopped cell continues with its "
+      "row's command; only finished cells are evaluated.\n\n| task | model | seed | state | wall "
+      "time (h) | training return | zero-shot return |\n|---|---|---|---|---|---|---|\n";
+  for (const auto& t : tasks)
+    for (const auto& m : models_of(t))
+      for (const auto& c : t.cells) {
+        if (c.model != m) continue;
+        auto ret = [&](const EvalSummary& e) {
+          return c.finished && e.present ? fixed(e.overall) : std::string("-");
+        };
+        md += "| " + t.task + " | " + m + " | " + std::to_string(c.seed) + " | " + cell_state(c) +
+              " | " + fixed(c.wall_s / 3600, 2) + " | " + ret(c.train) + " | " + ret(c.test) +
+              " |\n";
+      }
+
+  md +=
       "\n## The paper's ordering\n\nZero-shot: AnyMorph's lower 95% bound over seeds above both "
       "the random and the zero policy's mean (needs two finished seeds). Training: AnyMorph's "
-      "mean against the better baseline's; \"level\" when the two intervals overlap.\n\n"
+      "mean against the better baseline's; \"level\" when the two intervals overlap. The evidence "
+      "column is the first paragraph of the task's notes.md.\n\n"
       "| task | zero-shot above random and zero | training return against the better "
-      "baseline |\n|---|---|---|\n";
+      "baseline | evidence |\n|---|---|---|---|\n";
   for (const auto& t : tasks) {
     const OrderingCheck k = ordering_check(t);
     std::string zs;
@@ -192,7 +237,9 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
         tr += " (" + std::string(k.training_gap >= 0 ? "+" : "") +
               fixed(100 * k.training_gap / base, 0) + "%)";
     }
-    md += "| " + t.task + " | " + zs + " | " + tr + " |\n";
+    const std::string evidence =
+        t.notes.empty() ? "" : t.notes + " ([notes](" + t.task + "/notes.md))";
+    md += "| " + t.task + " | " + zs + " | " + tr + " | " + evidence + " |\n";
   }
 
   double cost = 0;

@@ -17,6 +17,9 @@ struct TaskCells {
   std::string dir;
   std::vector<CellRun> cells;
   Baselines baselines;
+  // The first paragraph of <dir>/notes.md, on one line: what the evidence says about the task's
+  // ordering, written by whoever ran it (empty without the file).
+  std::string notes;
 };
 
 // One model's row of a task: statistics over its finished seeds.
@@ -47,7 +50,8 @@ struct OrderingCheck {
 };
 OrderingCheck ordering_check(const TaskCells& t);
 
-// The page: returns table, cost, ordering, and the command that reproduces each row.
+// The page: returns per task x model, every cell, the ordering (with each task's notes), the
+// cost, and the command that reproduces each row.
 std::string results_page(const std::vector<TaskCells>& tasks, const std::string& title);
 
 }  // namespace anymorph::rl

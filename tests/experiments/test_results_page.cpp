@@ -2,6 +2,7 @@
 // binary writes over experiment directories.
 #include <catch2/catch.hpp>
 #include <filesystem>
+#include <fstream>
 
 #include "cli_run.h"
 #include "rl/results_page.h"
@@ -109,7 +110,21 @@ TEST_CASE("results: one page over every task directory, and clear errors without
   CHECK_THAT(md, Catch::Contains("4 cells, 4 finished"));
   CHECK_THAT(md, Catch::Contains("anymorph experiment --models smp --seeds 0,1 --steps 40 "));
   CHECK_THAT(md, Catch::Contains("--out OUT/cheetahs"));
-  CHECK_THAT(md, !Catch::Contains("notes"));
+  CHECK_THAT(md, !Catch::Contains("| notes "));
+  // Every task x model x seed has its own row.
+  CHECK_THAT(md, Catch::Contains("| cheetahs | anymorph | 1 | finished | "));
+  CHECK_THAT(md, Catch::Contains("| cheetahs | smp | 0 | finished | "));
+
+  // A task's notes.md gives the ordering its evidence: the first paragraph, on one line.
+  {
+    std::ofstream notes(root / "cheetahs" / "notes.md");
+    notes << "# Cheetahs\n\nThe gap is seed variance:\nseed 1 | falls.\n\nNot this.\n";
+  }
+  REQUIRE(anymorph::test::run("results --root " + root.string()).code == 0);
+  const std::string with_notes = anymorph::test::slurp(root / "results.md");
+  CHECK_THAT(with_notes, Catch::Contains(" | The gap is seed variance: seed 1 / falls. "
+                                         "([notes](cheetahs/notes.md)) |"));
+  CHECK_THAT(with_notes, !Catch::Contains("Not this."));
 
   const fs::path empty = anymorph::test::fresh_dir("results_page_empty");
   fs::create_directories(empty / "cheetahs");

@@ -174,6 +174,11 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
         "rows: CI over their pooled episodes. Cells short of their step budget count towards "
         "the cost only.\n\n";
 
+  // The overview pictures `anymorph results` draws beside the page, when they are there.
+  const fs::path root = fs::path(tasks.front().dir).parent_path();
+  for (const char* p : {"training_return.png", "zero_shot_return.png"})
+    if (fs::exists(root / p)) md += std::string("![") + p + "](" + p + ")\n\n";
+
   md +=
       "## Returns\n\n| task | policy | finished seeds | env steps | wall time per seed (h) | "
       "training return | zero-shot return |\n|---|---|---|---|---|---|---|\n";

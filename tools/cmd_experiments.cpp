@@ -452,7 +452,8 @@ void add_results_command(CLI::App& app) {
       "results",
       "One page over every task under ROOT (ROOT/<task>/ as `anymorph experiment --out` wrote "
       "it): returns per task x model beside random and zero, the paper's ordering, the cost and "
-      "each row's command; written to ROOT/results.md");
+      "each row's command; written to ROOT/results.md, with two overview bar charts beside it "
+      "(ROOT/training_return.png, ROOT/zero_shot_return.png)");
   auto root = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
   auto title = std::make_shared<std::string>("The learning table");
@@ -463,6 +464,7 @@ void add_results_command(CLI::App& app) {
   cmd->callback([root, out, title]() {
     const std::vector<rl::TaskCells> tasks = rl::collect_tasks(*root);
     const std::string path = out->empty() ? *root + "/results.md" : *out;
+    draw::plot_results(tasks, *root);
     rl::write_text_file(path, rl::results_page(tasks, *title));
     std::size_t cells = 0;
     for (const auto& t : tasks) cells += t.cells.size();

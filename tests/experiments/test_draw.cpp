@@ -77,11 +77,31 @@ TEST_CASE("line plot, bar chart and heat map are PNGs of the size asked for") {
   draw::BarChart c{"zero-shot",
                    "return",
                    {"cheetah_2_back", "cheetah_3_front", "mean"},
-                   {{"anymorph", {3, -2, 0.5}, {1, 0.5, 0.2}}, {"other", {1, 1, 1}, {}}}};
+                   {{"anymorph", {3, -2, 0.5}, {1, 0.5, 0.2}, {}}, {"other", {1, 1, 1}, {}, {}}}};
   const std::string bp = tmp("bars.png");
   draw::save_bar_chart(c, bp, 700, 450);
   CHECK(png_size(bp).width == 700u);
   CHECK(png_size(bp).height == 450u);
+
+  // A missing bar (NaN) leaves the range alone; the seeds' dots widen it.
+  draw::BarChart seeds{
+      "training",
+      "return",
+      {"cheetahs", "walkers"},
+      {{"anymorph", {100, NAN}, {}, {{50, 150}, {}}}, {"zero", {-5, 200}, {1, 2}, {}}}};
+  const auto range = draw::bar_chart_range(seeds);
+  CHECK(range[0] == Approx(-6));
+  CHECK(range[1] == Approx(202));
+  seeds.series[0].points[0][1] = 900;
+  CHECK(draw::bar_chart_range(seeds)[1] == Approx(900));
+  draw::save_bar_chart(seeds, tmp("seeds.png"), 600, 400);
+  CHECK(png_size(tmp("seeds.png")).width == 600u);
+  seeds.series[0].points[0][0] = INFINITY;
+  CHECK_THROWS_WITH(draw::bar_chart_range(seeds),
+                    Catch::Contains("non-finite point in 'cheetahs'"));
+  seeds.series[0].points.pop_back();
+  CHECK_THROWS_WITH(draw::bar_chart_range(seeds), Catch::Contains("1 values for 2") ||
+                                                      Catch::Contains("values for 2 categories"));
 
   draw::HeatMap h;
   h.rows = 2, h.cols = 3;

@@ -111,6 +111,10 @@ TEST_CASE("results: one page over every task directory, and clear errors without
   CHECK_THAT(md, Catch::Contains("anymorph experiment --models smp --seeds 0,1 --steps 40 "));
   CHECK_THAT(md, Catch::Contains("--out OUT/cheetahs"));
   CHECK_THAT(md, !Catch::Contains("| notes "));
+  // The two overview charts lie beside the page, which shows them first.
+  CHECK(fs::file_size(root / "training_return.png") > 1000);
+  CHECK_FALSE(fs::exists(root / "zero_shot_return.png"));  // --morphs runs have no held-out bodies
+  CHECK_THAT(md, Catch::Contains("![training_return.png](training_return.png)"));
   // Every task x model x seed has its own row.
   CHECK_THAT(md, Catch::Contains("| cheetahs | anymorph | 1 | finished | "));
   CHECK_THAT(md, Catch::Contains("| cheetahs | smp | 0 | finished | "));

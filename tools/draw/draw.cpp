@@ -495,23 +495,6 @@ void draw_line_legend(cairo_t* cr, const LinePlot& p, const Box& lb, double row)
 }
 
 // The bar chart's value range, error bars included, from 0; checks every series' sizes.
-std::array<double, 2> bar_chart_range(const BarChart& c) {
-  const std::size_t nc = c.categories.size();
-  if (nc == 0 || c.series.empty())
-    throw std::invalid_argument("bar chart '" + c.title + "': no data");
-  double y0 = 0, y1 = 0;
-  for (const BarSeries& s : c.series) {
-    if (s.value.size() != nc || (!s.error.empty() && s.error.size() != nc))
-      throw std::invalid_argument("bar chart series '" + s.label + "' has " +
-                                  std::to_string(s.value.size()) + " values for " +
-                                  std::to_string(nc) + " categories");
-    for (std::size_t i = 0; i < nc; ++i) {
-      const double e = s.error.empty() ? 0 : s.error[i];
-      y0 = std::min(y0, s.value[i] - e), y1 = std::max(y1, s.value[i] + e);
-    }
-  }
-  return {y0, y1};
-}
 
 // One category's group of bars (one per series, with error bars) and its label under the axis.
 void draw_bar_group(cairo_t* cr, const BarChart& c, std::size_t i, const Box& b, const Axis& ay,
@@ -523,9 +506,17 @@ void draw_bar_group(cairo_t* cr, const BarChart& c, std::size_t i, const Box& b,
   for (std::size_t k = 0; k < ns; ++k) {
     const double v = c.series[k].value[i];
     const double x = gx + bw * double(k);
+    if (std::isnan(v)) continue;  // nothing measured: no bar
     set_color(cr, palette(int(k)));
     cairo_rectangle(cr, x + 1, std::min(Y(v), Y(0)), bw - 2, std::abs(Y(v) - Y(0)));
     cairo_fill(cr);
+    if (!c.series[k].points.empty()) {  // the single values, as dots over the bar
+      cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
+      for (double p : c.series[k].points[i]) {
+        cairo_arc(cr, x + bw / 2, Y(p), std::min(3.5, bw / 4), 0, 2 * std::numbers::pi);
+        cairo_fill(cr);
+      }
+    }
     if (!c.series[k].error.empty() && c.series[k].error[i] > 0) {
       const double e = c.series[k].error[i], xm = x + bw / 2, cap = std::min(6.0, bw / 4);
       cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
@@ -645,6 +636,35 @@ void save_line_plot(const LinePlot& p, const std::string& path, int width, int h
                          : legend_box(b, lw + 46, lh, pts);
   draw_line_legend(cr, p, lb, row);
   cv.save(path);
+}
+
+std::array<double, 2> bar_chart_range(const BarChart& c) {
+  const std::size_t nc = c.categories.size();
+  if (nc == 0 || c.series.empty())
+    throw std::invalid_argument("bar chart '" + c.title + "': no data");
+  double y0 = 0, y1 = 0;
+  for (const BarSeries& s : c.series) {
+    if (s.value.size() != nc || (!s.error.empty() && s.error.size() != nc) ||
+        (!s.points.empty() && s.points.size() != nc))
+      throw std::invalid_argument("bar chart series '" + s.label + "' has " +
+                                  std::to_string(s.value.size()) + " values for " +
+                                  std::to_string(nc) + " categories");
+    for (std::size_t i = 0; i < nc; ++i) {
+      for (double p : s.points.empty() ? std::vector<double>{} : s.points[i]) {
+        if (!std::isfinite(p))
+          throw std::invalid_argument("bar chart series '" + s.label + "': non-finite point in '" +
+                                      c.categories[i] + "'");
+        y0 = std::min(y0, p), y1 = std::max(y1, p);
+      }
+      if (std::isnan(s.value[i])) continue;  // no bar
+      const double e = s.error.empty() ? 0 : s.error[i];
+      if (!std::isfinite(s.value[i]) || !std::isfinite(e))
+        throw std::invalid_argument("bar chart series '" + s.label + "': non-finite value in '" +
+                                    c.categories[i] + "'");
+      y0 = std::min(y0, s.value[i] - e), y1 = std::max(y1, s.value[i] + e);
+    }
+  }
+  return {y0, y1};
 }
 
 void save_bar_chart(const BarChart& c, const std::string& path, int width, int height) {

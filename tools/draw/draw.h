@@ -31,8 +31,11 @@ struct LinePlot {
 // ---- grouped bar chart ----
 struct BarSeries {
   std::string label;
-  std::vector<double> value;  // (categories)
+  std::vector<double> value;  // (categories); NaN: no bar in that category (nothing measured)
   std::vector<double> error;  // (categories) half-width of the error bar; empty for none
+  // (categories) the single values behind a bar (one per seed), drawn as dots over it; empty
+  // for none. Seeds show more than a t interval over two or three of them.
+  std::vector<std::vector<double>> points;
 };
 struct BarChart {
   std::string title, ylabel;
@@ -72,6 +75,9 @@ struct Scene {
 // data do not fit together (sizes, empty input).
 void save_line_plot(const LinePlot& p, const std::string& path, int width = 960, int height = 600);
 void save_bar_chart(const BarChart& c, const std::string& path, int width = 960, int height = 600);
+// The chart's value range: every bar, error bar and point, and 0. Throws std::invalid_argument on
+// series of the wrong length or non-finite errors and points.
+std::array<double, 2> bar_chart_range(const BarChart& c);
 void save_heat_map(const HeatMap& h, const std::string& path, int width, int height);
 // One scene, framed on its own bounding box.
 void save_scene(const Scene& s, const std::string& title, const std::string& path, int width = 800,

@@ -1,6 +1,7 @@
 #include "figures.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <stdexcept>
@@ -148,6 +149,51 @@ std::vector<std::string> plot_runs(const std::vector<std::string>& runs, const s
   } catch (const std::invalid_argument& e) {
     // split_morphologies' error: this task (or --morphs run) has no held-out bodies.
     if (notes) notes->push_back(std::string("no zero-shot bars: ") + e.what());
+  }
+  return out;
+}
+
+std::vector<std::string> plot_results(const std::vector<rl::TaskCells>& tasks,
+                                      const std::string& out_dir) {
+  fs::create_directories(out_dir);
+  std::vector<std::string> out;
+  for (const bool test : {false, true}) {
+    BarChart c;
+    c.title = test ? "Zero-shot return on held-out bodies" : "Training return";
+    c.ylabel = "return (bars: mean over seeds; dots: seeds)";
+    std::vector<const rl::TaskCells*> shown;
+    for (const auto& t : tasks)
+      if (!test || t.baselines.test_zero.present) shown.push_back(&t);
+    if (shown.empty()) continue;
+    for (const auto* t : shown) c.categories.push_back(t->task);
+    for (const auto& m : rl::known_models()) {
+      BarSeries s;
+      s.label = m;
+      for (const auto* t : shown) {
+        std::vector<double> seeds;
+        for (const auto& cell : t->cells) {
+          const rl::EvalSummary& e = test ? cell.test : cell.train;
+          if (cell.model == m && cell.finished && e.present) seeds.push_back(e.overall);
+        }
+        s.value.push_back(seeds.empty() ? NAN : rl::mean_ci95(seeds).mean);
+        s.points.push_back(seeds);
+      }
+      c.series.push_back(std::move(s));
+    }
+    for (const bool zero : {false, true}) {
+      BarSeries s;
+      s.label = zero ? "zero" : "random";
+      for (const auto* t : shown) {
+        const rl::Baselines& b = t->baselines;
+        const rl::EvalSummary& e =
+            test ? (zero ? b.test_zero : b.test_random) : (zero ? b.train_zero : b.train_random);
+        s.value.push_back(e.present ? e.episodes.mean : NAN);
+        s.error.push_back(e.present ? e.episodes.half_width : 0);
+      }
+      c.series.push_back(std::move(s));
+    }
+    out.push_back(out_dir + (test ? "/zero_shot_return.png" : "/training_return.png"));
+    save_bar_chart(c, out.back(), std::max(760, 160 + 170 * int(c.categories.size())), 560);
   }
   return out;
 }

@@ -6,6 +6,7 @@
 
 #include "rl/attention_map.h"
 #include "rl/plots_data.h"
+#include "rl/results_page.h"
 #include "rl/robustness.h"
 
 namespace anymorph::draw {
@@ -25,6 +26,13 @@ void plot_training_curves(const std::vector<rl::TrainingCurve>& curves, const st
                           const std::string& path);
 // Zero-shot bars per held-out morphology (and their mean), one colour per group, 95% CI bars.
 void plot_zero_shot(const rl::ZeroShot& z, const std::string& title, const std::string& path);
+
+// `anymorph results`: training_return.png and (when a task has held-out bodies)
+// zero_shot_return.png in out_dir, one group of bars per task: each model's mean over finished
+// seeds with every seed as a dot, and the random and zero policies with their 95% CI. A model
+// without finished seeds on a task has no bar there. Returns the files written.
+std::vector<std::string> plot_results(const std::vector<rl::TaskCells>& tasks,
+                                      const std::string& out_dir);
 
 // `anymorph plot`: training_curves.png and, when the runs' task has held-out bodies,
 // zero_shot.png in out_dir. Returns the files written; `notes` gets why a picture was skipped.

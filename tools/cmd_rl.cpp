@@ -137,7 +137,8 @@ std::vector<morph::Morphology> eval_bodies(const EvalArgs& a) {
   return morphs;
 }
 
-// eval: every asked-for policy on the bodies, each written beside the run, then one table or JSON.
+// eval: every asked-for policy on the bodies, each written beside the run (or to --out), then one
+// table or JSON.
 void run_eval(const EvalArgs& a) {
   if (a.run.empty() && a.weights.empty())
     throw std::invalid_argument("eval needs --run DIR or --weights FILE");
@@ -165,7 +166,9 @@ void run_eval(const EvalArgs& a) {
     rl::EvalResult r = rl::evaluate(pol == "actor" ? actor.get() : nullptr, morphs, opt);
     r.split = a.morphs.empty() ? a.split : "morphs";
     const std::string json = rl::eval_json(r);
-    if (!a.run.empty() && a.morphs.empty())
+    // A run's own record (what `anymorph experiment` and `anymorph plot` read) is written only
+    // when no --out names another place, so that a one-off evaluation never replaces it.
+    if (!a.run.empty() && a.morphs.empty() && a.out.empty())
       rl::write_text_file(a.run + "/" + rl::eval_file_name(a.split, pol, run_physics, physics),
                           json + "\n");
     char buf[128];
@@ -224,7 +227,9 @@ void add_eval_command(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--json", a->json, "print JSON instead of the table");
-  cmd->add_option("--out", a->out, "also write the JSON to this file");
+  cmd->add_option("--out", a->out,
+                  "write the JSON to this file instead of beside the run (the run's own "
+                  "eval_<split>_<policy>.json records are then left as they are)");
   add_physics_option(cmd, a->physics,
                      "default: the run's; another one is a cross-physics zero-shot test");
   cmd->callback([a]() { run_eval(*a); });

@@ -37,6 +37,14 @@ TEST_CASE("train then evaluate then act on a body made after training") {
   CHECK_THAT(e.out, Catch::Contains("\"morph\":\"cheetah_2_back\""));
   CHECK_THAT(e.out, Catch::Contains("\"morph\":\"cheetah_3_front\""));
   CHECK(fs::exists(dir / "run" / "eval_train_actor.json"));
+  // With --out the evaluation goes there, and the run's own record is left as it was.
+  const std::string record = anymorph::test::slurp(dir / "run" / "eval_train_actor.json");
+  Run one = run("eval --run " + runp + " --split train --episodes 1 --seed 7 --out " +
+                (dir / "one.json").string());
+  REQUIRE(one.code == 0);
+  CHECK(anymorph::test::slurp(dir / "run" / "eval_train_actor.json") == record);
+  CHECK_THAT(anymorph::test::slurp(dir / "one.json"),
+             Catch::Contains("\"morph\":\"cheetah_2_back\""));
   // Evaluation runs the benchmark's 1000-step episodes, not the 50 the run trained with
   // (a still cheetah never terminates).
   Run z = run("eval --run " + runp + " --split train --policy zero --episodes 1 --json");

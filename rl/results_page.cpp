@@ -159,6 +159,7 @@ OrderingCheck ordering_check(const TaskCells& t) {
     const bool overlap =
         a.train.mean + a.train.half_width >= best->train.mean - best->train.half_width;
     k.training_verdict = k.training_gap >= 0 ? "ahead" : overlap ? "level" : "behind";
+    k.training_intervals = a.train.n >= 2 && best->train.n >= 2;
   }
   return k;
 }
@@ -241,6 +242,7 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
       if (base > 0)
         tr += " (" + std::string(k.training_gap >= 0 ? "+" : "") +
               fixed(100 * k.training_gap / base, 0) + "%)";
+      if (!k.training_intervals) tr += ", one seed on a side: no interval";
     }
     const std::string evidence =
         t.notes.empty() ? "" : t.notes + " ([notes](" + t.task + "/notes.md))";

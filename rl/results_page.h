@@ -45,8 +45,9 @@ struct OrderingCheck {
   bool zero_shot_above = false;  // lower CI bound above both the random and zero means
   bool training_known = false;   // AnyMorph and at least one baseline have finished seeds
   std::string best_baseline;
-  double training_gap = 0;       // AnyMorph minus the better baseline, training return
-  std::string training_verdict;  // "ahead", "level" (intervals overlap) or "behind"
+  double training_gap = 0;          // AnyMorph minus the better baseline, training return
+  std::string training_verdict;     // "ahead", "level" (intervals overlap) or "behind"
+  bool training_intervals = false;  // both sides have >= 2 seeds, so "level" could be told
 };
 OrderingCheck ordering_check(const TaskCells& t);
 

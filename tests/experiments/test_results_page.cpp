@@ -71,6 +71,7 @@ TEST_CASE("ordering: training return against the better baseline is ahead, level
   CHECK(k.best_baseline == "smp");
   CHECK(k.training_gap == Approx(-100));
   CHECK(k.training_verdict == "behind");  // 110 +- 24.8 against 210 +- 24.8
+  CHECK(k.training_intervals);
   TaskCells level = with_baselines(-200, 0);
   add_cells(level, "anymorph", {100, 110, 120}, {});
   add_cells(level, "smp", {120, 140, 160}, {});  // 140 +- 49.7 overlaps
@@ -82,6 +83,7 @@ TEST_CASE("ordering: training return against the better baseline is ahead, level
   CHECK(a.training_verdict == "ahead");
   CHECK(a.best_baseline == "amorpheus");
   CHECK(a.training_gap == Approx(95));
+  CHECK_FALSE(a.training_intervals);  // AnyMorph has one seed
 }
 
 TEST_CASE("results: one page over every task directory, and clear errors without cells") {

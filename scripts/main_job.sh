@@ -40,9 +40,16 @@ done
 
 echo
 echo "== 2. a short training from scratch on $BODY ($STEPS steps, the training defaults) =="
-if [ -f "$OUT/train/checkpoint.bin" ]; then
+# A finished run of this body and budget is reused; anything else in $OUT/train is not this job's.
+if [ -f "$OUT/train/checkpoint.bin" ] &&
+   grep -qx "morphs = \[\"$BODY\"\]" "$OUT/train/config.toml" &&
+   grep -qx "steps = $STEPS" "$OUT/train/config.toml"; then
   echo "reusing the run in $OUT/train (delete it to train again)"
 else
+  if [ -e "$OUT/train" ]; then
+    echo "main_job: $OUT/train holds another run (not $BODY for $STEPS steps); move it away or choose another OUT" >&2
+    exit 1
+  fi
   "$BIN" train --morphs "$BODY" --steps "$STEPS" --threads "$THREADS" --seed 0 --quiet \
     --checkpoint-every "$STEPS" --out "$OUT/train"
 fi

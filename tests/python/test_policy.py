@@ -3,6 +3,7 @@ the weights dict (PyTorch names, views of the actor's buffer, round trip), bad f
 
 import json
 import os
+import re
 import struct
 import subprocess
 import sys
@@ -161,7 +162,10 @@ def test_bad_actor_files_raise(tmp_path, cheetah_actor_path):
 def test_run_directory_loads_its_actor():
     a = anymorph.load_actor(str(PRETRAINED / "walkers"))
     b = anymorph.load_actor(str(PRETRAINED / "walkers" / "actor.safetensors"))
-    assert a.observation_layout == b.observation_layout == "benchmark"
+    # The layout the actor was trained with, as its run's config records it (none: benchmark).
+    config = (PRETRAINED / "walkers" / "config.toml").read_text()
+    m = re.search(r'^observation = "(\w+)"', config, re.M)
+    assert a.observation_layout == b.observation_layout == (m.group(1) if m else "benchmark")
     obs = anymorph.make("walker_7_main", seed=0).reset()[0]
     assert np.array_equal(a.act("walker_7_main", obs), b.act("walker_7_main", obs))
 

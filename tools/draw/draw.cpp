@@ -494,8 +494,6 @@ void draw_line_legend(cairo_t* cr, const LinePlot& p, const Box& lb, double row)
   }
 }
 
-// The bar chart's value range, error bars included, from 0; checks every series' sizes.
-
 // One category's group of bars (one per series, with error bars) and its label under the axis.
 void draw_bar_group(cairo_t* cr, const BarChart& c, std::size_t i, const Box& b, const Axis& ay,
                     double slot, bool tilt) {

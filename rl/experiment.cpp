@@ -33,6 +33,15 @@ void check_options(const ExperimentOptions& opt) {
       for (const auto& n : known_models()) k += (k.empty() ? "" : ", ") + n;
       throw std::invalid_argument("experiment: unknown model '" + m + "' (known: " + k + ")");
     }
+  // cell_config gives the baselines their own critics, so there --critic would be ignored.
+  const bool has_anymorph =
+      std::find(opt.models.begin(), opt.models.end(), "anymorph") != opt.models.end();
+  if (!has_anymorph && !opt.base.critic.empty() && opt.base.critic != "auto")
+    throw std::invalid_argument(
+        "experiment: --critic " + opt.base.critic +
+        " chooses the AnyMorph actor's critic, and --models has no "
+        "anymorph; the baselines keep their own critics (to train a "
+        "baseline under another critic: anymorph train --model M --critic C)");
   for (std::size_t i = 0; i < opt.seeds.size(); ++i)
     for (std::size_t j = 0; j < i; ++j)
       if (opt.seeds[i] == opt.seeds[j])

@@ -187,3 +187,15 @@ TEST_CASE("experiment cells run in separate invocations, stop at a time limit an
   CHECK_THAT(md, !Catch::Contains("in progress"));
   CHECK_THAT(md, !Catch::Contains("## Robustness"));
 }
+
+TEST_CASE("experiment refuses a --critic that none of its models would use") {
+  const fs::path out = fresh_dir("experiment_critic");
+  const Run r =
+      run("experiment --task cheetahs --models amorpheus,smp --critic smp --steps 100 "
+          "--out " +
+          out.string());
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("--critic smp chooses the AnyMorph actor's critic, and "
+                                    "--models has no anymorph"));
+  CHECK(fs::is_empty(out));  // refused before any cell was started
+}

@@ -195,6 +195,12 @@ Td3Config parse_config_toml(const std::string& text, const std::string& source) 
   return cfg;
 }
 
+Td3Config parse_run_record(const std::string& text, const std::string& source) {
+  Td3Config cfg = parse_config_toml(text, source);
+  if (cfg.critic == "auto") cfg.critic = cfg.model == "anymorph" ? "amorpheus" : cfg.model;
+  return cfg;
+}
+
 Td3Config read_run_config(const std::string& run_dir) {
   if (!fs::is_directory(run_dir))
     throw std::runtime_error("run directory " + run_dir + " does not exist");
@@ -203,7 +209,7 @@ Td3Config read_run_config(const std::string& run_dir) {
   if (!f) throw std::runtime_error(run_dir + " is not a complete run: " + path + " is missing");
   std::stringstream ss;
   ss << f.rdbuf();
-  return parse_config_toml(ss.str(), path);
+  return parse_run_record(ss.str(), path);
 }
 
 sim::Physics choose_physics(const std::string& flag, const std::string& run_dir) {

@@ -30,7 +30,12 @@ Td3Config record_defaults();
 // Parses config_to_toml's format, keys left out as record_defaults(); `source` names the file in
 // errors (line and key).
 Td3Config parse_config_toml(const std::string& text, const std::string& source);
-// `run_dir`/config.toml; a clear error when the directory or the file is missing.
+// A run's own record (its config.toml, or the config in its checkpoint): parse_config_toml, with a
+// critic of "auto" read as the critic such runs trained. Runs record the critic they train; only
+// records written before they did hold "auto", which then gave the AnyMorph actor the limb critic.
+Td3Config parse_run_record(const std::string& text, const std::string& source);
+// `run_dir`/config.toml read by parse_run_record; a clear error when the directory or the file is
+// missing.
 Td3Config read_run_config(const std::string& run_dir);
 // The physics a command runs on: `flag` when given (`--physics`), else the run's own when there is
 // a run, else Bullet. Throws when the choice is unknown or not built.

@@ -175,10 +175,14 @@ void resume_from_checkpoint(Run& run) {
   if (!fs::exists(run.ckpt_path))
     throw std::runtime_error("cannot resume: " + run.ckpt_path + " does not exist");
   const Checkpoint ck = Checkpoint::load(run.ckpt_path);
-  Td3Config saved_cfg = parse_config_toml(ck.get("config"), run.ckpt_path);
+  Td3Config saved_cfg = parse_run_record(ck.get("config"), run.ckpt_path);
   if (saved_cfg.model != cfg.model)
     throw std::runtime_error("cannot resume " + dir + ": its checkpoint holds a " +
                              saved_cfg.model + " run, not " + cfg.model);
+  if (saved_cfg.critic != cfg.critic)
+    throw std::runtime_error("cannot resume " + dir + ": it trains the " + saved_cfg.critic +
+                             " critic, not " + cfg.critic + " (pass --critic " + saved_cfg.critic +
+                             ")");
   // Only the step budget may change on resume; anything else would be another experiment.
   saved_cfg.total_steps = cfg.total_steps;
   if (config_to_toml(saved_cfg) != config_to_toml(cfg))
@@ -410,7 +414,10 @@ bool checkpoint_and_check_time(Run& run, const Session& session) {
 TrainSummary train(const Td3Config& cfg, const TrainOptions& opt) {
   const ResolvedTd3 td3 = check_config(cfg, opt);
   omp_set_num_threads(cfg.threads);
-  Run run(cfg, td3, opt);
+  // The run's records name the critic it trains, not "auto", whose meaning is a default.
+  Td3Config recorded = cfg;
+  recorded.critic = td3.critic_family;
+  Run run(recorded, td3, opt);
   open_run_dir(run);
   CsvLog log(run.log_path, run.specs, opt.resume);
   Lockstep ls(run);

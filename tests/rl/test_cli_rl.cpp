@@ -128,7 +128,7 @@ TEST_CASE("the training defaults run, resume and keep finite losses on one body"
   INFO(t.out);
   REQUIRE(t.code == 0);
   const std::string cfg = anymorph::test::slurp(dir / "run" / "config.toml");
-  CHECK_THAT(cfg, Catch::Contains("critic = \"auto\""));
+  CHECK_THAT(cfg, Catch::Contains("critic = \"amorpheus\""));  // "auto", resolved
   CHECK_THAT(cfg, Catch::Contains("preset = \"small\""));
   Run r = run("train --resume --steps 300 --quiet --out " + runp);
   INFO(r.out);

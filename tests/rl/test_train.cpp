@@ -55,8 +55,11 @@ TEST_CASE("a short training run has finite losses and moves the weights") {
   for (std::size_t i = 0; i < before.size(); ++i)
     moved = std::max(moved, double(std::abs(actor.params()[i] - before[i])));
   CHECK(moved > 1e-4);
-  // The run directory is complete: a config that reads back to the same configuration.
-  CHECK(rl::config_to_toml(rl::read_run_config(dir.string())) == rl::config_to_toml(cfg));
+  // The run directory is complete: a config that reads back to the same configuration, with the
+  // critic it trained named instead of "auto".
+  rl::Td3Config recorded = cfg;
+  recorded.critic = rl::effective_critic(cfg);
+  CHECK(rl::config_to_toml(rl::read_run_config(dir.string())) == rl::config_to_toml(recorded));
   fs::remove_all(dir);
 }
 
@@ -301,5 +304,43 @@ TEST_CASE("a run recorded before the observation layout existed reads and resume
   other.observation = "restricted";
   other.total_steps = 400;
   CHECK_THROWS_WITH(rl::train(other, opt), Catch::Contains("another configuration"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a run records the critic it trains; a record of \"auto\" resumes as the limb critic") {
+  const auto dir = fresh_dir("critic_record");
+  rl::Td3Config cfg = tiny_config();
+  cfg.total_steps = 200;
+  REQUIRE(cfg.critic == "auto");
+  rl::train(cfg, quiet_options(dir));
+  const std::string toml = (dir / "config.toml").string();
+  REQUIRE_THAT(slurp(toml), Catch::Contains("critic = \"amorpheus\""));
+  // Records of older builds hold "auto", which gave the AnyMorph actor the limb critic.
+  auto to_auto = [](std::string text) {
+    const std::string from = "critic = \"amorpheus\"";
+    const auto at = text.find(from);
+    REQUIRE(at != std::string::npos);
+    return text.replace(at, from.size(), "critic = \"auto\"");
+  };
+  const std::string old_toml = to_auto(slurp(toml));
+  std::ofstream(toml, std::ios::trunc) << old_toml;
+  const std::string ckpt = (dir / "checkpoint.bin").string();
+  rl::Checkpoint ck = rl::Checkpoint::load(ckpt);
+  ck.put("config", to_auto(ck.get("config")));
+  ck.save(ckpt);
+  CHECK(rl::read_run_config(dir.string()).critic == "amorpheus");
+  rl::TrainOptions opt = quiet_options(dir);
+  opt.resume = true;
+  // Another critic is refused by name, and the run is left as it was.
+  rl::Td3Config other = cfg;
+  other.critic = "smp";
+  other.total_steps = 300;
+  CHECK_THROWS_WITH(rl::train(other, opt), Catch::Contains("trains the amorpheus critic") &&
+                                               Catch::Contains("--critic amorpheus"));
+  CHECK(rl::read_log((dir / "log.csv").string()).rows.size() == 4);
+  rl::Td3Config resumed = cfg;
+  resumed.total_steps = 300;
+  CHECK(rl::train(resumed, opt).env_steps == 300);
+  CHECK_THAT(slurp(toml), Catch::Contains("critic = \"amorpheus\""));
   fs::remove_all(dir);
 }

@@ -192,11 +192,6 @@ Td3Config parse_config_toml(const std::string& text, const std::string& source) 
     });
     if (!found) throw std::runtime_error(where + ": unknown key '" + key + "'");
   }
-  return cfg;
-}
-
-Td3Config parse_run_record(const std::string& text, const std::string& source) {
-  Td3Config cfg = parse_config_toml(text, source);
   if (cfg.critic == "auto") cfg.critic = cfg.model == "anymorph" ? "amorpheus" : cfg.model;
   return cfg;
 }
@@ -209,7 +204,7 @@ Td3Config read_run_config(const std::string& run_dir) {
   if (!f) throw std::runtime_error(run_dir + " is not a complete run: " + path + " is missing");
   std::stringstream ss;
   ss << f.rdbuf();
-  return parse_run_record(ss.str(), path);
+  return parse_config_toml(ss.str(), path);
 }
 
 sim::Physics choose_physics(const std::string& flag, const std::string& run_dir) {

@@ -28,14 +28,10 @@ std::string config_flags(const Td3Config& cfg, const std::vector<std::string>& s
 // benchmark observation layout), so that old runs resume and their config.toml reruns them.
 Td3Config record_defaults();
 // Parses config_to_toml's format, keys left out as record_defaults(); `source` names the file in
-// errors (line and key).
+// errors (line and key). A critic of "auto" reads as the limb critic for the AnyMorph actor: runs
+// record the critic they train, so only files of older builds hold "auto", and there it meant that.
 Td3Config parse_config_toml(const std::string& text, const std::string& source);
-// A run's own record (its config.toml, or the config in its checkpoint): parse_config_toml, with a
-// critic of "auto" read as the critic such runs trained. Runs record the critic they train; only
-// records written before they did hold "auto", which then gave the AnyMorph actor the limb critic.
-Td3Config parse_run_record(const std::string& text, const std::string& source);
-// `run_dir`/config.toml read by parse_run_record; a clear error when the directory or the file is
-// missing.
+// `run_dir`/config.toml; a clear error when the directory or the file is missing.
 Td3Config read_run_config(const std::string& run_dir);
 // The physics a command runs on: `flag` when given (`--physics`), else the run's own when there is
 // a run, else Bullet. Throws when the choice is unknown or not built.

@@ -175,7 +175,7 @@ void resume_from_checkpoint(Run& run) {
   if (!fs::exists(run.ckpt_path))
     throw std::runtime_error("cannot resume: " + run.ckpt_path + " does not exist");
   const Checkpoint ck = Checkpoint::load(run.ckpt_path);
-  Td3Config saved_cfg = parse_run_record(ck.get("config"), run.ckpt_path);
+  Td3Config saved_cfg = parse_config_toml(ck.get("config"), run.ckpt_path);
   if (saved_cfg.model != cfg.model)
     throw std::runtime_error("cannot resume " + dir + ": its checkpoint holds a " +
                              saved_cfg.model + " run, not " + cfg.model);

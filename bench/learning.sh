@@ -8,7 +8,8 @@
 # bench/results/learning/ and rebuilds DEST/results.md, the page over every task there.
 # UNTIL=06:20 instead gives each cell the time left before then, so a long queue of cells fills a
 # sitting and stops with it (cells that would get under MIN_MINUTES are skipped, not started).
-# PHYSICS=mujoco trains and evaluates on MuJoCo (give each physics its own OUT).
+# PHYSICS=mujoco trains and evaluates on MuJoCo (give each physics its own OUT). EXTRA="--critic
+# amorpheus" adds flags to every cell's command (give each variant its own OUT).
 #   TASKS="cheetahs walkers" MODELS="anymorph smp" SEEDS="0 1 2" MINUTES=60 bench/learning.sh
 #   CELLS="humanoids:anymorph:0 cheetahs:smp:1" JOBS=1 UNTIL=06:20 bench/learning.sh
 set -euo pipefail
@@ -25,6 +26,7 @@ PHYSICS=${PHYSICS:-bullet}
 UNTIL=${UNTIL:-}              # a time of day (date -d): cells queue until then, each with the rest
 MIN_MINUTES=${MIN_MINUTES:-8} # a cell with less time than this left before UNTIL is not started
 DEST=${DEST:-bench/results/learning/$PHYSICS}
+EXTRA=${EXTRA:-}              # more flags for every cell's experiment command
 
 if [ "${1:-}" = collect ]; then
   for task in $TASKS; do
@@ -73,7 +75,7 @@ run_cell() {
   log="$OUT/$task/$model.seed$seed.txt"
   echo "$(date -u +%FT%TZ) cell $task $model $seed: up to $minutes minutes" >> "$log"
   "$BIN" experiment --task "$task" --models "$model" --seeds "$seed" --steps "$STEPS" \
-    --physics "$PHYSICS" --threads 1 --max-minutes "$minutes" --no-robustness --quiet \
+    --physics "$PHYSICS" $EXTRA --threads 1 --max-minutes "$minutes" --no-robustness --quiet \
     --out "$OUT/$task" >> "$log" 2>&1 || echo "cell $task $model $seed failed (see $log)"
 }
 export -f run_cell
@@ -81,7 +83,7 @@ UNTIL_S=
 if [ -n "$UNTIL" ]; then  # resolved once, so "+90 minutes" means 90 minutes from now
   UNTIL_S=$(date -d "$UNTIL" +%s) || { echo "UNTIL='$UNTIL' is not a time date -d reads" >&2; exit 1; }
 fi
-export BIN OUT STEPS MINUTES UNTIL UNTIL_S MIN_MINUTES PHYSICS
+export EXTRA BIN OUT STEPS MINUTES UNTIL UNTIL_S MIN_MINUTES PHYSICS
 printf '%s\n' "${cells[@]}" | xargs -P "$JOBS" -L 1 bash -c 'run_cell "$@"' _
 for task in $TASKS; do [ -f "$OUT/$task/summary.md" ] && echo "summary: $OUT/$task/summary.md"; done
 true

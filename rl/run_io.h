@@ -29,7 +29,8 @@ std::string config_flags(const Td3Config& cfg, const std::vector<std::string>& s
 Td3Config record_defaults();
 // Parses config_to_toml's format, keys left out as record_defaults(); `source` names the file in
 // errors (line and key). A critic of "auto" reads as the limb critic for the AnyMorph actor: runs
-// record the critic they train, so only files of older builds hold "auto", and there it meant that.
+// record the critic they train, so only files of older builds hold "auto", and there it meant the
+// limb critic (the default before SMP's critic).
 Td3Config parse_config_toml(const std::string& text, const std::string& source);
 // `run_dir`/config.toml; a clear error when the directory or the file is missing.
 Td3Config read_run_config(const std::string& run_dir);

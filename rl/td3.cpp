@@ -15,7 +15,7 @@ using policy::Kind;
 using policy::Network;
 
 std::string effective_critic(const Td3Config& cfg) {
-  if (cfg.critic == "auto") return cfg.model == "anymorph" ? "amorpheus" : cfg.model;
+  if (cfg.critic == "auto") return cfg.model == "anymorph" ? "smp" : cfg.model;
   if (cfg.critic.empty()) return cfg.model;
   policy::check_family(cfg.critic, "--critic");
   return cfg.critic;

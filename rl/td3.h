@@ -29,10 +29,11 @@ struct Td3Config {
   // Observation layout (sim/observation.h): "restricted" (each joint's raw angle and velocity, as
   // the authors' AnyMorph runs; docs/defaults.md) or "benchmark" (docs/benchmark.md).
   std::string observation = "restricted";
-  // Critic family (effective_critic): "auto" pairs the AnyMorph actor with Amorpheus's limb
-  // critic, as the authors' runs did, and each baseline with its own; "anymorph" is the token
-  // critic (docs/method.md, Token critic), which did not learn in our budgets; empty is the
-  // model's own family (the token critic for AnyMorph, as in runs made before "auto").
+  // Critic family (effective_critic): "auto" pairs the AnyMorph actor with SMP's critic, which
+  // learned every family it was tried on (docs/defaults.md), and each baseline with its own;
+  // "amorpheus" is the limb critic of the authors' runs, "anymorph" the token critic
+  // (docs/method.md, Token critic), which did not learn in our budgets; empty is the model's own
+  // family. Runs record the resolved family, never "auto".
   std::string critic = "auto";
   // Token critic only: top phi frequency of its action features (policy::ModelConfig::act_k_max).
   double critic_act_k_max = 1000;
@@ -106,8 +107,8 @@ void visit_fields(Cfg& c, Visitor&& v) {
     "observation layout: restricted (each joint's raw angle and velocity, as the authors' "
     "AnyMorph runs) or benchmark (the normalised angle and the joint's range)");
   v("critic", c.critic,
-    "critic: auto (AnyMorph: Amorpheus's limb critic; baselines: their own), anymorph (token "
-    "critic), amorpheus, smp, or empty (the model's own)");
+    "critic: auto (AnyMorph: SMP's critic; baselines: their own), anymorph (token critic), "
+    "amorpheus (limb critic), smp, or empty (the model's own)");
   v("critic_act_k_max", c.critic_act_k_max,
     "token critic: top phi frequency of the action features (the paper: 1000)");
   v("obs_k_max", c.obs_k_max,

@@ -224,7 +224,7 @@ TEST_CASE("a restricted-observation run's actor carries its layout into evaluati
 TEST_CASE("the training defaults are the settings that learned (docs/defaults.md)") {
   const rl::Td3Config c;
   CHECK(c.critic == "auto");
-  CHECK(rl::effective_critic(c) == "amorpheus");  // the AnyMorph actor with the limb critic
+  CHECK(rl::effective_critic(c) == "smp");  // the AnyMorph actor with SMP's critic
   rl::Td3Config m = c;
   for (const char* model : {"amorpheus", "smp"}) {
     m.model = model;
@@ -232,7 +232,7 @@ TEST_CASE("the training defaults are the settings that learned (docs/defaults.md
   }
   m.model = "anymorph";
   m.critic = "";
-  CHECK(rl::effective_critic(m) == "anymorph");  // runs from before "auto": the token critic
+  CHECK(rl::effective_critic(m) == "anymorph");  // the model's own: the token critic
   m.critic = "mlp";
   CHECK_THROWS_WITH(rl::effective_critic(m), Catch::Contains("unknown"));
   CHECK(c.update_order == "interleaved");

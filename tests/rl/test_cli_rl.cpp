@@ -117,7 +117,7 @@ TEST_CASE("eval and resume fail clearly on missing or incomplete run directories
 }
 
 TEST_CASE("the training defaults run, resume and keep finite losses on one body") {
-  // Every setting at its default (small preset, limb critic, interleaved, lr 3e-4) except the
+  // Every setting at its default (small preset, SMP's critic, interleaved, lr 3e-4) except the
   // budget and the episode limit, so that the run has rounds to resume between.
   const fs::path dir = anymorph::test::fresh_dir("cli_defaults");
   const std::string runp = (dir / "run").string();
@@ -128,7 +128,7 @@ TEST_CASE("the training defaults run, resume and keep finite losses on one body"
   INFO(t.out);
   REQUIRE(t.code == 0);
   const std::string cfg = anymorph::test::slurp(dir / "run" / "config.toml");
-  CHECK_THAT(cfg, Catch::Contains("critic = \"amorpheus\""));  // "auto", resolved
+  CHECK_THAT(cfg, Catch::Contains("critic = \"smp\""));  // "auto", resolved
   CHECK_THAT(cfg, Catch::Contains("preset = \"small\""));
   Run r = run("train --resume --steps 300 --quiet --out " + runp);
   INFO(r.out);

@@ -313,9 +313,13 @@ TEST_CASE("a run records the critic it trains; a record of \"auto\" resumes as t
   cfg.total_steps = 200;
   REQUIRE(cfg.critic == "auto");
   rl::train(cfg, quiet_options(dir));
+  CHECK_THAT(slurp(dir / "config.toml"), Catch::Contains("critic = \"smp\""));
+  fs::remove_all(dir);
+  cfg.critic = "amorpheus";
+  rl::train(cfg, quiet_options(dir));
   const std::string toml = (dir / "config.toml").string();
   REQUIRE_THAT(slurp(toml), Catch::Contains("critic = \"amorpheus\""));
-  // Records of older builds hold "auto", which gave the AnyMorph actor the limb critic.
+  // Records of older builds hold "auto", which then gave the AnyMorph actor the limb critic.
   auto to_auto = [](std::string text) {
     const std::string from = "critic = \"amorpheus\"";
     const auto at = text.find(from);
@@ -331,9 +335,9 @@ TEST_CASE("a run records the critic it trains; a record of \"auto\" resumes as t
   CHECK(rl::read_run_config(dir.string()).critic == "amorpheus");
   rl::TrainOptions opt = quiet_options(dir);
   opt.resume = true;
-  // Another critic is refused by name, and the run is left as it was.
+  // Today's default critic is another one: refused by name, and the run is left as it was.
   rl::Td3Config other = cfg;
-  other.critic = "smp";
+  other.critic = "auto";
   other.total_steps = 300;
   CHECK_THROWS_WITH(rl::train(other, opt), Catch::Contains("trains the amorpheus critic") &&
                                                Catch::Contains("--critic amorpheus"));

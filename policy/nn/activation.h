@@ -1,8 +1,9 @@
-// Pointwise activations: ReLU (feed-forward) and tanh (actor output).
+// Pointwise activations: ReLU (feed-forward) and tanh (actor output, SMP's layers).
 #pragma once
 #include <cmath>
 #include <cstddef>
 
+#include "policy/kernels/pointwise.h"
 #include "policy/kernels/tensor.h"
 
 namespace anymorph::policy {
@@ -18,10 +19,10 @@ void relu_backward(T* dx, const T* y, std::size_t n) {
   parallel_for(n, n >= 65536, [&](std::size_t i) { dx[i] = y[i] > T(0) ? dx[i] : T(0); });
 }
 
-// y [n] = tanh(x [n]).
+// y [n] = tanh(x [n]); y may alias x.
 template <class T>
 void tanh_forward(T* y, const T* x, std::size_t n) {
-  for (std::size_t i = 0; i < n; ++i) y[i] = std::tanh(x[i]);
+  tanh_array(y, x, n);
 }
 // dx [n] += dy * (1 - y^2).
 template <class T>

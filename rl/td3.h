@@ -30,7 +30,7 @@ struct Td3Config {
   // the authors' AnyMorph runs; docs/defaults.md) or "benchmark" (docs/benchmark.md).
   std::string observation = "restricted";
   // Critic family (effective_critic): "auto" pairs the AnyMorph actor with SMP's critic, which
-  // learned every family it was tried on (docs/defaults.md), and each baseline with its own;
+  // freed it from the humanoids' dive (docs/defaults.md), and each baseline with its own;
   // "amorpheus" is the limb critic of the authors' runs, "anymorph" the token critic
   // (docs/method.md, Token critic), which did not learn in our budgets; empty is the model's own
   // family. Runs record the resolved family, never "auto".

@@ -262,6 +262,20 @@ TEST_CASE("training at medium matmul precision: bf16 products everywhere, determ
                     Catch::Contains("fast") && Catch::Contains("highest"));
 }
 
+// Rewrites both records of the run in `dir` (config.toml and the checkpoint's config) with `edit`,
+// as a run of an older build has them; returns the new config.toml text.
+template <class Edit>
+std::string edit_records(const fs::path& dir, Edit edit) {
+  const std::string toml = (dir / "config.toml").string();
+  const std::string text = edit(slurp(toml));
+  std::ofstream(toml, std::ios::trunc) << text;
+  const std::string ckpt = (dir / "checkpoint.bin").string();
+  rl::Checkpoint ck = rl::Checkpoint::load(ckpt);
+  ck.put("config", edit(ck.get("config")));
+  ck.save(ckpt);
+  return text;
+}
+
 TEST_CASE("a run recorded before the observation layout existed reads and resumes as benchmark") {
   const auto dir = fresh_dir("pre_layout");
   rl::Td3Config cfg = tiny_config();
@@ -277,14 +291,8 @@ TEST_CASE("a run recorded before the observation layout existed reads and resume
         out += line + "\n";
     return out;
   };
-  const std::string toml = (dir / "config.toml").string();
-  const std::string old_toml = drop_layout(slurp(dir / "config.toml"));
+  const std::string old_toml = edit_records(dir, drop_layout);
   REQUIRE(old_toml.find("observation =") == std::string::npos);
-  std::ofstream(toml, std::ios::trunc) << old_toml;
-  const std::string ckpt = (dir / "checkpoint.bin").string();
-  rl::Checkpoint ck = rl::Checkpoint::load(ckpt);
-  ck.put("config", drop_layout(ck.get("config")));
-  ck.save(ckpt);
   // Without the key, a config file means the benchmark layout (it was written before the default
   // changed); with it, what it says.
   CHECK(rl::read_run_config(dir.string()).observation == "benchmark");
@@ -326,12 +334,7 @@ TEST_CASE("a run records the critic it trains; a record of \"auto\" resumes as t
     REQUIRE(at != std::string::npos);
     return text.replace(at, from.size(), "critic = \"auto\"");
   };
-  const std::string old_toml = to_auto(slurp(toml));
-  std::ofstream(toml, std::ios::trunc) << old_toml;
-  const std::string ckpt = (dir / "checkpoint.bin").string();
-  rl::Checkpoint ck = rl::Checkpoint::load(ckpt);
-  ck.put("config", to_auto(ck.get("config")));
-  ck.save(ckpt);
+  edit_records(dir, to_auto);
   CHECK(rl::read_run_config(dir.string()).critic == "amorpheus");
   rl::TrainOptions opt = quiet_options(dir);
   opt.resume = true;

@@ -4,8 +4,8 @@
 # evaluated); run the same command again to continue. A cell is evaluated (training and held-out
 # bodies, beside the random and zero policies) once it reaches STEPS; OUT/<task>/summary.md
 # covers every cell of the task. `bench/learning.sh collect` then copies the small files that
-# results need (configs, logs, evaluations, actors, summaries, plots; never checkpoints) into
-# bench/results/learning/ and rebuilds DEST/results.md, the page over every task there.
+# results need (configs, logs, evaluations, actors; never checkpoints) into bench/results/learning/,
+# then rebuilds each task's summary.md and plots there, and DEST/results.md over every task.
 # UNTIL=06:20 instead gives each cell the time left before then, so a long queue of cells fills a
 # sitting and stops with it (cells that would get under MIN_MINUTES are skipped, not started).
 # PHYSICS=mujoco trains and evaluates on MuJoCo (give each physics its own OUT). EXTRA="--critic
@@ -32,9 +32,7 @@ if [ "${1:-}" = collect ]; then
   for task in $TASKS; do
     [ -d "$OUT/$task" ] || continue
     mkdir -p "$DEST/$task"
-    for f in summary.md plots baselines; do
-      [ -e "$OUT/$task/$f" ] && cp -r "$OUT/$task/$f" "$DEST/$task/"
-    done
+    [ -d "$OUT/$task/baselines" ] && cp -r "$OUT/$task/baselines" "$DEST/$task/"
     for cell in "$OUT/$task"/*/seed*; do
       [ -f "$cell/config.toml" ] || continue
       d="$DEST/$task/${cell#"$OUT/$task/"}"
@@ -47,6 +45,8 @@ if [ "${1:-}" = collect ]; then
       [ -f "$cell/eval_train_actor.json" ] && cp "$cell/actor.safetensors" "$d/"
       true
     done
+    # The task's page and plots over every cell DEST holds, OUT's and earlier sittings' alike.
+    "$BIN" experiment --summary-only --threads 1 --out "$DEST/$task" > /dev/null
     echo "collected $OUT/$task -> $DEST/$task"
   done
   "$BIN" results --root "$DEST" --title "The learning table ($PHYSICS)"

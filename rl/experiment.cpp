@@ -112,12 +112,6 @@ void evaluate_baselines(const ExperimentOptions& opt) {
     }
 }
 
-std::string join(const std::vector<std::string>& v, const char* sep = ", ") {
-  std::string s;
-  for (const auto& x : v) s += (s.empty() ? "" : sep) + x;
-  return s;
-}
-
 }  // namespace
 
 EvalSummary read_eval_summary(const std::string& path) {
@@ -189,6 +183,20 @@ Baselines read_baselines(const std::string& out_dir) {
           read_eval_summary(b + "test_random.json"), read_eval_summary(b + "test_zero.json")};
 }
 
+namespace {
+
+// Reads every cell and the baselines under res.opt.out_dir, draws the pictures and writes
+// summary.md over them.
+ExperimentResult write_summary(ExperimentResult res, const PictureMaker& pictures) {
+  res.runs = collect_cells(res.opt.out_dir);
+  res.baselines = read_baselines(res.opt.out_dir);
+  if (pictures) res.pictures = pictures(res);
+  write_text_file(res.opt.out_dir + "/summary.md", summary_markdown(res));
+  return res;
+}
+
+}  // namespace
+
 ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker& pictures) {
   check_options(opt);
   fs::create_directories(opt.out_dir);
@@ -229,14 +237,44 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
       }
     }
   evaluate_baselines(opt);
-
   ExperimentResult res;
   res.opt = opt;
-  res.runs = collect_cells(opt.out_dir);
-  res.baselines = read_baselines(opt.out_dir);
-  if (pictures) res.pictures = pictures(res);
-  write_text_file(opt.out_dir + "/summary.md", summary_markdown(res));
-  return res;
+  return write_summary(std::move(res), pictures);
+}
+
+ExperimentResult summarize_experiment(const ExperimentOptions& opt, const PictureMaker& pictures) {
+  ExperimentResult res;
+  res.opt = opt;
+  const std::vector<CellRun> cells = collect_cells(opt.out_dir);
+  if (cells.empty())
+    throw std::runtime_error("experiment --summary-only: no cells under '" + opt.out_dir +
+                             "' (expected <model>/seed<k>/config.toml)");
+  res.opt.base = read_run_config(cells.front().dir);
+  res.opt.base.threads = opt.base.threads;
+  return write_summary(std::move(res), pictures);
+}
+
+std::string model_command(const std::vector<CellRun>& cells, const std::string& model,
+                          const std::string& out) {
+  const CellRun* first = nullptr;
+  std::string seeds;
+  bool robust = false;
+  for (const auto& c : cells) {
+    if (c.model != model) continue;
+    if (!first) first = &c;
+    if (!seeds.empty()) seeds += ',';
+    seeds += std::to_string(c.seed);
+    robust |= !c.robust.morphs.empty();
+  }
+  if (!first) throw std::invalid_argument("experiment: no cell of model '" + model + "'");
+  const Td3Config cfg = read_run_config(first->dir);
+  const std::string flags = config_flags(cfg, {"task", "model", "seed", "steps", "critic"});
+  std::string cmd = "anymorph experiment";
+  if (cfg.morphs.empty()) cmd += " --task " + cfg.task;
+  cmd += " --models " + model + " --seeds " + seeds + " --steps " + std::to_string(cfg.total_steps);
+  if (model == "anymorph" && !cfg.critic.empty()) cmd += " --critic " + cfg.critic;
+  if (!flags.empty()) cmd += " " + flags;
+  return cmd + (robust ? "" : " --no-robustness") + " --out " + out;
 }
 
 namespace {
@@ -347,20 +385,11 @@ std::string cells_section(const ExperimentResult& r, const std::vector<std::stri
     };
     md += cell(c.train) + " | " + cell(c.test) + " |\n";
   }
-  const std::string flags = config_flags(o.base, {"task", "model", "seed", "steps", "critic"});
-  std::vector<std::string> seeds;
-  for (const auto& c : r.runs) {
-    const std::string s = std::to_string(c.seed);
-    if (std::find(seeds.begin(), seeds.end(), s) == seeds.end()) seeds.push_back(s);
-  }
   md +=
-      "\nReproduce a cell (or all of them, with every model and seed listed):\n\n```sh\nanymorph "
-      "experiment --task " +
-      o.base.task + " --steps " + std::to_string(o.base.total_steps) + " --models " +
-      join(models, ",") + " --seeds " + join(seeds, ",") +
-      (o.base.critic.empty() ? "" : " --critic " + o.base.critic) +
-      (flags.empty() ? "" : " " + flags) + " --out " + o.out_dir + "\n```\n";
-  return md;
+      "\nEach model's cells, with the flags they were trained with (the same command continues "
+      "a stopped cell):\n\n```sh\n";
+  for (const auto& m : models) md += model_command(r.runs, m, o.out_dir) + "\n";
+  return md + "```\n";
 }
 
 }  // namespace

@@ -71,6 +71,16 @@ using PictureMaker = std::function<std::vector<std::string>(const ExperimentResu
 // under opt.out_dir into summary.md (pictures through the callback: rl/ draws nothing).
 ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker& pictures);
 
+// summary.md and the pictures over the cells already under opt.out_dir, training and evaluating
+// nothing: for a folder of collected cells. The task, budget and layout it shows are the first
+// cell's; opt.eval_episodes and opt.base.threads are used as given. No cells is an error.
+ExperimentResult summarize_experiment(const ExperimentOptions& opt, const PictureMaker& pictures);
+
+// The `anymorph experiment` command that runs (or continues) every cell of `model` among
+// `cells` into `out`, with the flags its first cell was trained with.
+std::string model_command(const std::vector<CellRun>& cells, const std::string& model,
+                          const std::string& out);
+
 // Every cell under `out_dir` (directories <model>/seed<k> holding a config.toml).
 std::vector<CellRun> collect_cells(const std::string& out_dir);
 EvalSummary read_eval_summary(const std::string& path);

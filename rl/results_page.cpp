@@ -42,26 +42,6 @@ std::vector<std::string> models_of(const TaskCells& t) {
   return models;
 }
 
-// The command that runs (or continues) every cell of one row.
-std::string row_command(const TaskCells& t, const std::string& model) {
-  const CellRun* first = nullptr;
-  std::string seeds;
-  for (const auto& c : t.cells) {
-    if (c.model != model) continue;
-    if (!first) first = &c;
-    if (!seeds.empty()) seeds += ',';
-    seeds += std::to_string(c.seed);
-  }
-  const Td3Config cfg = read_run_config(first->dir);
-  const std::string flags = config_flags(cfg, {"task", "model", "seed", "steps", "critic"});
-  std::string cmd = "anymorph experiment";
-  if (cfg.morphs.empty()) cmd += " --task " + cfg.task;
-  cmd += " --models " + model + " --seeds " + seeds + " --steps " + std::to_string(cfg.total_steps);
-  if (model == "anymorph" && !cfg.critic.empty()) cmd += " --critic " + cfg.critic;
-  if (!flags.empty()) cmd += " " + flags;
-  return cmd + " --no-robustness --out OUT/" + t.task;
-}
-
 // The first paragraph of a markdown file, its lines joined by spaces (a table cell holds one
 // line); empty when the file is absent.
 std::string first_paragraph(const fs::path& file) {
@@ -266,7 +246,7 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
       "cells stopped by `--max-minutes`, and `anymorph results --root OUT` rebuilds this "
       "page.\n\n```sh\n";
   for (const auto& t : tasks)
-    for (const auto& m : models_of(t)) md += row_command(t, m) + "\n";
+    for (const auto& m : models_of(t)) md += model_command(t.cells, m, "OUT/" + t.task) + "\n";
   md += "```\n";
 
   std::string pictures;

@@ -403,7 +403,7 @@ void add_experiment_command(CLI::App& app) {
     std::vector<std::string> models{"anymorph"};
     int episodes = 10;
     double max_minutes = 0;
-    bool quiet = false, no_robustness = false;
+    bool quiet = false, no_robustness = false, summary_only = false;
   };
   auto a = std::make_shared<Args>();
   auto flags = std::make_shared<PassThroughFlags>();
@@ -424,6 +424,10 @@ void add_experiment_command(CLI::App& app) {
   cmd->add_flag("--no-robustness", a->no_robustness, "skip the corruption experiment");
   cmd->add_option("--fractions", a->fractions, "corruption fractions (default 0,0.1,...,1)");
   cmd->add_flag("--quiet", a->quiet, "no progress lines");
+  cmd->add_flag("--summary-only", a->summary_only,
+                "train and evaluate nothing: rebuild OUT/summary.md and OUT/plots from the cells "
+                "already under OUT (a folder of collected cells; only --threads and --episodes "
+                "apply)");
   cmd->callback([a, flags]() {
     rl::ExperimentOptions opt;
     opt.base = flags->resolve();
@@ -436,8 +440,9 @@ void add_experiment_command(CLI::App& app) {
     if (!a->fractions.empty()) opt.fractions = rl::parse_fractions(a->fractions, "--fractions");
     opt.quiet = a->quiet;
     omp_set_num_threads(opt.base.threads);
-    auto pictures = [&](const rl::ExperimentResult& r) { return experiment_pictures(opt, r); };
-    const rl::ExperimentResult r = rl::run_experiment(opt, pictures);
+    auto pictures = [](const rl::ExperimentResult& r) { return experiment_pictures(r.opt, r); };
+    const rl::ExperimentResult r = a->summary_only ? rl::summarize_experiment(opt, pictures)
+                                                   : rl::run_experiment(opt, pictures);
     int finished = 0;
     for (const auto& c : r.runs) finished += c.finished;
     std::printf("%zu cells under %s (%d finished); wrote %s/summary.md and %zu pictures\n",

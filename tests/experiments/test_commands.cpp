@@ -147,8 +147,7 @@ TEST_CASE("experiment trains every seed, then resumes them, and writes the summa
   CHECK_THAT(md, Catch::Contains("| zero | | | | "));
   CHECK_THAT(md, Catch::Contains("| anymorph | cross-attention |"));
   CHECK_THAT(md, Catch::Contains("| anymorph | 1 | 80 / 80 |"));
-  CHECK_THAT(md, Catch::Contains("anymorph experiment --task cheetahs --steps 80 --models anymorph"
-                                 " --seeds 0,1"));
+  CHECK_THAT(md, Catch::Contains("anymorph experiment --models anymorph --seeds 0,1 --steps 80"));
   CHECK_THAT(md, Catch::Contains("![plots/robustness.png](plots/robustness.png)"));
   const Run again = run(args);
   REQUIRE(again.code == 0);
@@ -186,6 +185,51 @@ TEST_CASE("experiment cells run in separate invocations, stop at a time limit an
   CHECK_THAT(md, Catch::Contains("| anymorph | 2 | 120 |"));
   CHECK_THAT(md, !Catch::Contains("in progress"));
   CHECK_THAT(md, !Catch::Contains("## Robustness"));
+}
+
+TEST_CASE("experiment --summary-only rebuilds the summary from collected cells, training nothing") {
+  const fs::path d = fresh_dir("summary_only_run"), kept = fresh_dir("summary_only_kept");
+  const Run trained =
+      run("experiment --morphs cheetah_3_front --models anymorph,amorpheus --seeds 0 --steps 80 "
+          "--preset tiny --start-steps 40 --max-episode-steps 20 --batch-size 8 "
+          "--checkpoint-every 40 --replay-total 1000 --threads 1 --episodes 2 --no-robustness "
+          "--out " +
+          d.string());
+  INFO(trained.out);
+  REQUIRE(trained.code == 0);
+  // What bench/learning.sh collect keeps: the cells' small files and the baselines, no
+  // checkpoint, no summary and no plots.
+  fs::copy(d / "baselines", kept / "baselines");
+  for (const char* model : {"anymorph", "amorpheus"})
+    for (const char* f :
+         {"config.toml", "config.json", "log.csv", "eval_train_actor.json", "actor.safetensors"}) {
+      fs::create_directories(kept / model / "seed0");
+      fs::copy_file(d / model / "seed0" / f, kept / model / "seed0" / f);
+    }
+  const Run summed = run("experiment --summary-only --threads 1 --out " + kept.string());
+  INFO(summed.out);
+  REQUIRE(summed.code == 0);
+  CHECK_THAT(summed.out, Catch::Contains("2 cells under"));
+  CHECK(!fs::exists(kept / "anymorph" / "seed0" / "checkpoint.bin"));  // nothing trained
+  CHECK(is_png(kept / "plots" / "training_curves.png"));
+  const std::string before = slurp(d / "summary.md"), after = slurp(kept / "summary.md");
+  // The same tables as the experiment's own summary, both models' rows included.
+  auto section = [](const std::string& md, const std::string& from, const std::string& to) {
+    const auto i = md.find(from), j = md.find(to);
+    return i == std::string::npos || j == std::string::npos ? std::string() : md.substr(i, j - i);
+  };
+  CHECK(section(after, "## Returns", "## Cells") == section(before, "## Returns", "## Cells"));
+  CHECK_THAT(after, Catch::Contains("| anymorph | 0 | 80 / 80 |"));
+  CHECK_THAT(after, Catch::Contains("| amorpheus | 0 | 80 / 80 |"));
+  // One command per model, with the flags its cells were trained with.
+  CHECK_THAT(after, Catch::Contains("--models anymorph --seeds 0 --steps 80 --critic smp"));
+  CHECK_THAT(after, Catch::Contains("--models amorpheus --seeds 0 --steps 80"));
+  CHECK_THAT(after, Catch::Contains("--no-robustness --out " + kept.string()));
+
+  const fs::path empty = fresh_dir("summary_only_empty");
+  const Run none = run("experiment --summary-only --out " + empty.string());
+  CHECK(none.code == 1);
+  CHECK_THAT(none.out, Catch::Contains("no cells under '" + empty.string() + "'"));
 }
 
 TEST_CASE("experiment refuses a --critic that none of its models would use") {

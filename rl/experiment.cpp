@@ -185,10 +185,9 @@ Baselines read_baselines(const std::string& out_dir) {
 
 namespace {
 
-// Reads every cell and the baselines under res.opt.out_dir, draws the pictures and writes
-// summary.md over them.
+// Reads the baselines under res.opt.out_dir, draws the pictures and writes summary.md over
+// res.runs (every cell there).
 ExperimentResult write_summary(ExperimentResult res, const PictureMaker& pictures) {
-  res.runs = collect_cells(res.opt.out_dir);
   res.baselines = read_baselines(res.opt.out_dir);
   if (pictures) res.pictures = pictures(res);
   write_text_file(res.opt.out_dir + "/summary.md", summary_markdown(res));
@@ -239,17 +238,18 @@ ExperimentResult run_experiment(const ExperimentOptions& opt, const PictureMaker
   evaluate_baselines(opt);
   ExperimentResult res;
   res.opt = opt;
+  res.runs = collect_cells(opt.out_dir);
   return write_summary(std::move(res), pictures);
 }
 
 ExperimentResult summarize_experiment(const ExperimentOptions& opt, const PictureMaker& pictures) {
   ExperimentResult res;
   res.opt = opt;
-  const std::vector<CellRun> cells = collect_cells(opt.out_dir);
-  if (cells.empty())
+  res.runs = collect_cells(opt.out_dir);
+  if (res.runs.empty())
     throw std::runtime_error("experiment --summary-only: no cells under '" + opt.out_dir +
                              "' (expected <model>/seed<k>/config.toml)");
-  res.opt.base = read_run_config(cells.front().dir);
+  res.opt.base = read_run_config(res.runs.front().dir);
   res.opt.base.threads = opt.base.threads;
   return write_summary(std::move(res), pictures);
 }

@@ -1,37 +1,61 @@
 #!/usr/bin/env bash
 # Copies a run's actor and the small files that say how it was made into a pretrained/ folder,
-# with a manifest.json: the command, seed, commit, budget and the actor's checksum.
+# with a manifest.json: the command, seed, commit, budget, physics, observation layout, the
+# run's evaluation (from an `anymorph experiment` cell's eval_*_actor.json, when there) and the
+# actor's checksum. tests/python/test_pretrained.py checks every shipped manifest against its files.
 #   scripts/ship_actor.sh RUN_DIR DEST_DIR "the anymorph command that made RUN_DIR" [COMMIT]
-# COMMIT defaults to the current HEAD; name the commit whose binary trained the run.
+# COMMIT (any name git resolves) defaults to HEAD; name the commit whose binary trained the run.
+# SELECTION="why this run" and NOTE="how it was run" add those fields to the manifest.
 set -euo pipefail
 [ $# -ge 3 ] || { echo "usage: $0 RUN_DIR DEST_DIR COMMAND [COMMIT]" >&2; exit 2; }
 run=$1 dest=$2 command=$3
-commit=${4:-$(git -C "$(dirname "$0")/.." rev-parse HEAD)}
+commit=$(git -C "$(dirname "$0")/.." rev-parse "${4:-HEAD}")
 for f in actor.safetensors config.toml config.json log.csv; do
   [ -f "$run/$f" ] || { echo "ship_actor: $run/$f is missing" >&2; exit 1; }
 done
 mkdir -p "$dest"
 cp "$run/actor.safetensors" "$run/config.toml" "$run/config.json" "$run/log.csv" "$dest/"
-last=$(tail -n 1 "$run/log.csv")
-header=$(head -n 1 "$run/log.csv")
-col() { echo "$header" | tr ',' '\n' | grep -n -x "$1" | cut -d: -f1; }
-steps=$(echo "$last" | cut -d, -f"$(col step)")
-wall=$(echo "$last" | cut -d, -f"$(col wall_s)")
-target=$(sed -n 's/^steps = //p' "$run/config.toml")
-seed=$(sed -n 's/^seed = //p' "$run/config.toml")
-threads=$(sed -n 's/^threads = //p' "$run/config.toml")
-sha=$(sha256sum "$dest/actor.safetensors" | cut -d' ' -f1)
-cat > "$dest/manifest.json" <<JSON
-{
-  "command": "$command",
-  "seed": $seed,
-  "threads": $threads,
-  "commit": "$commit",
-  "budget": {"env_steps": $steps, "target_steps": $target, "wall_seconds": $wall},
-  "date": "$(date -u +%Y-%m-%d)",
-  "machine": "$(nproc)-vCPU VM, $(uname -m)",
-  "actor_sha256": "$sha",
-  "reproduce": "anymorph train --config config.toml --steps $steps --out RUN (with the commit's binary; exact where $steps ends a collection round)"
+RUN=$run DEST=$dest COMMAND=$command COMMIT=$commit MACHINE="$(nproc)-vCPU VM, $(uname -m)" \
+  python3 - <<'PY'
+import csv, datetime, hashlib, json, os, pathlib, tomllib
+
+run, dest = pathlib.Path(os.environ["RUN"]), pathlib.Path(os.environ["DEST"])
+config = tomllib.loads((run / "config.toml").read_text())
+with open(run / "log.csv", newline="") as f:
+    rows = list(csv.DictReader(f))
+if not rows:
+    raise SystemExit(f"ship_actor: {run}/log.csv has no rounds")
+steps = int(float(rows[-1]["step"]))
+physics = {"bullet": "bullet (calibrated against MuJoCo, docs/physics.md)",
+           "mujoco": "mujoco"}.get(config["physics"], config["physics"])
+manifest = {
+    "command": os.environ["COMMAND"],
+    "seed": config["seed"],
+    "threads": config["threads"],
+    "commit": os.environ["COMMIT"],
+    "budget": {"env_steps": steps, "target_steps": config["steps"],
+               "wall_seconds": float(rows[-1]["wall_s"])},
+    "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d"),
+    "machine": os.environ["MACHINE"],
+    "actor_sha256": hashlib.sha256((dest / "actor.safetensors").read_bytes()).hexdigest(),
+    "reproduce": f"anymorph train --config config.toml --steps {steps} --out RUN (with the "
+                 f"commit's binary; exact where {steps} ends a collection round)",
+    "physics": physics,
+    "observation": f"{config['observation']} (docs/benchmark.md, Observations)",
 }
-JSON
-echo "shipped $run -> $dest ($steps of $target steps, sha256 ${sha:0:16})"
+evaluation = {}
+for split in ("train", "test"):
+    path = run / f"eval_{split}_actor.json"
+    if path.exists():
+        evaluation[split] = round(json.loads(path.read_text())["overall_mean_return"], 1)
+if evaluation:
+    evaluation["how"] = ("anymorph experiment's cell evaluation: 10 deterministic 1000-step "
+                         "episodes per body, mean over bodies")
+    manifest["evaluation"] = evaluation
+for key in ("note", "selection"):
+    if os.environ.get(key.upper()):
+        manifest[key] = os.environ[key.upper()]
+(dest / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+print(f"shipped {run} -> {dest} ({steps} of {config['steps']} steps, "
+      f"sha256 {manifest['actor_sha256'][:16]})")
+PY

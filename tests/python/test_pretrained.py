@@ -6,6 +6,7 @@ import csv
 import hashlib
 import json
 import os
+import re
 import subprocess
 import tomllib
 
@@ -22,7 +23,7 @@ def check_manifest(folder):
                 "reproduce", "physics", "observation"]:
         assert key in manifest, f"{folder}/manifest.json has no {key}"
     assert manifest["command"].startswith("anymorph "), manifest["command"]
-    assert len(manifest["commit"]) == 40 and int(manifest["commit"], 16) >= 0
+    assert re.fullmatch("[0-9a-f]{40}", manifest["commit"]), manifest["commit"]
     sha = hashlib.sha256((folder / "actor.safetensors").read_bytes()).hexdigest()
     assert manifest["actor_sha256"] == sha, f"{folder}: the actor is not the one the manifest names"
 

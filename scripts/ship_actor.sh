@@ -13,11 +13,9 @@ commit=$(git -C "$(dirname "$0")/.." rev-parse "${4:-HEAD}")
 for f in actor.safetensors config.toml config.json log.csv; do
   [ -f "$run/$f" ] || { echo "ship_actor: $run/$f is missing" >&2; exit 1; }
 done
-mkdir -p "$dest"
-cp "$run/actor.safetensors" "$run/config.toml" "$run/config.json" "$run/log.csv" "$dest/"
 RUN=$run DEST=$dest COMMAND=$command COMMIT=$commit MACHINE="$(nproc)-vCPU VM, $(uname -m)" \
   python3 - <<'PY'
-import csv, datetime, hashlib, json, os, pathlib, tomllib
+import csv, datetime, hashlib, json, os, pathlib, shutil, tomllib
 
 run, dest = pathlib.Path(os.environ["RUN"]), pathlib.Path(os.environ["DEST"])
 config = tomllib.loads((run / "config.toml").read_text())
@@ -26,8 +24,8 @@ with open(run / "log.csv", newline="") as f:
 if not rows:
     raise SystemExit(f"ship_actor: {run}/log.csv has no rounds")
 steps = int(float(rows[-1]["step"]))
-physics = {"bullet": "bullet (calibrated against MuJoCo, docs/physics.md)",
-           "mujoco": "mujoco"}.get(config["physics"], config["physics"])
+physics = {"bullet": "bullet (calibrated against MuJoCo, docs/physics.md)"}.get(
+    config["physics"], config["physics"])
 manifest = {
     "command": os.environ["COMMAND"],
     "seed": config["seed"],
@@ -37,7 +35,7 @@ manifest = {
                "wall_seconds": float(rows[-1]["wall_s"])},
     "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d"),
     "machine": os.environ["MACHINE"],
-    "actor_sha256": hashlib.sha256((dest / "actor.safetensors").read_bytes()).hexdigest(),
+    "actor_sha256": hashlib.sha256((run / "actor.safetensors").read_bytes()).hexdigest(),
     "reproduce": f"anymorph train --config config.toml --steps {steps} --out RUN (with the "
                  f"commit's binary; exact where {steps} ends a collection round)",
     "physics": physics,
@@ -55,6 +53,10 @@ if evaluation:
 for key in ("note", "selection"):
     if os.environ.get(key.upper()):
         manifest[key] = os.environ[key.upper()]
+# Files are written only once the manifest is whole, so a bad run leaves DEST as it was.
+dest.mkdir(parents=True, exist_ok=True)
+for name in ("actor.safetensors", "config.toml", "config.json", "log.csv"):
+    shutil.copy(run / name, dest / name)
 (dest / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
 print(f"shipped {run} -> {dest} ({steps} of {config['steps']} steps, "
       f"sha256 {manifest['actor_sha256'][:16]})")

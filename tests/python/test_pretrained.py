@@ -67,6 +67,15 @@ def test_ship_actor_writes_a_manifest_that_matches(tmp_path):
     assert manifest["commit"] == "0" * 40 and manifest["selection"] == "the only run"
     assert "evaluation" not in manifest, "a run without cell evaluations has none to record"
 
+    # A run whose log has no rounds is refused, and the actor already shipped stays as it was.
+    before = {f.name: f.read_bytes() for f in dest.iterdir()}
+    log = (run / "log.csv").read_text()
+    (run / "log.csv").write_text(log.splitlines()[0] + "\n")
+    r = subprocess.run(["bash", str(SOURCE_DIR / "scripts" / "ship_actor.sh"), str(run), str(dest),
+                        command], capture_output=True, text=True)
+    assert r.returncode != 0 and "log.csv has no rounds" in r.stderr
+    assert {f.name: f.read_bytes() for f in dest.iterdir()} == before
+
     # A run without its log is refused by name, and nothing is shipped.
     (run / "log.csv").unlink()
     r = subprocess.run(["bash", str(SOURCE_DIR / "scripts" / "ship_actor.sh"), str(run),

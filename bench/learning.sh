@@ -6,8 +6,9 @@
 # covers every cell of the task. `bench/learning.sh collect` then copies the small files that
 # results need (configs, logs, evaluations, actors; never checkpoints) into bench/results/learning/,
 # then rebuilds each task's summary.md and plots there, and DEST/results.md over every task.
-# UNTIL=06:20 instead gives each cell the time left before then, so a long queue of cells fills a
-# sitting and stops with it (cells that would get under MIN_MINUTES are skipped, not started).
+# UNTIL=06:20 instead gives each cell the time left before then (a time already past means that
+# time tomorrow), so a long queue of cells fills a sitting and stops with it (cells that would
+# get under MIN_MINUTES are skipped, not started).
 # PHYSICS=mujoco trains and evaluates on MuJoCo (give each physics its own OUT). EXTRA="--critic
 # amorpheus" adds flags to every cell's command (give each variant its own OUT).
 #   TASKS="cheetahs walkers" MODELS="anymorph smp" SEEDS="0 1 2" MINUTES=60 bench/learning.sh
@@ -82,6 +83,10 @@ export -f run_cell
 UNTIL_S=
 if [ -n "$UNTIL" ]; then  # resolved once, so "+90 minutes" means 90 minutes from now
   UNTIL_S=$(date -d "$UNTIL" +%s) || { echo "UNTIL='$UNTIL' is not a time date -d reads" >&2; exit 1; }
+  # A bare time of day already past means that time tomorrow (a sitting that runs past midnight).
+  if [[ "$UNTIL" =~ ^[0-9]{1,2}:[0-9]{2}$ ]] && [ "$UNTIL_S" -le "$(date +%s)" ]; then
+    UNTIL_S=$(date -d "tomorrow $UNTIL" +%s)
+  fi
 fi
 export EXTRA BIN OUT STEPS MINUTES UNTIL UNTIL_S MIN_MINUTES PHYSICS
 printf '%s\n' "${cells[@]}" | xargs -P "$JOBS" -L 1 bash -c 'run_cell "$@"' _

@@ -228,12 +228,15 @@ void write_text_file(const std::string& path, const std::string& text) {
   write_file_atomic(path, text);
 }
 
-void save_actor(const std::string& run_dir, const policy::Network<float>& actor,
-                const std::vector<morph::Morphology>&) {
-  const std::string path = run_dir + "/actor.safetensors";
+void save_actor_file(const std::string& path, const policy::Network<float>& actor) {
   const std::string tmp = path + ".tmp";
   policy::save_network(tmp, actor);
   fs::rename(tmp, path);
+}
+
+void save_actor(const std::string& run_dir, const policy::Network<float>& actor,
+                const std::vector<morph::Morphology>&) {
+  save_actor_file(run_dir + "/actor.safetensors", actor);
 }
 
 namespace {

@@ -48,6 +48,8 @@ void write_text_file(const std::string& path, const std::string& text);  // atom
 // metadata names the family and sizes (SMP: max_children too).
 void save_actor(const std::string& run_dir, const policy::Network<float>& actor,
                 const std::vector<morph::Morphology>& morphs);
+// The same format at any path, written atomically.
+void save_actor_file(const std::string& path, const policy::Network<float>& actor);
 // Loads `run_dir`/actor.safetensors, of any family, into a network of the sizes its metadata
 // gives; an error when the run's config names another model than the file.
 std::unique_ptr<policy::Network<float>> load_policy(const std::string& run_dir);

@@ -23,9 +23,15 @@ struct Td3Config {
   // --- run ---
   std::string task = "cheetahs";    // benchmark task (morphologies/tasks.h)
   std::vector<std::string> morphs;  // explicit training morphologies (overrides the task)
-  std::string model = "anymorph";   // family: anymorph, amorpheus or smp (policy/models/families.h)
-  std::string preset = "small";     // "paper", "medium", "small" or "tiny" (model_config_for)
-  std::string physics = "bullet";   // physics engine: bullet or mujoco (sim/physics.h)
+  // Bodies held back for model selection (names or MJCF paths): any of them in the training set
+  // is taken out of it. Every validation_every steps the actor's deterministic return on them goes
+  // to validation.csv, and the best actor so far is kept as actor_best_val.safetensors, so a run
+  // can be stopped early on bodies it did not train on without looking at the held-out ones.
+  std::vector<std::string> validation;
+  int64_t validation_every = 20'000;  // environment steps between validation evaluations
+  std::string model = "anymorph";  // family: anymorph, amorpheus or smp (policy/models/families.h)
+  std::string preset = "small";    // "paper", "medium", "small" or "tiny" (model_config_for)
+  std::string physics = "bullet";  // physics engine: bullet or mujoco (sim/physics.h)
   // Observation layout (sim/observation.h): "restricted" (each joint's raw angle and velocity, as
   // the authors' AnyMorph runs; docs/defaults.md) or "benchmark" (docs/benchmark.md).
   std::string observation = "restricted";
@@ -99,6 +105,10 @@ template <class Cfg, class Visitor>
 void visit_fields(Cfg& c, Visitor&& v) {
   v("task", c.task, "benchmark task whose train split is trained on");
   v("morphs", c.morphs, "training morphologies (names or MJCF paths), instead of the task's");
+  v("validation", c.validation,
+    "bodies held back for model selection (names or MJCF paths; taken out of the training set): "
+    "validation.csv and actor_best_val.safetensors");
+  v("validation_every", c.validation_every, "environment steps between validation evaluations");
   v("model", c.model, "policy family: anymorph, amorpheus or smp");
   v("preset", c.preset, "model size: paper, medium (d 64, 2+2 layers) or small");
   v("physics", c.physics,

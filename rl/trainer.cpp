@@ -6,6 +6,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -19,6 +20,7 @@
 #include "morphologies/tasks.h"
 #include "policy/io/safetensors.h"
 #include "rl/checkpoint.h"
+#include "rl/evaluate.h"
 #include "rl/run_io.h"
 #include "sim/env.h"
 #include "sim/vec_env.h"
@@ -31,8 +33,19 @@ std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg) {
   std::vector<std::string> names = cfg.morphs;
   if (names.empty()) names = morph::find_task(cfg.task).train;
   std::vector<morph::Morphology> out;
-  for (const auto& n : names) out.push_back(morph::resolve_morphology(n));
-  if (out.empty()) throw std::invalid_argument("no training morphologies");
+  for (const auto& n : names)
+    if (std::find(cfg.validation.begin(), cfg.validation.end(), n) == cfg.validation.end())
+      out.push_back(morph::resolve_morphology(n));
+  if (out.empty())
+    throw std::invalid_argument(
+        names.empty() ? "no training morphologies"
+                      : "--validation holds back every training morphology: none is left to train");
+  return out;
+}
+
+std::vector<morph::Morphology> validation_morphologies(const Td3Config& cfg) {
+  std::vector<morph::Morphology> out;
+  for (const auto& n : cfg.validation) out.push_back(morph::resolve_morphology(n));
   return out;
 }
 
@@ -43,8 +56,15 @@ bool has_test_split(const Td3Config& cfg) {
 std::vector<morph::Morphology> split_morphologies(const rl::Td3Config& cfg,
                                                   const std::string& split) {
   if (split == "train") return rl::training_morphologies(cfg);
+  if (split == "validation") {
+    if (cfg.validation.empty())
+      throw std::invalid_argument(
+          "this run has no validation bodies (it was not trained with "
+          "--validation)");
+    return validation_morphologies(cfg);
+  }
   if (split != "test")
-    throw std::invalid_argument("--split must be train or test, not '" + split + "'");
+    throw std::invalid_argument("--split must be train, validation or test, not '" + split + "'");
   if (!cfg.morphs.empty())
     throw std::invalid_argument(
         "this run trained on --morphs, not a task: it has no test split "
@@ -109,6 +129,8 @@ ResolvedTd3 check_config(const Td3Config& cfg, const TrainOptions& opt) {
   if (cfg.batch_size < 1 || cfg.policy_freq < 1 || cfg.max_episode_steps < 1)
     throw std::invalid_argument("batch_size, policy_freq and max_episode_steps must be positive");
   if (opt.out_dir.empty()) throw std::invalid_argument("--out is required");
+  if (!cfg.validation.empty() && cfg.validation_every < 1)
+    throw std::invalid_argument("--validation-every must be positive");
   return td3;
 }
 
@@ -132,6 +154,28 @@ int64_t replay_capacity(const Td3Config& cfg, int K) {
       1, std::min(cfg.replay_total / K, cfg.total_steps / K + cfg.max_episode_steps));
 }
 
+// Where a run's validation stands: the step of its last evaluation, and its best mean return so
+// far (whose actor is actor_best_val.safetensors).
+struct Validation {
+  int64_t last_step = 0;
+  int64_t best_step = -1;  // -1: no evaluation yet
+  double best_return = 0;
+};
+
+std::string validation_to_string(const Validation& v) {
+  std::ostringstream os;
+  os.precision(17);
+  os << v.last_step << ' ' << v.best_step << ' ' << v.best_return;
+  return os.str();
+}
+Validation validation_from_string(const std::string& s) {
+  Validation v;
+  std::istringstream is(s);
+  if (!(is >> v.last_step >> v.best_step >> v.best_return))
+    throw std::runtime_error("checkpoint: bad validation section");
+  return v;
+}
+
 // What a run holds between rounds: one env, spec and replay buffer per training morphology, the
 // learner and the counters.
 struct Run {
@@ -151,7 +195,9 @@ struct Run {
         learner(cfg, network_spec_for(cfg, morph::max_children(morphs))),
         network_record(policy::spec_to_string(learner.spec())),
         ckpt_path(opt.out_dir + "/checkpoint.bin"),
-        log_path(opt.out_dir + "/log.csv") {}
+        log_path(opt.out_dir + "/log.csv"),
+        val_morphs(validation_morphologies(cfg)),
+        val_path(opt.out_dir + "/validation.csv") {}
 
   const Td3Config cfg;
   const ResolvedTd3 td3;  // resolve(cfg)
@@ -165,6 +211,9 @@ struct Run {
   const std::string network_record;  // policy::spec_to_string of the learner's networks
   const std::string ckpt_path, log_path;
   Counters ctr;
+  const std::vector<morph::Morphology> val_morphs;  // cfg.validation; none: no validation
+  const std::string val_path;
+  Validation val;
 };
 
 // Restores learner, counters and replay from out_dir/checkpoint.bin after checking that it holds
@@ -211,7 +260,9 @@ void resume_from_checkpoint(Run& run) {
   } else if (cfg.save_replay) {
     throw std::runtime_error("checkpoint " + run.ckpt_path + " has no replay buffers");
   }
+  if (ck.has("validation")) run.val = validation_from_string(ck.get("validation"));
   truncate_log(run.log_path, run.ctr.env_steps);
+  truncate_log(run.val_path, run.ctr.env_steps);
 }
 
 // Creates or resumes the run directory and writes its config files.
@@ -233,6 +284,7 @@ void save_checkpoint(const Run& run) {
   ck.put("network", run.network_record);
   ck.put("replay_capacity", std::to_string(run.buffers[0].capacity()));
   ck.put("counters", counters_to_string(run.ctr));
+  if (!run.val_morphs.empty()) ck.put("validation", validation_to_string(run.val));
   ck.put("learner", run.learner.serialize());
   if (run.cfg.save_replay)
     for (int k = 0; k < run.K; ++k) {
@@ -389,6 +441,45 @@ void print_progress(const Run& run, const Session& session, const Lockstep& ls, 
                fmt_duration((total - ctr.env_steps) / rate).c_str(), mean_ret);
 }
 
+// Every validation_every steps and at the end of the budget: the actor's deterministic episodes
+// on the validation bodies, as evaluations run them, a row of validation.csv and, when its mean
+// return is the best so far, actor_best_val.safetensors. The episodes use their own seeds, so
+// validating changes nothing in the training run.
+void validate(Run& run) {
+  const Td3Config& cfg = run.cfg;
+  Validation& val = run.val;
+  if (run.val_morphs.empty()) return;
+  if (run.ctr.env_steps - val.last_step < cfg.validation_every &&
+      run.ctr.env_steps < cfg.total_steps)
+    return;
+  val.last_step = run.ctr.env_steps;
+  EvalOptions eo;
+  eo.threads = cfg.threads;
+  eo.physics = run.td3.physics;
+  const EvalResult r = evaluate(&run.learner.actor(), run.val_morphs, eo);
+  const bool best = val.best_step < 0 || r.overall.mean > val.best_return;
+  if (best) {
+    val.best_step = run.ctr.env_steps;
+    val.best_return = r.overall.mean;
+    save_actor_file(run.opt.out_dir + "/actor_best_val.safetensors", run.learner.actor());
+  }
+  std::ostringstream row;
+  row.precision(9);
+  if (!fs::exists(run.val_path)) {
+    row << "step";
+    for (const auto& m : r.morphs) row << ",return/" << m.name;
+    row << ",mean_return,best\n";
+  }
+  row << run.ctr.env_steps;
+  for (const auto& m : r.morphs) row << ',' << m.ret.mean;
+  row << ',' << r.overall.mean << ',' << (best ? 1 : 0) << '\n';
+  std::ofstream(run.val_path, std::ios::app) << row.str();
+  if (!run.opt.quiet)
+    std::fprintf(stderr, "[train] validation at step %lld: %.1f (best %.1f at step %lld)\n",
+                 (long long)run.ctr.env_steps, r.overall.mean, val.best_return,
+                 (long long)val.best_step);
+}
+
 // Checkpoints every checkpoint_every steps, at the end and when out of time; returns whether the
 // time limit stops the run here.
 bool checkpoint_and_check_time(Run& run, const Session& session) {
@@ -419,6 +510,11 @@ TrainSummary train(const Td3Config& cfg, const TrainOptions& opt) {
   recorded.critic = td3.critic_family;
   Run run(recorded, td3, opt);
   open_run_dir(run);
+  // A new run's validation record starts empty, whatever an unfinished start left behind.
+  if (!opt.resume) {
+    fs::remove(run.val_path);
+    fs::remove(opt.out_dir + "/actor_best_val.safetensors");
+  }
   CsvLog log(run.log_path, run.specs, opt.resume);
   Lockstep ls(run);
   if (!opt.quiet) print_header(cfg, td3);
@@ -441,6 +537,7 @@ TrainSummary train(const Td3Config& cfg, const TrainOptions& opt) {
     const LogRow row = log_round(log, run, ls, stats, round_steps, collect_s, learn_s);
     if (!opt.quiet) print_progress(run, session, ls, row);
     summary.last_returns = ls.ep_return;
+    validate(run);
     if (checkpoint_and_check_time(run, session)) break;
   }
   summary.env_steps = run.ctr.env_steps;

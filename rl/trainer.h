@@ -15,10 +15,12 @@ namespace anymorph::rl {
 // The training morphologies of a config: cfg.morphs (names or MJCF paths) if set, else the
 // task's train split.
 std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg);
-// "train" (as above) or "test" (the task's held-out bodies; an error for --morphs runs or tasks
-// without a test split).
+// The validation bodies of a config (cfg.validation resolved; usually none).
+std::vector<morph::Morphology> validation_morphologies(const Td3Config& cfg);
 // Whether `split_morphologies(cfg, "test")` has bodies: a task with held-out ones, not --morphs.
 bool has_test_split(const Td3Config& cfg);
+// "train" (as above), "validation" (an error for runs without) or "test" (the task's held-out
+// bodies; an error for --morphs runs or tasks without a test split).
 std::vector<morph::Morphology> split_morphologies(const Td3Config& cfg, const std::string& split);
 
 struct TrainOptions {

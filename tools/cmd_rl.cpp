@@ -213,7 +213,8 @@ void add_eval_command(CLI::App& app) {
   cmd->add_option("--task", a->task, "with --weights: the task whose split is evaluated");
   cmd->add_option("--morphs", a->morphs, "bodies to evaluate (names or MJCF paths)")
       ->delimiter(',');
-  cmd->add_option("--split", a->split, "train or test (held-out, zero-shot)")
+  cmd->add_option("--split", a->split,
+                  "train, validation (a run's --validation bodies) or test (held-out, zero-shot)")
       ->capture_default_str();
   cmd->add_option("--episodes", a->episodes, "episodes per morphology")->capture_default_str();
   cmd->add_option("--policy", a->policy,

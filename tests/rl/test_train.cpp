@@ -15,6 +15,7 @@
 #include "morphologies/library.h"
 #include "policy/io/safetensors.h"
 #include "rl/checkpoint.h"
+#include "rl/evaluate.h"
 #include "rl/run_io.h"
 #include "rl/trainer.h"
 #include "sim/env.h"
@@ -350,4 +351,72 @@ TEST_CASE("a run records the critic it trains; a record of \"auto\" resumes as t
   CHECK(rl::train(resumed, opt).env_steps == 300);
   CHECK_THAT(slurp(toml), Catch::Contains("critic = \"amorpheus\""));
   fs::remove_all(dir);
+}
+
+TEST_CASE("validation bodies leave training, never change it, keep the best actor and resume") {
+  rl::Td3Config cfg = tiny_config();
+  cfg.morphs = {"walker_2_main", "walker_3_main"};
+  cfg.total_steps = 600;
+  // Held back from the training list (walker_3_main) and from outside it (walker_4_main).
+  rl::Td3Config held = cfg;
+  held.validation = {"walker_3_main", "walker_4_main"};
+  held.validation_every = 200;
+  const auto trained = rl::training_morphologies(held);
+  REQUIRE(trained.size() == 1);
+  CHECK(trained[0].name == "walker_2_main");
+  CHECK(rl::split_morphologies(held, "validation").size() == 2);
+  CHECK_THROWS_WITH(rl::split_morphologies(cfg, "validation"),
+                    Catch::Contains("no validation bodies"));
+  rl::Td3Config none_left = held;
+  none_left.validation.push_back("walker_2_main");
+  CHECK_THROWS_WITH(rl::training_morphologies(none_left), Catch::Contains("none is left to train"));
+
+  // The same training run with and without validation: bit-identical learner state.
+  const auto plain = fresh_dir("val_plain"), val = fresh_dir("val_on"),
+             resumed = fresh_dir("val_resumed");
+  rl::Td3Config same = held;
+  same.validation = {};
+  same.morphs = {"walker_2_main"};
+  rl::train(same, quiet_options(plain));
+  rl::train(held, quiet_options(val));
+  CHECK(rl::Checkpoint::load((plain / "checkpoint.bin").string()).get("learner") ==
+        rl::Checkpoint::load((val / "checkpoint.bin").string()).get("learner"));
+  CHECK_FALSE(fs::exists(plain / "validation.csv"));
+
+  // One row per validation (every 200 steps and at the end); the best row's actor is kept.
+  const rl::LogTable t = rl::read_log((val / "validation.csv").string());
+  REQUIRE(t.rows.size() == 3);
+  CHECK(t.header == std::vector<std::string>{"step", "return/walker_3_main", "return/walker_4_main",
+                                             "mean_return", "best"});
+  CHECK(t.rows.back()[0] == 600);
+  double best = -1e300;
+  int best_row = -1;
+  for (int i = 0; i < 3; ++i) {
+    CHECK(t.rows[i][3] == Approx((t.rows[i][1] + t.rows[i][2]) / 2).epsilon(1e-4));
+    if (t.rows[i][3] > best) best = t.rows[i][3], best_row = i;
+    CHECK(t.rows[i][4] == (best_row == i ? 1 : 0));
+  }
+  REQUIRE(fs::exists(val / "actor_best_val.safetensors"));
+  // The kept actor scores what its row says on the validation bodies.
+  rl::EvalOptions eo;
+  eo.threads = 1;
+  const auto kept = rl::load_actor_weights((val / "actor_best_val.safetensors").string());
+  CHECK(rl::evaluate(kept.get(), rl::split_morphologies(held, "validation"), eo).overall.mean ==
+        Approx(best).epsilon(1e-4));
+
+  // Stopped right after its checkpoint at step 200, then resumed: the same record and actor.
+  struct Stop {};
+  rl::TrainOptions opt = quiet_options(resumed);
+  opt.on_checkpoint = [](int64_t step) {
+    if (step >= 200) throw Stop{};
+  };
+  CHECK_THROWS_AS(rl::train(held, opt), Stop);
+  opt.on_checkpoint = nullptr;
+  opt.resume = true;
+  rl::train(held, opt);
+  CHECK(slurp(val / "validation.csv") == slurp(resumed / "validation.csv"));
+  CHECK(slurp(val / "actor_best_val.safetensors") == slurp(resumed / "actor_best_val.safetensors"));
+  fs::remove_all(plain);
+  fs::remove_all(val);
+  fs::remove_all(resumed);
 }

@@ -78,7 +78,8 @@ void evaluate_to(const policy::Network<float>* actor, const Td3Config& cfg,
   write_text_file(path, eval_json(r) + "\n");
 }
 
-// A finished cell's evaluations: actor on both splits, the corruption curves on the training one.
+// A finished cell's evaluations: actor on both splits, the corruption curves on the training one;
+// with validation bodies, the actor on those and the best-on-validation actor on every split.
 // Files already there are kept, so a rerun of the command only fills in what is missing.
 void evaluate_cell(const ExperimentOptions& opt, const Td3Config& cfg, const std::string& dir) {
   const std::unique_ptr<policy::Network<float>> actor = load_policy(dir);
@@ -86,6 +87,20 @@ void evaluate_cell(const ExperimentOptions& opt, const Td3Config& cfg, const std
     const std::string path = dir + "/eval_" + split + "_actor.json";
     if ((split == "train" || has_test_split(cfg)) && !fs::exists(path))
       evaluate_to(actor.get(), cfg, split, "actor", opt.eval_episodes, path);
+  }
+  if (!cfg.validation.empty()) {
+    const std::string path = dir + "/eval_validation_actor.json";
+    if (!fs::exists(path))
+      evaluate_to(actor.get(), cfg, "validation", "actor", opt.eval_episodes, path);
+    const std::string best_file = dir + "/actor_best_val.safetensors";
+    if (!fs::exists(best_file))
+      throw std::runtime_error(dir + " was trained with --validation but has no " + best_file);
+    const std::unique_ptr<policy::Network<float>> best = load_actor_weights(best_file);
+    for (const std::string split : {"validation", "train", "test"}) {
+      const std::string best_path = dir + "/eval_" + split + "_best_val.json";
+      if ((split != "test" || has_test_split(cfg)) && !fs::exists(best_path))
+        evaluate_to(best.get(), cfg, split, "actor", opt.eval_episodes, best_path);
+    }
   }
   if (opt.robustness && !fs::exists(dir + "/robustness_train.csv")) {
     RobustnessOptions ro;
@@ -159,6 +174,16 @@ std::vector<CellRun> collect_cells(const std::string& out_dir) {
     c.finished = c.env_steps >= c.total_steps && fs::exists(d / "actor.safetensors");
     c.train = read_eval_summary(c.dir + "/eval_train_actor.json");
     c.test = read_eval_summary(c.dir + "/eval_test_actor.json");
+    c.validation = read_eval_summary(c.dir + "/eval_validation_actor.json");
+    c.best_validation = read_eval_summary(c.dir + "/eval_validation_best_val.json");
+    c.best_train = read_eval_summary(c.dir + "/eval_train_best_val.json");
+    c.best_test = read_eval_summary(c.dir + "/eval_test_best_val.json");
+    if (fs::exists(d / "validation.csv")) {
+      const LogTable v = read_log((d / "validation.csv").string());
+      const int cs = v.column("step"), cb = v.column("best");
+      for (const auto& row : v.rows)
+        if (cs >= 0 && cb >= 0 && row[cb] == 1) c.best_val_step = int64_t(row[cs]);
+    }
     if (fs::exists(d / "robustness_train.csv")) {
       c.robust = read_robustness_csv((d / "robustness_train.csv").string());
       c.robust.split = "train";
@@ -367,6 +392,58 @@ std::string robustness_section(const ExperimentResult& r, const std::vector<std:
   return md;
 }
 
+// Cells trained with --validation: the last actor beside the one kept at its best validation
+// return (early stopping), which is chosen without the held-out bodies.
+std::string validation_section(const ExperimentResult& r, const std::vector<std::string>& models) {
+  bool any = false;
+  for (const auto& c : r.runs) any |= c.finished && c.best_validation.present;
+  if (!any) return "";
+  std::string validation_bodies;
+  for (const auto& n : r.opt.base.validation)
+    validation_bodies += (validation_bodies.empty() ? "" : ", ") + n;
+  std::string md =
+      "\n## Early stopping on the validation bodies\n\nValidation bodies (held out of training, "
+      "not of the benchmark's held-out split): " +
+      validation_bodies +
+      ". Each cell's last actor beside the actor it kept at its best validation return; model "
+      "rows: "
+      "mean and 95% CI over finished seeds.\n\n| model | seed | best at step | validation, last | "
+      "validation, best | training, last | training, best | zero-shot, last | zero-shot, best "
+      "|\n|---|---|---|---|---|---|---|---|---|\n";
+  auto v = [](const EvalSummary& e) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.1f", e.overall);
+    return e.present ? std::string(b) : std::string("-");
+  };
+  for (const auto& model : models) {
+    std::vector<double> cols[6];
+    for (const auto* c : cells_of(r, model)) {
+      if (!c->finished || !c->best_validation.present) continue;
+      const EvalSummary* e[6] = {&c->validation, &c->best_validation, &c->train, &c->best_train,
+                                 &c->test,       &c->best_test};
+      md += "| " + model + " | " + std::to_string(c->seed) + " | " +
+            std::to_string(c->best_val_step) + " |";
+      for (int i = 0; i < 6; ++i) {
+        // Appended piecewise: GCC 12 warns falsely (-Wrestrict) on " " + std::string.
+        md += ' ';
+        md += v(*e[i]);
+        md += " |";
+        if (e[i]->present) cols[i].push_back(e[i]->overall);
+      }
+      md += "\n";
+    }
+    if (cols[1].empty()) continue;
+    md += "| " + model + " | mean | |";
+    for (const auto& col : cols) {
+      md += ' ';
+      md += format_mean_ci(mean_ci95(col));
+      md += " |";
+    }
+    md += "\n";
+  }
+  return md;
+}
+
 std::string cells_section(const ExperimentResult& r, const std::vector<std::string>& models) {
   const ExperimentOptions& o = r.opt;
   std::string md =
@@ -409,8 +486,8 @@ std::string summary_markdown(const ExperimentResult& r) {
         "CI (Student's t) over the finished seeds. Random and zero rows: CI over their pooled "
         "episodes. Cells that have not reached their step budget are listed under Cells and left "
         "out of the tables.\n\n";
-  md += returns_section(r, models) + zero_shot_section(r, models) + robustness_section(r, models) +
-        cells_section(r, models);
+  md += returns_section(r, models) + zero_shot_section(r, models) + validation_section(r, models) +
+        robustness_section(r, models) + cells_section(r, models);
   if (!r.pictures.empty()) {
     md += "\n## Pictures\n\n";
     for (const auto& p : r.pictures) md += "![" + p + "](" + p + ")\n\n";

@@ -51,6 +51,12 @@ struct CellRun {
   bool finished = false;  // reached its step budget (only then is it evaluated)
   EvalSummary train, test;
   RobustnessResult robust;  // training split; no morphologies when it was not run
+  // Cells trained with --validation: the last actor on the validation bodies, and the actor kept
+  // at the best validation return (actor_best_val.safetensors, from step best_val_step) on the
+  // validation, training and held-out bodies.
+  EvalSummary validation;
+  EvalSummary best_validation, best_train, best_test;
+  int64_t best_val_step = -1;
 };
 
 // The random and zero policies on the task's splits, shared by every cell.

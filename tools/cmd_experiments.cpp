@@ -90,8 +90,12 @@ struct PassThroughFlags {
       using T = std::decay_t<decltype(v)>;
       if (std::string(name) == "model" || std::string(name) == "seed") return;
       if constexpr (std::is_same_v<T, std::vector<std::string>>) {
-        opts[name] =
-            cmd.add_option(flag_name(name))->description(help)->delimiter(',')->expected(-1);
+        // As train's: one name per comma-separated item, so that "--morphs a,b" is two bodies.
+        opts[name] = cmd.add_option(flag_name(name))
+                         ->description(help)
+                         ->delimiter(',')
+                         ->type_size(1)
+                         ->expected(1, 1000);
       } else {
         std::ostringstream d;
         d << std::boolalpha << v;

@@ -243,3 +243,40 @@ TEST_CASE("experiment refuses a --critic that none of its models would use") {
                                     "--models has no anymorph"));
   CHECK(fs::is_empty(out));  // refused before any cell was started
 }
+
+TEST_CASE("experiment --validation evaluates the last and the best-on-validation actor") {
+  const fs::path d = fresh_dir("validation_experiment");
+  const Run r =
+      run("experiment --morphs walker_2_main,walker_3_main --validation walker_3_main "
+          "--validation-every 40 --seeds 0 --steps 120 --preset tiny --start-steps 40 "
+          "--max-episode-steps 20 --batch-size 8 --checkpoint-every 40 --replay-total 1000 "
+          "--threads 1 --episodes 2 --no-robustness --out " +
+          d.string());
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  const fs::path cell = d / "anymorph" / "seed0";
+  for (const char* f :
+       {"validation.csv", "actor_best_val.safetensors", "eval_validation_actor.json",
+        "eval_validation_best_val.json", "eval_train_best_val.json"})
+    CHECK(fs::exists(cell / f));
+  // The training split is what was trained on: the validation body is not in it.
+  CHECK_THAT(slurp(cell / "eval_train_actor.json"), !Catch::Contains("walker_3_main"));
+  CHECK_THAT(slurp(cell / "eval_validation_actor.json"), Catch::Contains("walker_3_main"));
+  const std::string md = slurp(d / "summary.md");
+  CHECK_THAT(md, Catch::Contains("## Early stopping on the validation bodies"));
+  CHECK_THAT(md, Catch::Contains("Validation bodies (held out of training, not of the "
+                                 "benchmark's held-out split): walker_3_main."));
+  CHECK_THAT(md, Catch::Contains("| anymorph | mean | |"));
+  CHECK_THAT(md, Catch::Contains("--validation walker_3_main --validation-every 40"));
+  // A validation cell whose best actor went missing is an error that names the file.
+  fs::remove(cell / "actor_best_val.safetensors");
+  fs::remove(cell / "eval_validation_best_val.json");
+  const Run again =
+      run("experiment --morphs walker_2_main,walker_3_main --validation walker_3_main "
+          "--validation-every 40 --seeds 0 --steps 120 --preset tiny --start-steps 40 "
+          "--max-episode-steps 20 --batch-size 8 --checkpoint-every 40 --replay-total 1000 "
+          "--threads 1 --episodes 2 --no-robustness --out " +
+          d.string());
+  CHECK(again.code != 0);
+  CHECK_THAT(again.out, Catch::Contains("actor_best_val.safetensors"));
+}

@@ -37,6 +37,11 @@ def check_manifest(folder):
         last = list(csv.DictReader(f))[-1]
     assert manifest["budget"]["env_steps"] == int(float(last["step"]))
     assert manifest["budget"]["wall_seconds"] == pytest.approx(float(last["wall_s"]))
+    if "validation" in manifest:  # an early-stopped actor: its step is the best validation row's
+        with open(folder / "validation.csv", newline="") as f:
+            best = [r for r in csv.DictReader(f) if r["best"] == "1"][-1]
+        assert manifest["validation"]["best_step"] == int(float(best["step"]))
+        assert manifest["validation"]["bodies"] == config["validation"]
     return manifest
 
 
@@ -81,4 +86,29 @@ def test_ship_actor_writes_a_manifest_that_matches(tmp_path):
     r = subprocess.run(["bash", str(SOURCE_DIR / "scripts" / "ship_actor.sh"), str(run),
                         str(tmp_path / "other"), command], capture_output=True, text=True)
     assert r.returncode != 0 and f"{run}/log.csv is missing" in r.stderr
+    assert not (tmp_path / "other").exists()
+
+
+def test_ship_actor_ships_the_best_on_validation_actor(tmp_path):
+    run = tmp_path / "run"
+    subprocess.run([BIN, "train", "--morphs", "walker_2_main", "--validation", "walker_3_main",
+                    "--validation-every", "100", "--steps", "300", "--threads", "1", "--seed", "3",
+                    "--quiet", "--out", str(run)], check=True, capture_output=True)
+    dest = tmp_path / "shipped"
+    env = dict(os.environ, ACTOR="actor_best_val.safetensors")
+    r = subprocess.run(["bash", str(SOURCE_DIR / "scripts" / "ship_actor.sh"), str(run), str(dest),
+                        "anymorph train ...", "0" * 40], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    manifest = check_manifest(dest)
+    assert (dest / "actor.safetensors").read_bytes() == \
+        (run / "actor_best_val.safetensors").read_bytes()
+    assert manifest["validation"]["bodies"] == ["walker_3_main"]
+    assert "actor_best_val.safetensors" in manifest["reproduce"]
+
+    # Any other file name is refused.
+    env["ACTOR"] = "checkpoint.bin"
+    r = subprocess.run(["bash", str(SOURCE_DIR / "scripts" / "ship_actor.sh"), str(run),
+                        str(tmp_path / "other"), "anymorph train ..."], capture_output=True,
+                       text=True, env=env)
+    assert r.returncode != 0 and "ACTOR must be" in r.stderr
     assert not (tmp_path / "other").exists()

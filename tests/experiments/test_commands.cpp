@@ -246,12 +246,13 @@ TEST_CASE("experiment refuses a --critic that none of its models would use") {
 
 TEST_CASE("experiment --validation evaluates the last and the best-on-validation actor") {
   const fs::path d = fresh_dir("validation_experiment");
-  const Run r =
-      run("experiment --morphs walker_2_main,walker_3_main --validation walker_3_main "
-          "--validation-every 40 --seeds 0 --steps 120 --preset tiny --start-steps 40 "
-          "--max-episode-steps 20 --batch-size 8 --checkpoint-every 40 --replay-total 1000 "
-          "--threads 1 --episodes 2 --no-robustness --out " +
-          d.string());
+  const std::string args =
+      "experiment --morphs walker_2_main,walker_3_main --validation walker_3_main "
+      "--validation-every 40 --seeds 0 --steps 120 --preset tiny --start-steps 40 "
+      "--max-episode-steps 20 --batch-size 8 --checkpoint-every 40 --replay-total 1000 "
+      "--threads 1 --episodes 2 --no-robustness --out " +
+      d.string();
+  const Run r = run(args);
   INFO(r.out);
   REQUIRE(r.code == 0);
   const fs::path cell = d / "anymorph" / "seed0";
@@ -271,12 +272,7 @@ TEST_CASE("experiment --validation evaluates the last and the best-on-validation
   // A validation cell whose best actor went missing is an error that names the file.
   fs::remove(cell / "actor_best_val.safetensors");
   fs::remove(cell / "eval_validation_best_val.json");
-  const Run again =
-      run("experiment --morphs walker_2_main,walker_3_main --validation walker_3_main "
-          "--validation-every 40 --seeds 0 --steps 120 --preset tiny --start-steps 40 "
-          "--max-episode-steps 20 --batch-size 8 --checkpoint-every 40 --replay-total 1000 "
-          "--threads 1 --episodes 2 --no-robustness --out " +
-          d.string());
+  const Run again = run(args);
   CHECK(again.code != 0);
   CHECK_THAT(again.out, Catch::Contains("actor_best_val.safetensors"));
 }

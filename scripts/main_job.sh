@@ -32,7 +32,11 @@ for family in cheetah walker humanoid; do
   weights=$PRETRAINED/$task/actor.safetensors
   [ -f "$weights" ] || { echo "main_job: $weights is missing" >&2; exit 1; }
   echo
-  echo "-- $family: trained on the $task task's training bodies ($PRETRAINED/$task/manifest.json)"
+  # An early-stopped actor (manifest "validation") did not train on the bodies it held back.
+  held=$(python3 -c 'import json, sys
+v = json.load(open(sys.argv[1])).get("validation")
+print(", ".join(v["bodies"]) if v else "")' "$PRETRAINED/$task/manifest.json")
+  echo "-- $family: trained on the $task task's training bodies${held:+ except $held (held back for validation)} ($PRETRAINED/$task/manifest.json)"
   "$BIN" eval --weights "$weights" --task "$task" --split test --policy all \
     --episodes "$EPISODES" --threads "$THREADS" --out "$OUT/zero_shot_$family.json"
   json_families+="${json_families:+, }\"$family\": $(summary_of "$OUT/zero_shot_$family.json")"

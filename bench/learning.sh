@@ -39,11 +39,13 @@ if [ "${1:-}" = collect ]; then
       d="$DEST/$task/${cell#"$OUT/$task/"}"
       mkdir -p "$d"
       for f in config.toml config.json log.csv eval_train_actor.json eval_test_actor.json \
-               robustness_train.csv; do
+               robustness_train.csv validation.csv eval_validation_actor.json \
+               eval_validation_best_val.json eval_train_best_val.json eval_test_best_val.json; do
         [ -f "$cell/$f" ] && cp "$cell/$f" "$d/"
       done
-      # The actor of a finished (evaluated) cell; an unfinished one changes at the next sitting.
+      # The actors of a finished (evaluated) cell; an unfinished one changes at the next sitting.
       [ -f "$cell/eval_train_actor.json" ] && cp "$cell/actor.safetensors" "$d/"
+      [ -f "$cell/eval_train_best_val.json" ] && cp "$cell/actor_best_val.safetensors" "$d/"
       true
     done
     # The task's page and plots over every cell DEST holds, OUT's and earlier sittings' alike.

@@ -392,6 +392,13 @@ std::string robustness_section(const ExperimentResult& r, const std::vector<std:
   return md;
 }
 
+// A cell's mean return over a split's bodies, one decimal, or "-" where it was not evaluated.
+std::string overall_or_dash(const EvalSummary& e) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.1f", e.overall);
+  return e.present ? std::string(b) : std::string("-");
+}
+
 // Cells trained with --validation: the last actor beside the one kept at its best validation
 // return (early stopping), which is chosen without the held-out bodies.
 std::string validation_section(const ExperimentResult& r, const std::vector<std::string>& models) {
@@ -410,11 +417,6 @@ std::string validation_section(const ExperimentResult& r, const std::vector<std:
       "mean and 95% CI over finished seeds.\n\n| model | seed | best at step | validation, last | "
       "validation, best | training, last | training, best | zero-shot, last | zero-shot, best "
       "|\n|---|---|---|---|---|---|---|---|---|\n";
-  auto v = [](const EvalSummary& e) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.1f", e.overall);
-    return e.present ? std::string(b) : std::string("-");
-  };
   for (const auto& model : models) {
     std::vector<double> cols[6];
     for (const auto* c : cells_of(r, model)) {
@@ -426,7 +428,7 @@ std::string validation_section(const ExperimentResult& r, const std::vector<std:
       for (int i = 0; i < 6; ++i) {
         // Appended piecewise: GCC 12 warns falsely (-Wrestrict) on " " + std::string.
         md += ' ';
-        md += v(*e[i]);
+        md += overall_or_dash(*e[i]);
         md += " |";
         if (e[i]->present) cols[i].push_back(e[i]->overall);
       }
@@ -455,12 +457,7 @@ std::string cells_section(const ExperimentResult& r, const std::vector<std::stri
                   (unsigned long long)c.seed, (long long)c.env_steps, (long long)c.total_steps,
                   c.wall_s / 3600, c.finished ? "finished" : "in progress");
     md += buf;
-    auto cell = [](const EvalSummary& e) {
-      char v[32];
-      std::snprintf(v, sizeof v, "%.1f", e.overall);
-      return e.present ? std::string(v) : std::string("-");
-    };
-    md += cell(c.train) + " | " + cell(c.test) + " |\n";
+    md += overall_or_dash(c.train) + " | " + overall_or_dash(c.test) + " |\n";
   }
   md +=
       "\nEach model's cells, with the flags they were trained with (the same command continues "

@@ -90,12 +90,7 @@ struct PassThroughFlags {
       using T = std::decay_t<decltype(v)>;
       if (std::string(name) == "model" || std::string(name) == "seed") return;
       if constexpr (std::is_same_v<T, std::vector<std::string>>) {
-        // As train's: one name per comma-separated item, so that "--morphs a,b" is two bodies.
-        opts[name] = cmd.add_option(flag_name(name))
-                         ->description(help)
-                         ->delimiter(',')
-                         ->type_size(1)
-                         ->expected(1, 1000);
+        opts[name] = add_list_flag(cmd, name, help);
       } else {
         std::ostringstream d;
         d << std::boolalpha << v;

@@ -35,11 +35,7 @@ struct ConfigFlags {
       using T = std::decay_t<decltype(v)>;
       std::string h = help;
       if constexpr (std::is_same_v<T, std::vector<std::string>>) {
-        opts[name] = cmd.add_option(flag_name(name))
-                         ->description(h)
-                         ->delimiter(',')
-                         ->type_size(1)
-                         ->expected(1, 1000);
+        opts[name] = add_list_flag(cmd, name, h);
       } else {
         std::ostringstream d;
         d << std::boolalpha << v;

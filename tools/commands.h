@@ -20,6 +20,16 @@ inline std::string flag_name(const char* field) {
   return "--" + s;
 }
 
+// The flag of a list-valued config field (morphs, validation): one value per comma-separated
+// item, so that "--morphs a,b" is two bodies; train and experiment both declare theirs here.
+inline CLI::Option* add_list_flag(CLI::App& cmd, const char* field, const std::string& help) {
+  return cmd.add_option(flag_name(field))
+      ->description(help)
+      ->delimiter(',')
+      ->type_size(1)
+      ->expected(1, 1000);
+}
+
 // `--physics bullet|mujoco` into `target` (sim::parse_physics reads it); `what` ends the help.
 CLI::Option* add_physics_option(CLI::App* cmd, std::string& target, const std::string& what);
 

@@ -326,6 +326,30 @@ std::vector<Morphology> random_variants(const std::string& family, int count, ui
   return out;
 }
 
+std::vector<Morphology> length_variants(const Morphology& m, int count, uint64_t seed,
+                                        double spread) {
+  if (count < 1 || count > 100000) throw Error("lengths: count must be in 1..100000");
+  if (!(spread > 0 && spread < 0.9)) throw Error("lengths: spread must be in (0, 0.9)");
+  if (m.bodies.size() < 2) throw Error("lengths: " + m.name + " has no limb to scale");
+  const double floor_z = lowest_point(m);
+  std::mt19937_64 rng(seed);
+  std::vector<Morphology> out;
+  for (int k = 0; k < count; ++k) {
+    std::vector<Operation> ops;
+    Morphology s = m;
+    for (size_t i = 1; i < m.bodies.size(); ++i) {
+      const double factor = 1 - spread + 2 * spread * uniform01(rng);
+      ops.push_back({Operation::Kind::Scale, m.bodies[i].name, factor});
+      s = scale_limb(s, m.bodies[i].name, factor);
+    }
+    Morphology v = place_lowest_point(s, floor_z);
+    v.name = m.name + "_len" + std::to_string(seed) + "_" + std::to_string(k);
+    v.source = m.name + ": " + describe(ops) + ", then lowest point at " + m.name + "'s";
+    out.push_back(std::move(v));
+  }
+  return out;
+}
+
 int LimbView::max_children() const {
   return children.empty() ? 0 : *std::max_element(children.begin(), children.end());
 }

@@ -57,6 +57,13 @@ Morphology parse_mjcf(const std::string& xml_text, const std::string& source_nam
 // same variants on every platform (std::mt19937_64 with our own uniform draws).
 std::vector<Morphology> random_variants(const std::string& family, int count, uint64_t seed);
 
+// `count` variants of `m` with its structure kept: every limb's lengths scaled by
+// U(1 - spread, 1 + spread) about its joint, then the robot raised or lowered so its lowest point
+// matches m's. Names are "<m.name>_len<seed>_<k>"; the same seed gives the same variants. For
+// widening a training set without adding a structure the held-out bodies might share.
+std::vector<Morphology> length_variants(const Morphology& m, int count, uint64_t seed,
+                                        double spread = 0.2);
+
 // The limb view of a robot, what the limb-based baselines (Amorpheus, SMP) read: the bodies in
 // pre-order, which is the observation order (19 values per body; docs/benchmark.md,
 // Observations), and for each action value, in the simulator's action order (motors stably sorted

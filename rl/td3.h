@@ -23,6 +23,10 @@ struct Td3Config {
   // --- run ---
   std::string task = "cheetahs";    // benchmark task (morphologies/tasks.h)
   std::vector<std::string> morphs;  // explicit training morphologies (overrides the task)
+  // Bodies trained on besides the task's (or morphs') training split, names or MJCF paths: for
+  // widening the training set, e.g. with `anymorph morph lengths` variants. The held-out split
+  // stays the task's, and a body with a held-out body's name or structure is refused.
+  std::vector<std::string> add_morphs;
   // Bodies held back for model selection (names or MJCF paths): any of them in the training set
   // is taken out of it. Every validation_every steps the actor's deterministic return on them goes
   // to validation.csv, and the best actor so far is kept as actor_best_val.safetensors, so a run
@@ -105,6 +109,9 @@ template <class Cfg, class Visitor>
 void visit_fields(Cfg& c, Visitor&& v) {
   v("task", c.task, "benchmark task whose train split is trained on");
   v("morphs", c.morphs, "training morphologies (names or MJCF paths), instead of the task's");
+  v("add_morphs", c.add_morphs,
+    "extra training morphologies (names or MJCF paths), besides the task's; the held-out split "
+    "stays the task's");
   v("validation", c.validation,
     "bodies held back for model selection (names or MJCF paths; taken out of the training set): "
     "validation.csv and actor_best_val.safetensors");

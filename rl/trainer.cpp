@@ -29,13 +29,56 @@ namespace anymorph::rl {
 
 namespace fs = std::filesystem;
 
+namespace {
+
+// What makes two robots the same structure for the held-out check: the family and the set of
+// body names (limb lengths aside).
+std::string structure_key(const morph::Morphology& m) {
+  std::vector<std::string> names;
+  for (const auto& b : m.bodies) names.push_back(b.name);
+  std::sort(names.begin(), names.end());
+  std::string key = m.family;
+  for (const auto& n : names) key += "/" + n;
+  return key;
+}
+
+// Refuses bodies given by `flag` (added training bodies, validation bodies) that are, or share the
+// structure of, a held-out body of the task: training or choosing on them would make the zero-shot
+// split no longer zero-shot.
+void refuse_held_out(const Td3Config& cfg, const std::vector<morph::Morphology>& bodies,
+                     const std::vector<std::string>& given, const char* flag) {
+  if (bodies.empty() || !cfg.morphs.empty()) return;
+  for (const auto& t : morph::find_task(cfg.task).test) {
+    const morph::Morphology held_out = morph::resolve_morphology(t);
+    for (std::size_t i = 0; i < bodies.size(); ++i) {
+      if (bodies[i].name != held_out.name && structure_key(bodies[i]) != structure_key(held_out))
+        continue;
+      std::string msg = std::string(flag) + " " + given[i] + ": ";
+      msg += bodies[i].name == held_out.name ? "is " : "has the structure of ";
+      msg += t;
+      msg += ", a held-out body of task ";
+      msg += cfg.task;
+      throw std::invalid_argument(msg);
+    }
+  }
+}
+
+}  // namespace
+
 std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg) {
   std::vector<std::string> names = cfg.morphs;
   if (names.empty()) names = morph::find_task(cfg.task).train;
+  std::vector<morph::Morphology> added;
+  for (const auto& n : cfg.add_morphs) added.push_back(morph::resolve_morphology(n));
+  refuse_held_out(cfg, added, cfg.add_morphs, "--add-morphs");
+  auto held_back = [&](const std::string& n) {
+    return std::find(cfg.validation.begin(), cfg.validation.end(), n) != cfg.validation.end();
+  };
   std::vector<morph::Morphology> out;
   for (const auto& n : names)
-    if (std::find(cfg.validation.begin(), cfg.validation.end(), n) == cfg.validation.end())
-      out.push_back(morph::resolve_morphology(n));
+    if (!held_back(n)) out.push_back(morph::resolve_morphology(n));
+  for (std::size_t i = 0; i < added.size(); ++i)
+    if (!held_back(cfg.add_morphs[i])) out.push_back(std::move(added[i]));
   if (out.empty())
     throw std::invalid_argument(
         names.empty() ? "no training morphologies"
@@ -46,6 +89,7 @@ std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg) {
 std::vector<morph::Morphology> validation_morphologies(const Td3Config& cfg) {
   std::vector<morph::Morphology> out;
   for (const auto& n : cfg.validation) out.push_back(morph::resolve_morphology(n));
+  refuse_held_out(cfg, out, cfg.validation, "--validation");
   return out;
 }
 

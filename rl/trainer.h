@@ -13,7 +13,8 @@
 namespace anymorph::rl {
 
 // The training morphologies of a config: cfg.morphs (names or MJCF paths) if set, else the
-// task's train split.
+// task's train split, then cfg.add_morphs, less the validation bodies. Throws if an added body is
+// or shares the structure of one of the task's held-out bodies.
 std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg);
 // The validation bodies of a config (cfg.validation resolved; usually none).
 std::vector<morph::Morphology> validation_morphologies(const Td3Config& cfg);

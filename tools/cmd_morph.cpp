@@ -272,7 +272,8 @@ void write_variant(const GenerateArgs& a, const std::vector<mo::Operation>& ops)
 }  // namespace
 
 void add_morph_commands(CLI::App& app) {
-  CLI::App* morph = app.add_subcommand("morph", "Robot morphologies: list, show, export, generate");
+  CLI::App* morph = app.add_subcommand(
+      "morph", "Robot morphologies: list, show, export, generate, random, lengths");
   morph->require_subcommand(1);
 
   {
@@ -349,6 +350,39 @@ void add_morph_commands(CLI::App& app) {
       const std::filesystem::path dir = prepare_dir(*out);
       for (const mo::Morphology& m : vs) write_file(dir / (m.name + ".xml"), mo::write_mjcf(m));
       std::printf("wrote %zu variants of %s to %s\n", vs.size(), family->c_str(), out->c_str());
+    });
+  }
+  {
+    auto from = std::make_shared<std::vector<std::string>>();
+    auto count = std::make_shared<int>(2);
+    auto seed = std::make_shared<uint64_t>(1);
+    auto spread = std::make_shared<double>(0.2);
+    auto out = std::make_shared<std::string>();
+    CLI::App* c = morph->add_subcommand(
+        "lengths",
+        "Variants of given robots with their structure kept and every limb's length "
+        "scaled by U(1 - spread, 1 + spread)");
+    c->add_option("--from", *from, "morphologies (benchmark names or MJCF paths), comma-separated")
+        ->required()
+        ->delimiter(',');
+    c->add_option("--count", *count, "variants of each")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 100000));
+    c->add_option("--seed", *seed, "random seed (same seed, same variants)")->capture_default_str();
+    c->add_option("--spread", *spread, "largest relative change of a limb's length")
+        ->capture_default_str()
+        ->check(CLI::Range(0.01, 0.89));
+    c->add_option("--out", *out, "output directory")->required();
+    c->callback([from, count, seed, spread, out] {
+      const std::filesystem::path dir = prepare_dir(*out);
+      std::size_t n = 0;
+      for (const std::string& f : *from)
+        for (const mo::Morphology& m :
+             mo::length_variants(mo::resolve_morphology(f), *count, *seed, *spread)) {
+          write_file(dir / (m.name + ".xml"), mo::write_mjcf(m));
+          ++n;
+        }
+      std::printf("wrote %zu length variants to %s\n", n, out->c_str());
     });
   }
 }

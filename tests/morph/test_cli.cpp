@@ -70,6 +70,19 @@ TEST_CASE("cli: generate then show the produced file", "[cli]") {
   r = run("morph random --family walker --count 5 --seed 3 --out " + dir.string());
   REQUIRE(r.code == 0);
   CHECK(std::filesystem::exists(dir / "walker_rand3_4.xml"));
+  // Length variants of a benchmark body and of an MJCF file, readable back with their structure.
+  r = run("morph lengths --from walker_2_main," + file.string() + " --count 2 --seed 5 --out " +
+          dir.string());
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("wrote 4 length variants") != std::string::npos);
+  r = run("morph show " + (dir / "my_hopper_len5_1.xml").string());
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("my_hopper_len5_1  (family hopper, 3 bodies, 2 motors") != std::string::npos);
+  CHECK(std::filesystem::exists(dir / "walker_2_main_len5_0.xml"));
+  r = run("morph lengths --from no_such_body --out " + dir.string());
+  CHECK(r.code != 0);
+  CHECK(r.out.find("unknown morphology 'no_such_body'") != std::string::npos);
   r = run("morph export --task hoppers --out " + dir.string());
   REQUIRE(r.code == 0);
   CHECK(std::filesystem::exists(dir / "hopper_4.xml"));

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <map>
 #include <set>
+#include <sstream>
 
 #include "morphologies/geometry.h"
 #include "morphologies/library.h"
@@ -266,4 +267,42 @@ TEST_CASE("random variants are valid, unique and reproducible", "[library][rando
   }
   CHECK(differ > 90);
   CHECK_THROWS_WITH(random_variants("spider", 1, 1), Catch::Contains("unknown family"));
+}
+
+TEST_CASE("length variants keep the structure, stay within the spread and are reproducible",
+          "[library][random]") {
+  const Morphology m = make_benchmark("walker_5_main");
+  const std::vector<Morphology> a = length_variants(m, 20, 4, 0.2);
+  const std::vector<Morphology> b = length_variants(m, 20, 4, 0.2);
+  const std::vector<Morphology> c = length_variants(m, 20, 5, 0.2);
+  int differ = 0;
+  for (size_t k = 0; k < a.size(); ++k) {
+    INFO(a[k].name << ": " << a[k].source);
+    CHECK(a[k].name == "walker_5_main_len4_" + std::to_string(k));
+    CHECK(a[k].family == "walker");
+    REQUIRE(a[k].bodies.size() == m.bodies.size());
+    for (size_t i = 0; i < m.bodies.size(); ++i) CHECK(a[k].bodies[i].name == m.bodies[i].name);
+    CHECK(observation_tokens(a[k]) == observation_tokens(m));
+    CHECK(a[k].motors.size() == m.motors.size());
+    CHECK(lowest_point(a[k]) == Approx(lowest_point(m)).margin(1e-9));
+    CHECK(write_mjcf(a[k]) == write_mjcf(b[k]));
+    CHECK(write_mjcf(a[k]) != write_mjcf(m));
+    differ += write_mjcf(a[k]) != write_mjcf(c[k]);
+    // One factor per limb, each in [0.8, 1.2], read back from the recorded operations.
+    std::istringstream ops(a[k].source.substr(a[k].source.find(':') + 1));
+    std::string word, body;
+    double factor = 0;
+    int scaled = 0;
+    while (ops >> word && word == "scale" && ops >> body >> factor) {
+      CHECK(factor >= 0.8);
+      CHECK(factor <= 1.2);
+      ++scaled;
+      ops >> std::ws;
+      if (ops.peek() == ',') ops.get();
+    }
+    CHECK(scaled == int(m.bodies.size()) - 1);
+  }
+  CHECK(differ == 20);
+  CHECK_THROWS_WITH(length_variants(m, 0, 1), Catch::Contains("count"));
+  CHECK_THROWS_WITH(length_variants(m, 1, 1, 0.95), Catch::Contains("spread"));
 }

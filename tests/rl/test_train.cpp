@@ -13,6 +13,8 @@
 #include <thread>
 
 #include "morphologies/library.h"
+#include "morphologies/mjcf.h"
+#include "morphologies/tasks.h"
 #include "policy/io/safetensors.h"
 #include "rl/checkpoint.h"
 #include "rl/evaluate.h"
@@ -419,4 +421,50 @@ TEST_CASE("validation bodies leave training, never change it, keep the best acto
   fs::remove_all(plain);
   fs::remove_all(val);
   fs::remove_all(resumed);
+}
+
+TEST_CASE(
+    "added training bodies join the task's; held-out structures are refused for training and "
+    "validation") {
+  const fs::path dir = fresh_dir("add_morphs");
+  fs::create_directories(dir);
+  // A length variant of a training walker, written as MJCF: a path the run can resume from.
+  const morph::Morphology v =
+      morph::length_variants(morph::make_benchmark("walker_2_main"), 1, 3)[0];
+  const std::string path = (dir / (v.name + ".xml")).string();
+  std::ofstream(path) << morph::write_mjcf(v);
+  rl::Td3Config cfg = tiny_config();
+  cfg.task = "walkers";
+  cfg.morphs = {};
+  cfg.add_morphs = {path};
+  const auto trained = rl::training_morphologies(cfg);
+  const auto& task_train = morph::find_task("walkers").train;
+  REQUIRE(trained.size() == task_train.size() + 1);
+  for (std::size_t i = 0; i < task_train.size(); ++i) CHECK(trained[i].name == task_train[i]);
+  CHECK(trained.back().name == v.name);
+  // The held-out split is still the task's.
+  const auto test = rl::split_morphologies(cfg, "test");
+  REQUIRE(test.size() == morph::find_task("walkers").test.size());
+  CHECK(test[0].name == morph::find_task("walkers").test[0]);
+
+  // A held-out body, by name or as a length variant of it (same structure), is refused by name.
+  const std::string held_out = morph::find_task("walkers").test[0];
+  rl::Td3Config named = cfg;
+  named.add_morphs = {held_out};
+  CHECK_THROWS_WITH(rl::training_morphologies(named),
+                    Catch::Contains("--add-morphs " + held_out) && Catch::Contains("held-out"));
+  const morph::Morphology leak = morph::length_variants(morph::make_benchmark(held_out), 1, 3)[0];
+  const std::string leak_path = (dir / (leak.name + ".xml")).string();
+  std::ofstream(leak_path) << morph::write_mjcf(leak);
+  rl::Td3Config leaked = cfg;
+  leaked.add_morphs = {path, leak_path};
+  CHECK_THROWS_WITH(
+      rl::training_morphologies(leaked),
+      Catch::Contains(leak_path) && Catch::Contains("has the structure of " + held_out));
+  // Choosing a run on a held-out structure is refused the same way.
+  rl::Td3Config chosen = cfg;
+  chosen.validation = {leak_path};
+  CHECK_THROWS_WITH(rl::split_morphologies(chosen, "validation"),
+                    Catch::Contains("--validation " + leak_path) && Catch::Contains(held_out));
+  fs::remove_all(dir);
 }

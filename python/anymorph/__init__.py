@@ -7,7 +7,7 @@
     actor = anymorph.load_actor("pretrained/cheetahs/actor.safetensors")
     action = actor.act(env, obs)
 
-Environments (make, make_vec), morphologies (morphologies, morphology, generate, random),
+Environments (make, make_vec), morphologies (morphologies, morphology, generate, random, lengths),
 policies (load_actor) and training (train, evaluate); python/README.md says where to read on.
 """
 
@@ -18,10 +18,11 @@ from ._core import (Actor, Morphology, MorphologyError, load_actor, max_threads,
 from .envs import Env, VectorEnv, make, make_vec
 from .spaces import Box
 from .training import evaluate, train
-from .variants import generate, random
+from .variants import generate, lengths, random
 
 __all__ = [
     "Actor", "Box", "Env", "Morphology", "MorphologyError", "VectorEnv", "evaluate", "generate",
-    "load_actor", "make", "make_vec", "max_threads", "morphologies", "morphology", "parse_mjcf",
-    "physics_choices", "random", "set_threads", "tasks", "templates", "train", "train_flags",
+    "lengths", "load_actor", "make", "make_vec", "max_threads", "morphologies", "morphology",
+    "parse_mjcf", "physics_choices", "random", "set_threads", "tasks", "templates", "train",
+    "train_flags",
 ]

@@ -1,5 +1,6 @@
 """New bodies: variants of a template (prune, splice, scale, as `anymorph morph generate` makes
-them) and random valid variants of a family (`anymorph morph random`), as MJCF text or files."""
+them), random valid variants of a family (`anymorph morph random`) and length variants of a body
+(`anymorph morph lengths`), as MJCF text or files."""
 
 import os
 
@@ -63,3 +64,11 @@ def random(family, count=10, seed=1, out=None):
     lengths scaled by U(0.8, 1.2)); the same seed gives the same bodies on every platform.
     Returns their MJCF texts, or with out=DIR writes the files and returns their paths."""
     return _emit(_core._random(family, count, seed), out)
+
+
+def lengths(base, count=2, seed=1, spread=0.2, out=None):
+    """`count` variants of `base` (a benchmark name, an MJCF path or a Morphology) with its
+    structure kept and every limb's length scaled by U(1 - spread, 1 + spread), named
+    "<base>_len<seed>_<k>"; the same seed gives the same bodies. Returns their MJCF texts, or
+    with out=DIR writes the files and returns their paths."""
+    return _emit(_core._lengths(base, count, seed, float(spread)), out)

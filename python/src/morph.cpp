@@ -250,6 +250,15 @@ void init_morph(py::module_& m) {
         return out;
       },
       py::arg("family"), py::arg("count"), py::arg("seed"));
+  m.def(
+      "_lengths",
+      [](const py::handle& base, int count, uint64_t seed, double spread) {
+        std::vector<MorphHandle> out;
+        for (auto& v : mo::length_variants(*to_morph(base).m, count, seed, spread))
+          out.push_back({std::make_shared<const mo::Morphology>(std::move(v))});
+        return out;
+      },
+      py::arg("base"), py::arg("count"), py::arg("seed"), py::arg("spread"));
 }
 
 }  // namespace anymorph::python

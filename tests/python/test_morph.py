@@ -103,6 +103,22 @@ def test_random_matches_the_cli(tmp_path):
     assert anymorph.random("walker", 3, 5) != anymorph.random("walker", 3, 4)
 
 
+def test_length_variants_match_the_cli(tmp_path):
+    cli("morph", "lengths", "--from", "walker_4_main", "--count", 2, "--seed", 6, "--spread",
+        0.1, "--out", tmp_path / "cli")
+    paths = anymorph.lengths("walker_4_main", 2, 6, 0.1, out=tmp_path / "py")
+    assert [p.split("/")[-1] for p in paths] == ["walker_4_main_len6_0.xml",
+                                                  "walker_4_main_len6_1.xml"]
+    for p in paths:
+        assert open(p).read() == (tmp_path / "cli" / p.split("/")[-1]).read_text()
+    body = anymorph.morphology(paths[0])
+    assert body.family == "walker"
+    assert anymorph.lengths(anymorph.morphology("walker_4_main"), 2, 6, 0.1) == \
+        [open(p).read() for p in paths]
+    with pytest.raises(anymorph.MorphologyError, match="spread"):
+        anymorph.lengths("walker_4_main", 1, 6, 0.95)
+
+
 def test_bad_mjcf_and_paths_raise_python_exceptions(tmp_path):
     bad = tmp_path / "bad.xml"
     bad.write_text(BAD_XML)

@@ -77,8 +77,14 @@ std::vector<morph::Morphology> training_morphologies(const Td3Config& cfg) {
   std::vector<morph::Morphology> out;
   for (const auto& n : names)
     if (!held_back(n)) out.push_back(morph::resolve_morphology(n));
-  for (std::size_t i = 0; i < added.size(); ++i)
-    if (!held_back(cfg.add_morphs[i])) out.push_back(std::move(added[i]));
+  for (std::size_t i = 0; i < added.size(); ++i) {
+    if (held_back(cfg.add_morphs[i])) continue;
+    for (const auto& o : out)
+      if (o.name == added[i].name)
+        throw std::invalid_argument("--add-morphs " + cfg.add_morphs[i] + ": a body called " +
+                                    o.name + " is already in the training set");
+    out.push_back(std::move(added[i]));
+  }
   if (out.empty())
     throw std::invalid_argument(
         names.empty() ? "no training morphologies"

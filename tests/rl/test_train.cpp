@@ -447,6 +447,11 @@ TEST_CASE(
   REQUIRE(test.size() == morph::find_task("walkers").test.size());
   CHECK(test[0].name == morph::find_task("walkers").test[0]);
 
+  rl::Td3Config twice = cfg;
+  twice.add_morphs = {path, "walker_2_main"};
+  CHECK_THROWS_WITH(rl::training_morphologies(twice),
+                    Catch::Contains("walker_2_main is already in the training set"));
+
   // A held-out body, by name or as a length variant of it (same structure), is refused by name.
   const std::string held_out = morph::find_task("walkers").test[0];
   rl::Td3Config named = cfg;

@@ -32,11 +32,13 @@ for family in cheetah walker humanoid; do
   weights=$PRETRAINED/$task/actor.safetensors
   [ -f "$weights" ] || { echo "main_job: $weights is missing" >&2; exit 1; }
   echo
-  # An early-stopped actor (manifest "validation") did not train on the bodies it held back.
-  held=$(python3 -c 'import json, sys
+  # An early-stopped actor (manifest "validation") was kept at its best return on bodies it did
+  # not train on: task bodies held back from training, or generated ones.
+  held=$(python3 -c 'import json, os, sys
 v = json.load(open(sys.argv[1])).get("validation")
-print(", ".join(v["bodies"]) if v else "")' "$PRETRAINED/$task/manifest.json")
-  echo "-- $family: trained on the $task task's training bodies${held:+ except $held (held back for validation)} ($PRETRAINED/$task/manifest.json)"
+print(", ".join(os.path.basename(b).removesuffix(".xml") for b in v["bodies"]) if v else "")' \
+    "$PRETRAINED/$task/manifest.json")
+  echo "-- $family: trained on the $task task's training bodies${held:+ (not on its validation bodies), kept at its best return on validation bodies $held} ($PRETRAINED/$task/manifest.json)"
   "$BIN" eval --weights "$weights" --task "$task" --split test --policy all \
     --episodes "$EPISODES" --threads "$THREADS" --out "$OUT/zero_shot_$family.json"
   json_families+="${json_families:+, }\"$family\": $(summary_of "$OUT/zero_shot_$family.json")"

@@ -16,7 +16,7 @@ actor=${ACTOR:-actor.safetensors}
 for f in "$actor" config.toml config.json log.csv; do
   [ -f "$run/$f" ] || { echo "ship_actor: $run/$f is missing" >&2; exit 1; }
 done
-RUN=$run DEST=$dest ACTOR=$actor COMMAND=$command COMMIT=$commit MACHINE="$(nproc)-vCPU VM, $(uname -m)" \
+REPO=$(cd "$(dirname "$0")/.." && pwd) RUN=$run DEST=$dest ACTOR=$actor COMMAND=$command COMMIT=$commit MACHINE="$(nproc)-vCPU VM, $(uname -m)" \
   python3 - <<'PY'
 import csv, datetime, hashlib, json, os, pathlib, shutil, tomllib
 
@@ -55,8 +55,13 @@ if best_val:
         vrows = [r for r in csv.DictReader(f) if r["best"] == "1"]
     if not vrows:
         raise SystemExit(f"ship_actor: {run}/validation.csv has no best row")
+    # Bodies given as paths inside this repository are recorded relative to its root, where a
+    # clone finds them; config.toml keeps the paths the run was given.
+    repo = pathlib.Path(os.environ["REPO"])
+    bodies = [str(pathlib.Path(b).relative_to(repo)) if pathlib.Path(b).is_absolute()
+              and pathlib.Path(b).is_relative_to(repo) else b for b in config["validation"]]
     manifest["validation"] = {
-        "bodies": config["validation"], "best_step": int(float(vrows[-1]["step"])),
+        "bodies": bodies, "best_step": int(float(vrows[-1]["step"])),
         "best_return": round(float(vrows[-1]["mean_return"]), 1),
         "how": "the actor kept at the best mean return on the validation bodies, which the run "
                "did not train on (anymorph train --validation)"}

@@ -41,7 +41,11 @@ def check_manifest(folder):
         with open(folder / "validation.csv", newline="") as f:
             best = [r for r in csv.DictReader(f) if r["best"] == "1"][-1]
         assert manifest["validation"]["best_step"] == int(float(best["step"]))
-        assert manifest["validation"]["bodies"] == config["validation"]
+        # Each body is the run's, or its path inside this repository, where a clone finds it.
+        assert len(manifest["validation"]["bodies"]) == len(config["validation"])
+        for shipped, given in zip(manifest["validation"]["bodies"], config["validation"]):
+            assert shipped == given or (given.endswith("/" + shipped)
+                                        and (SOURCE_DIR / shipped).is_file()), (shipped, given)
     return manifest
 
 

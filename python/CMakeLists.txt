@@ -47,7 +47,7 @@ set(ANYMORPH_PYTHON_EXECUTABLE ${Python_EXECUTABLE} PARENT_SCOPE)
 # direct and inlinable, as they are in the executable). Measured on the CLI: `bench sim` 1-3%
 # and `bench policy` 0-3% slower than without, within the VM's noise.
 set(ANYMORPH_PIC_TARGETS anymorph_morph anymorph_sim anymorph_policy anymorph_rl anymorph_draw
-    anymorph_figures)
+    anymorph_figures anymorph_build_info)
 set_target_properties(${ANYMORPH_PIC_TARGETS} PROPERTIES POSITION_INDEPENDENT_CODE ON)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   foreach(t ${ANYMORPH_PIC_TARGETS})

@@ -10,11 +10,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
 
+#include "core/build_info.h"
 #include "core/rng.h"
 #include "morphologies/library.h"
 #include "morphologies/tasks.h"
@@ -315,6 +317,20 @@ void resume_from_checkpoint(Run& run) {
   truncate_log(run.val_path, run.ctr.env_steps);
 }
 
+// Appends this invocation to the run's sessions.csv: the step it starts from, the commit of the
+// binary and the UTC time, so each part of a run names the binary that can reproduce it.
+void record_session(const std::string& path, int64_t start_step) {
+  const bool fresh = !fs::exists(path);
+  std::ofstream f(path, std::ios::app);
+  if (!f) throw std::runtime_error("cannot write " + path);
+  const std::time_t now = std::time(nullptr);
+  char when[32];
+  std::strftime(when, sizeof when, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
+  if (fresh) f << "start_step,commit,started_utc\n";
+  f << start_step << ',' << core::source_commit() << ',' << when << '\n';
+  if (!f) throw std::runtime_error("cannot write " + path);
+}
+
 // Creates or resumes the run directory and writes its config files.
 void open_run_dir(Run& run) {
   fs::create_directories(run.opt.out_dir);
@@ -326,6 +342,7 @@ void open_run_dir(Run& run) {
                              "to continue it, or choose another --out");
   write_text_file(run.opt.out_dir + "/config.toml", config_to_toml(run.cfg));
   write_text_file(run.opt.out_dir + "/config.json", config_to_json(run.cfg));
+  record_session(run.opt.out_dir + "/sessions.csv", run.ctr.env_steps);
 }
 
 void save_checkpoint(const Run& run) {

@@ -82,6 +82,8 @@ dest.mkdir(parents=True, exist_ok=True)
 shutil.copy(run / actor, dest / "actor.safetensors")
 for name in ("config.toml", "config.json", "log.csv") + (("validation.csv",) if best_val else ()):
     shutil.copy(run / name, dest / name)
+if (run / "sessions.csv").exists():  # runs since 2026-12-24 name their binaries' commits
+    shutil.copy(run / "sessions.csv", dest / "sessions.csv")
 (dest / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
 print(f"shipped {run} -> {dest} ({steps} of {config['steps']} steps, "
       f"sha256 {manifest['actor_sha256'][:16]})")

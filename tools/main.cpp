@@ -3,12 +3,16 @@
 #include <cstdio>
 #include <exception>
 
+#include <string>
+
 #include "commands.h"
+#include "core/build_info.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"anymorph: agent-agnostic reinforcement learning (AnyMorph) on Bullet"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "anymorph 0.1.0");
+  app.set_version_flag("--version",
+                       std::string("anymorph 0.1.0, commit ") + anymorph::core::source_commit());
   CLI::App* bench = app.add_subcommand("bench", "Benchmarks: simulation and policy speed");
   bench->require_subcommand(1);
   anymorph::tools::add_morph_commands(app);

@@ -108,6 +108,10 @@ def test_ship_actor_ships_the_best_on_validation_actor(tmp_path):
         (run / "actor_best_val.safetensors").read_bytes()
     assert manifest["validation"]["bodies"] == ["walker_3_main"]
     assert "actor_best_val.safetensors" in manifest["reproduce"]
+    # The run's record of which binary trained it travels with the actor.
+    sessions = (dest / "sessions.csv").read_text().splitlines()
+    assert sessions[0] == "start_step,commit,started_utc" and sessions[1].startswith("0,")
+    assert sessions == (run / "sessions.csv").read_text().splitlines()
 
     # Any other file name is refused.
     env["ACTOR"] = "checkpoint.bin"

@@ -12,6 +12,7 @@
 #include <sstream>
 #include <thread>
 
+#include "core/build_info.h"
 #include "morphologies/library.h"
 #include "morphologies/mjcf.h"
 #include "morphologies/tasks.h"
@@ -418,6 +419,18 @@ TEST_CASE("validation bodies leave training, never change it, keep the best acto
   rl::train(held, opt);
   CHECK(slurp(val / "validation.csv") == slurp(resumed / "validation.csv"));
   CHECK(slurp(val / "actor_best_val.safetensors") == slurp(resumed / "actor_best_val.safetensors"));
+  // Each invocation names the binary that ran it, from the step it started at.
+  std::istringstream sessions(slurp(resumed / "sessions.csv"));
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(sessions, line);) lines.push_back(line);
+  REQUIRE(lines.size() == 3);
+  CHECK(lines[0] == "start_step,commit,started_utc");
+  const std::string commit = std::string(",") + core::source_commit() + ",";
+  CHECK(lines[1].rfind("0" + commit, 0) == 0);
+  const int64_t resumed_at = std::stoll(lines[2].substr(0, lines[2].find(',')));
+  CHECK(resumed_at >= 200);
+  CHECK(resumed_at < 600);
+  CHECK(lines[2].find(commit) != std::string::npos);
   fs::remove_all(plain);
   fs::remove_all(val);
   fs::remove_all(resumed);

@@ -38,8 +38,8 @@ if [ "${1:-}" = collect ]; then
       [ -f "$cell/config.toml" ] || continue
       d="$DEST/$task/${cell#"$OUT/$task/"}"
       mkdir -p "$d"
-      for f in config.toml config.json log.csv sessions.csv eval_train_actor.json eval_test_actor.json \
-               robustness_train.csv validation.csv eval_validation_actor.json \
+      for f in config.toml config.json log.csv sessions.csv eval_train_actor.json \
+               eval_test_actor.json robustness_train.csv validation.csv eval_validation_actor.json \
                eval_validation_best_val.json eval_train_best_val.json eval_test_best_val.json; do
         [ -f "$cell/$f" ] && cp "$cell/$f" "$d/"
       done

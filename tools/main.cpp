@@ -2,7 +2,6 @@
 // every error reaches the user as one line on stderr and a non-zero exit code.
 #include <cstdio>
 #include <exception>
-
 #include <string>
 
 #include "commands.h"

@@ -1,5 +1,6 @@
 // anymorph train / eval / act: the training run, zero-shot evaluation and inference on any body.
 #include <omp.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <filesystem>
@@ -16,6 +17,7 @@
 #include "policy/models/families.h"
 #include "rl/critic_probe.h"
 #include "rl/evaluate.h"
+#include "rl/reproduce.h"
 #include "rl/run_io.h"
 #include "rl/trainer.h"
 
@@ -298,6 +300,64 @@ void add_act_command(CLI::App& app) {
   });
 }
 
+// anymorph reproduce: does this build give a run's log again? Trains its config for the first
+// steps and compares log.csv row for row (timings aside); a departure is a non-zero exit.
+void add_reproduce_command(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand(
+      "reproduce",
+      "Train a run's config.toml again for its first steps and check that log.csv comes out "
+      "the same, row for row (timings aside)");
+  struct Args {
+    std::string run, out;
+    int64_t steps = 8000;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--run", a->run, "run directory (config.toml and log.csv)")->required();
+  cmd->add_option("--steps", a->steps, "environment steps to train again (at most the run's)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--out", a->out,
+                  "keep the rerun in this new directory (default: a temporary one, removed)");
+  cmd->callback([a]() {
+    namespace fs = std::filesystem;
+    // The default scratch directory goes away however the check ends.
+    struct Scratch {
+      fs::path path;
+      bool owned = false;
+      ~Scratch() {
+        std::error_code ec;
+        if (owned) fs::remove_all(path, ec);
+      }
+    } scratch;
+    if (a->out.empty()) {
+      scratch.path =
+          fs::temp_directory_path() / ("anymorph-reproduce-" + std::to_string(::getpid()));
+      fs::remove_all(scratch.path);
+      scratch.owned = true;
+    } else {
+      scratch.path = a->out;
+      if (fs::exists(scratch.path / "log.csv"))
+        throw std::invalid_argument("reproduce --out " + a->out +
+                                    " already holds a log.csv: give a new directory");
+    }
+    const rl::ReproduceResult r = rl::reproduce_run(a->run, a->steps, scratch.path.string());
+    const rl::LogMatch& m = r.match;
+    if (m.rows_compared == 0)
+      throw std::runtime_error(a->run + "/log.csv has no row within the first " +
+                               std::to_string(r.steps) + " steps to compare");
+    if (m.departs_at > 0)
+      throw std::runtime_error("this build does not reproduce " + a->run +
+                               ": log.csv departs at row " + std::to_string(m.departs_at) + " of " +
+                               std::to_string(m.rows_compared) + " (step " +
+                               std::to_string(m.step) + "), " + m.column + " " + m.rerun_value +
+                               " against the run's " + m.run_value);
+    std::printf(
+        "reproduced %s: log.csv agrees in all %d rows of the first %lld steps "
+        "(timings aside)\n",
+        a->run.c_str(), m.rows_compared, (long long)r.steps);
+  });
+}
+
 }  // namespace
 
 void add_rl_commands(CLI::App& app) {
@@ -305,6 +365,7 @@ void add_rl_commands(CLI::App& app) {
   add_eval_command(app);
   add_probe_command(app);
   add_act_command(app);
+  add_reproduce_command(app);
 }
 
 }  // namespace anymorph::tools

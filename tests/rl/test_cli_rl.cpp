@@ -6,9 +6,13 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "cli_run.h"
+#include "rl/reproduce.h"
 #include "rl/run_io.h"
 #include "test_dirs.h"
 
@@ -143,5 +147,74 @@ TEST_CASE("the training defaults run, resume and keep finite losses on one body"
   }
   const int rows = int(log.rows.size());
   CHECK(rows == 3);
+  fs::remove_all(dir);
+}
+
+namespace {
+
+// `path` with one field of one data row (1-based) replaced.
+void set_log_field(const fs::path& path, int row, const std::string& column,
+                   const std::string& value) {
+  std::stringstream in(anymorph::test::slurp(path));
+  std::string line, out;
+  std::vector<std::string> header;
+  for (int r = 0; std::getline(in, line); ++r) {
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
+    if (r == 0) header = cells;
+    if (r == row)
+      for (size_t c = 0; c < header.size(); ++c)
+        if (header[c] == column) cells[c] = value;
+    for (size_t c = 0; c < cells.size(); ++c) out += (c ? "," : "") + cells[c];
+    out += '\n';
+  }
+  std::ofstream(path) << out;
+}
+
+}  // namespace
+
+TEST_CASE("reproduce retrains a run's first steps and finds where its log departs") {
+  const fs::path dir = anymorph::test::fresh_dir("cli_reproduce");
+  const std::string runp = (dir / "run").string();
+  Run t =
+      run("train --task cheetahs --morphs cheetah_2_back,cheetah_3_front --preset tiny --steps 400"
+          " --start-steps 100 --max-episode-steps 50 --batch-size 8 --threads 1 --quiet --out " +
+          runp);
+  REQUIRE(t.code == 0);
+  const fs::path log = dir / "run" / "log.csv";
+  REQUIRE(anymorph::rl::read_log(log.string()).rows.size() >= 3);
+
+  // This build gives the same log, also when kept in a directory of the user's.
+  Run same = run("reproduce --run " + runp + " --steps 400 --out " + (dir / "again").string());
+  INFO(same.out);
+  REQUIRE(same.code == 0);
+  CHECK_THAT(same.out, Catch::Contains("reproduced"));
+  CHECK(fs::exists(dir / "again" / "log.csv"));
+  Run reused = run("reproduce --run " + runp + " --out " + (dir / "again").string());
+  CHECK(reused.code != 0);
+  CHECK_THAT(reused.out, Catch::Contains("already holds a log.csv"));
+
+  // Timings are not compared; a changed loss is found at its row and column.
+  set_log_field(log, 2, "wall_s", "12345");
+  CHECK(run("reproduce --run " + runp + " --steps 400").code == 0);
+  set_log_field(log, 2, "critic_loss", "7.5");
+  Run departs = run("reproduce --run " + runp + " --steps 400");
+  INFO(departs.out);
+  CHECK(departs.code != 0);
+  CHECK_THAT(departs.out, Catch::Contains("departs at row 2"));
+  CHECK_THAT(departs.out, Catch::Contains("critic_loss"));
+  CHECK_THAT(departs.out, Catch::Contains("against the run's 7.5"));
+
+  // Logs of other bodies cannot be compared: a clear error names the files.
+  Run other =
+      run("train --task cheetahs --morphs cheetah_2_back --preset tiny --steps 200"
+          " --start-steps 100 --max-episode-steps 50 --batch-size 8 --threads 1 --quiet"
+          " --out " +
+          (dir / "other").string());
+  REQUIRE(other.code == 0);
+  CHECK_THROWS_WITH(anymorph::rl::compare_logs(log.string(), (dir / "other" / "log.csv").string()),
+                    Catch::Contains("does not have the columns of"));
+  CHECK(run("reproduce --run " + (dir / "missing").string()).code != 0);
   fs::remove_all(dir);
 }

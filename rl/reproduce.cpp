@@ -1,0 +1,67 @@
+#include "rl/reproduce.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+
+#include "rl/run_io.h"
+#include "rl/trainer.h"
+
+namespace anymorph::rl {
+
+namespace {
+
+bool is_timing(const std::string& column) {
+  return column == "env_steps_per_s" || column == "updates_per_s" || column == "wall_s";
+}
+
+// The log's own text of a value (it writes %.6g), so that a difference reads as in the file.
+std::string as_logged(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+}  // namespace
+
+LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log) {
+  const LogTable a = read_log(run_log);
+  const LogTable b = read_log(rerun_log);
+  if (a.header != b.header)
+    throw std::runtime_error(rerun_log + " does not have the columns of " + run_log +
+                             " (other bodies or another build's log format)");
+  LogMatch m;
+  const size_t rows = std::min(a.rows.size(), b.rows.size());
+  m.rows_compared = int(rows);
+  for (size_t r = 0; r < rows; ++r) {
+    for (size_t c = 0; c < a.header.size(); ++c) {
+      const double x = a.rows[r][c], y = b.rows[r][c];
+      if (is_timing(a.header[c]) || x == y || (std::isnan(x) && std::isnan(y))) continue;
+      m.departs_at = int(r) + 1;
+      m.step = int64_t(a.rows[r][0]);
+      m.column = a.header[c];
+      m.run_value = as_logged(x);
+      m.rerun_value = as_logged(y);
+      return m;
+    }
+  }
+  return m;
+}
+
+ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
+                              const std::string& scratch_dir) {
+  if (steps <= 0) throw std::invalid_argument("reproduce: --steps must be positive");
+  Td3Config cfg = read_run_config(run_dir);
+  cfg.total_steps = std::min<int64_t>(steps, cfg.total_steps);
+  TrainOptions opt;
+  opt.out_dir = scratch_dir;
+  opt.quiet = true;
+  const TrainSummary s = train(cfg, opt);
+  ReproduceResult r;
+  r.steps = s.env_steps;
+  r.match = compare_logs(run_dir + "/log.csv", scratch_dir + "/log.csv");
+  return r;
+}
+
+}  // namespace anymorph::rl

@@ -1,0 +1,33 @@
+// Checks that this build reproduces a finished or committed run: its config is trained again for
+// the first steps, and the new log.csv is compared with the run's row for row.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace anymorph::rl {
+
+// Where two training logs first differ. Timing columns (rates, wall time) are not compared: they
+// change with the machine, not with the arithmetic.
+struct LogMatch {
+  int rows_compared = 0;  // rows present in both logs
+  int departs_at = 0;     // 1-based data row of the first difference; 0 when every row agrees
+  int64_t step = 0;       // that row's step
+  std::string column, run_value, rerun_value;
+};
+
+// Compares the rows both logs hold. Logs of different bodies (different headers) are an error
+// that names both files.
+LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log);
+
+struct ReproduceResult {
+  int64_t steps = 0;  // environment steps trained again
+  LogMatch match;
+};
+
+// Trains `run_dir`'s config.toml for `steps` environment steps (at most the run's budget) in
+// `scratch_dir`, with the run's thread count and seed, and compares the logs.
+ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
+                              const std::string& scratch_dir);
+
+}  // namespace anymorph::rl

@@ -25,14 +25,15 @@ std::string as_logged(double v) {
 
 }  // namespace
 
-LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log) {
+LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log, int max_rows) {
   const LogTable a = read_log(run_log);
   const LogTable b = read_log(rerun_log);
   if (a.header != b.header)
     throw std::runtime_error(rerun_log + " does not have the columns of " + run_log +
                              " (other bodies or another build's log format)");
   LogMatch m;
-  const size_t rows = std::min(a.rows.size(), b.rows.size());
+  size_t rows = std::min(a.rows.size(), b.rows.size());
+  if (max_rows >= 0) rows = std::min(rows, size_t(max_rows));
   m.rows_compared = int(rows);
   for (size_t r = 0; r < rows; ++r) {
     for (size_t c = 0; c < a.header.size(); ++c) {
@@ -53,6 +54,7 @@ ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
                               const std::string& scratch_dir) {
   if (steps <= 0) throw std::invalid_argument("reproduce: --steps must be positive");
   Td3Config cfg = read_run_config(run_dir);
+  const bool cut_short = steps < cfg.total_steps;
   cfg.total_steps = std::min<int64_t>(steps, cfg.total_steps);
   TrainOptions opt;
   opt.out_dir = scratch_dir;
@@ -60,7 +62,9 @@ ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
   const TrainSummary s = train(cfg, opt);
   ReproduceResult r;
   r.steps = s.env_steps;
-  r.match = compare_logs(run_dir + "/log.csv", scratch_dir + "/log.csv");
+  const std::string rerun_log = scratch_dir + "/log.csv";
+  const int rerun_rows = int(read_log(rerun_log).rows.size());
+  r.match = compare_logs(run_dir + "/log.csv", rerun_log, cut_short ? rerun_rows - 1 : -1);
   return r;
 }
 

@@ -16,9 +16,9 @@ struct LogMatch {
   std::string column, run_value, rerun_value;
 };
 
-// Compares the rows both logs hold. Logs of different bodies (different headers) are an error
-// that names both files.
-LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log);
+// Compares the rows both logs hold, at most `max_rows` of them (< 0: no limit). Logs of different
+// bodies (different headers) are an error that names both files.
+LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log, int max_rows = -1);
 
 struct ReproduceResult {
   int64_t steps = 0;  // environment steps trained again
@@ -26,7 +26,8 @@ struct ReproduceResult {
 };
 
 // Trains `run_dir`'s config.toml for `steps` environment steps (at most the run's budget) in
-// `scratch_dir`, with the run's thread count and seed, and compares the logs.
+// `scratch_dir`, with the run's thread count and seed, and compares the logs. A shorter budget
+// cuts the rerun's last round short, so that row is left out.
 ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
                               const std::string& scratch_dir);
 

@@ -191,6 +191,10 @@ TEST_CASE("reproduce retrains a run's first steps and finds where its log depart
   REQUIRE(same.code == 0);
   CHECK_THAT(same.out, Catch::Contains("reproduced"));
   CHECK(fs::exists(dir / "again" / "log.csv"));
+  // A shorter rerun cuts its last round short at the budget; the rounds before it still agree.
+  Run shorter = run("reproduce --run " + runp + " --steps 250");
+  INFO(shorter.out);
+  CHECK(shorter.code == 0);
   Run reused = run("reproduce --run " + runp + " --out " + (dir / "again").string());
   CHECK(reused.code != 0);
   CHECK_THAT(reused.out, Catch::Contains("already holds a log.csv"));

@@ -57,6 +57,9 @@ struct CellRun {
   EvalSummary validation;
   EvalSummary best_validation, best_train, best_test;
   int64_t best_val_step = -1;
+  // The builds that trained the cell, from sessions.csv (short commits in the order they ran, "+"
+  // for uncommitted changes); empty when the cell predates the record.
+  std::vector<std::string> builds;
 };
 
 // The random and zero policies on the task's splits, shared by every cell.

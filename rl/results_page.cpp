@@ -183,8 +183,11 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
 
   md +=
       "\n## Every cell\n\nOne row per task x model x seed. A stopped cell continues with its "
-      "row's command; only finished cells are evaluated.\n\n| task | model | seed | state | wall "
-      "time (h) | training return | zero-shot return |\n|---|---|---|---|---|---|---|\n";
+      "row's command; only finished cells are evaluated. The build is the commit of the binary "
+      "that "
+      "trained the cell (its sessions.csv; older cells have no record).\n\n| task | model | seed "
+      "| state | wall time (h) | training return | zero-shot return | build |\n"
+      "|---|---|---|---|---|---|---|---|\n";
   for (const auto& t : tasks)
     for (const auto& m : models_of(t))
       for (const auto& c : t.cells) {
@@ -192,9 +195,11 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
         auto ret = [&](const EvalSummary& e) {
           return c.finished && e.present ? fixed(e.overall) : std::string("-");
         };
+        std::string builds;
+        for (const auto& b : c.builds) builds += (builds.empty() ? "" : ", ") + b;
         md += "| " + t.task + " | " + m + " | " + std::to_string(c.seed) + " | " + cell_state(c) +
               " | " + fixed(c.wall_s / 3600, 2) + " | " + ret(c.train) + " | " + ret(c.test) +
-              " |\n";
+              " | " + (builds.empty() ? "not recorded" : builds) + " |\n";
       }
 
   md +=

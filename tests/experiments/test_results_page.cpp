@@ -5,6 +5,7 @@
 #include <fstream>
 
 #include "cli_run.h"
+#include "core/build_info.h"
 #include "rl/results_page.h"
 #include "test_dirs.h"
 
@@ -120,6 +121,14 @@ TEST_CASE("results: one page over every task directory, and clear errors without
   // Every task x model x seed has its own row.
   CHECK_THAT(md, Catch::Contains("| cheetahs | anymorph | 1 | finished | "));
   CHECK_THAT(md, Catch::Contains("| cheetahs | smp | 0 | finished | "));
+  // Each row names the build that trained it (sessions.csv), or says that none was recorded.
+  const std::string commit = anymorph::core::source_commit();
+  const std::string build = commit.substr(0, std::min<size_t>(7, commit.find(' '))) +
+                            (commit.find("uncommitted") != std::string::npos ? "+" : "");
+  CHECK_THAT(md, Catch::Contains(" | " + build + " |\n"));
+  fs::remove(root / "cheetahs" / "smp" / "seed1" / "sessions.csv");
+  REQUIRE(anymorph::test::run("results --root " + root.string()).code == 0);
+  CHECK_THAT(anymorph::test::slurp(root / "results.md"), Catch::Contains(" | not recorded |\n"));
 
   // A task's notes.md gives the ordering its evidence: the first paragraph, on one line.
   {

@@ -35,6 +35,7 @@ LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log, 
   size_t rows = std::min(a.rows.size(), b.rows.size());
   if (max_rows >= 0) rows = std::min(rows, size_t(max_rows));
   m.rows_compared = int(rows);
+  if (rows > 0) m.last_step = int64_t(a.rows[rows - 1][0]);
   for (size_t r = 0; r < rows; ++r) {
     for (size_t c = 0; c < a.header.size(); ++c) {
       const double x = a.rows[r][c], y = b.rows[r][c];
@@ -50,11 +51,23 @@ LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log, 
   return m;
 }
 
+LogMatch compare_runs(const std::string& run_dir, const std::string& rerun_dir) {
+  const Td3Config run = read_run_config(run_dir), rerun = read_run_config(rerun_dir);
+  if (rerun.seed != run.seed || rerun.threads != run.threads || rerun.model != run.model)
+    throw std::invalid_argument(rerun_dir + " is not a rerun of " + run_dir +
+                                ": its seed, threads or model differ");
+  const std::string run_log = run_dir + "/log.csv", rerun_log = rerun_dir + "/log.csv";
+  // The one with the smaller budget cut its last round short there: compare the rows before it.
+  int max_rows = -1;
+  if (rerun.total_steps < run.total_steps) max_rows = int(read_log(rerun_log).rows.size()) - 1;
+  if (run.total_steps < rerun.total_steps) max_rows = int(read_log(run_log).rows.size()) - 1;
+  return compare_logs(run_log, rerun_log, max_rows);
+}
+
 ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
                               const std::string& scratch_dir) {
   if (steps <= 0) throw std::invalid_argument("reproduce: --steps must be positive");
   Td3Config cfg = read_run_config(run_dir);
-  const bool cut_short = steps < cfg.total_steps;
   cfg.total_steps = std::min<int64_t>(steps, cfg.total_steps);
   TrainOptions opt;
   opt.out_dir = scratch_dir;
@@ -62,9 +75,7 @@ ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
   const TrainSummary s = train(cfg, opt);
   ReproduceResult r;
   r.steps = s.env_steps;
-  const std::string rerun_log = scratch_dir + "/log.csv";
-  const int rerun_rows = int(read_log(rerun_log).rows.size());
-  r.match = compare_logs(run_dir + "/log.csv", rerun_log, cut_short ? rerun_rows - 1 : -1);
+  r.match = compare_runs(run_dir, scratch_dir);
   return r;
 }
 

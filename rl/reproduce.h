@@ -13,6 +13,7 @@ struct LogMatch {
   int rows_compared = 0;  // rows present in both logs
   int departs_at = 0;     // 1-based data row of the first difference; 0 when every row agrees
   int64_t step = 0;       // that row's step
+  int64_t last_step = 0;  // the step of the last row compared
   std::string column, run_value, rerun_value;
 };
 
@@ -20,14 +21,18 @@ struct LogMatch {
 // bodies (different headers) are an error that names both files.
 LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log, int max_rows = -1);
 
+// Compares the logs of a run and of a rerun of its config (same seed, threads and model) with
+// any budget: the smaller budget cuts its run's last round short, so that row is left out.
+// Lets a rerun made by another build be checked against the run.
+LogMatch compare_runs(const std::string& run_dir, const std::string& rerun_dir);
+
 struct ReproduceResult {
   int64_t steps = 0;  // environment steps trained again
   LogMatch match;
 };
 
 // Trains `run_dir`'s config.toml for `steps` environment steps (at most the run's budget) in
-// `scratch_dir`, with the run's thread count and seed, and compares the logs. A shorter budget
-// cuts the rerun's last round short, so that row is left out.
+// `scratch_dir`, with the run's thread count and seed, and compares the runs (compare_runs).
 ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
                               const std::string& scratch_dir);
 

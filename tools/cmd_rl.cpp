@@ -301,23 +301,30 @@ void add_act_command(CLI::App& app) {
 }
 
 // anymorph reproduce: does this build give a run's log again? Trains its config for the first
-// steps and compares log.csv row for row (timings aside); a departure is a non-zero exit.
+// steps (or takes a rerun made elsewhere) and compares log.csv row for row, timings aside; a
+// departure is a non-zero exit.
 void add_reproduce_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "reproduce",
       "Train a run's config.toml again for its first steps and check that log.csv comes out "
       "the same, row for row (timings aside)");
   struct Args {
-    std::string run, out;
+    std::string run, out, against;
     int64_t steps = 8000;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--run", a->run, "run directory (config.toml and log.csv)")->required();
-  cmd->add_option("--steps", a->steps, "environment steps to train again (at most the run's)")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--out", a->out,
-                  "keep the rerun in this new directory (default: a temporary one, removed)");
+  auto* steps =
+      cmd->add_option("--steps", a->steps, "environment steps to train again (at most the run's)")
+          ->capture_default_str()
+          ->check(CLI::PositiveNumber);
+  auto* out = cmd->add_option(
+      "--out", a->out, "keep the rerun in this new directory (default: a temporary one, removed)");
+  cmd->add_option("--against", a->against,
+                  "compare with a rerun made already, by any build (`anymorph train --config "
+                  "RUN/config.toml --steps N --out DIR`), instead of training one")
+      ->excludes(steps)
+      ->excludes(out);
   cmd->callback([a]() {
     namespace fs = std::filesystem;
     // The default scratch directory goes away however the check ends.
@@ -329,32 +336,35 @@ void add_reproduce_command(CLI::App& app) {
         if (owned) fs::remove_all(path, ec);
       }
     } scratch;
-    if (a->out.empty()) {
-      scratch.path =
-          fs::temp_directory_path() / ("anymorph-reproduce-" + std::to_string(::getpid()));
-      fs::remove_all(scratch.path);
-      scratch.owned = true;
+    rl::LogMatch m;
+    if (!a->against.empty()) {
+      m = rl::compare_runs(a->run, a->against);
     } else {
-      scratch.path = a->out;
-      if (fs::exists(scratch.path / "log.csv"))
-        throw std::invalid_argument("reproduce --out " + a->out +
-                                    " already holds a log.csv: give a new directory");
+      if (a->out.empty()) {
+        scratch.path =
+            fs::temp_directory_path() / ("anymorph-reproduce-" + std::to_string(::getpid()));
+        fs::remove_all(scratch.path);
+        scratch.owned = true;
+      } else {
+        scratch.path = a->out;
+        if (fs::exists(scratch.path / "log.csv"))
+          throw std::invalid_argument("reproduce --out " + a->out +
+                                      " already holds a log.csv: give a new directory");
+      }
+      m = rl::reproduce_run(a->run, a->steps, scratch.path.string()).match;
     }
-    const rl::ReproduceResult r = rl::reproduce_run(a->run, a->steps, scratch.path.string());
-    const rl::LogMatch& m = r.match;
     if (m.rows_compared == 0)
-      throw std::runtime_error(a->run + "/log.csv has no row within the first " +
-                               std::to_string(r.steps) + " steps to compare");
+      throw std::runtime_error(a->run + "/log.csv and the rerun have no row in common to compare");
     if (m.departs_at > 0)
-      throw std::runtime_error("this build does not reproduce " + a->run +
+      throw std::runtime_error("the rerun does not reproduce " + a->run +
                                ": log.csv departs at row " + std::to_string(m.departs_at) + " of " +
                                std::to_string(m.rows_compared) + " (step " +
                                std::to_string(m.step) + "), " + m.column + " " + m.rerun_value +
                                " against the run's " + m.run_value);
     std::printf(
-        "reproduced %s: log.csv agrees in all %d rows of the first %lld steps "
+        "reproduced %s: log.csv agrees in all %d rows compared, up to step %lld "
         "(timings aside)\n",
-        a->run.c_str(), m.rows_compared, (long long)r.steps);
+        a->run.c_str(), m.rows_compared, (long long)m.last_step);
   });
 }
 

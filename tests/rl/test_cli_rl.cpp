@@ -210,6 +210,26 @@ TEST_CASE("reproduce retrains a run's first steps and finds where its log depart
   CHECK_THAT(departs.out, Catch::Contains("critic_loss"));
   CHECK_THAT(departs.out, Catch::Contains("against the run's 7.5"));
 
+  // A rerun made elsewhere (by any build) is compared as it is, its cut-short last row aside.
+  const std::string rerun = (dir / "rerun").string();
+  REQUIRE(run("train --config " + runp + "/config.toml --steps 250 --quiet --out " + rerun).code ==
+          0);
+  Run against = run("reproduce --run " + runp + " --against " + rerun);
+  INFO(against.out);
+  CHECK(against.code != 0);  // the run's log still holds the changed loss
+  CHECK_THAT(against.out, Catch::Contains("departs at row 2"));
+  Run rerun_itself = run("reproduce --run " + rerun + " --against " + (dir / "again").string());
+  INFO(rerun_itself.out);
+  CHECK(rerun_itself.code == 0);
+  CHECK_THAT(rerun_itself.out, Catch::Contains("agrees in all 2 rows compared, up to step 200"));
+  Run seed = run("train --config " + runp + "/config.toml --steps 100 --seed 5 --quiet --out " +
+                 (dir / "seed5").string());
+  REQUIRE(seed.code == 0);
+  Run not_rerun = run("reproduce --run " + runp + " --against " + (dir / "seed5").string());
+  CHECK(not_rerun.code != 0);
+  CHECK_THAT(not_rerun.out, Catch::Contains("is not a rerun of"));
+  CHECK(run("reproduce --run " + runp + " --against " + rerun + " --steps 100").code != 0);
+
   // Logs of other bodies cannot be compared: a clear error names the files.
   Run other =
       run("train --task cheetahs --morphs cheetah_2_back --preset tiny --steps 200"

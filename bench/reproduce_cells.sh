@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Which committed learning cells does this build reproduce? For every run directory under ROOT
-# (one with config.toml and log.csv), `anymorph reproduce` trains its first STEPS environment steps
-# again and compares the logs. One CSV line per cell goes to OUT: the cell, yes or no, and where
+# (one with config.toml and log.csv), `anymorph reproduce` trains its first steps again (STEPS, or
+# the command's default: the rows of the first 8,000 steps, and the first row at least) and
+# compares the logs. One CSV line per cell goes to OUT: the cell, yes or no, and where
 # its log departs. JOBS cells run at a time, each on its run's own thread count.
 #   ROOT=bench/results/learning/bullet-restricted OUT=reproduced.csv bench/reproduce_cells.sh
 set -euo pipefail
@@ -9,12 +10,12 @@ cd "$(dirname "$0")/.."
 BIN=${BIN:-build/tools/anymorph}
 ROOT=${ROOT:-bench/results/learning/bullet-restricted}
 OUT=${OUT:-reproduced.csv}
-STEPS=${STEPS:-8000}
+STEPS=${STEPS:-}
 JOBS=${JOBS:-2}
 
 check_cell() {  # one run directory -> one CSV line
   local dir=$1 msg
-  if msg=$("$BIN" reproduce --run "$dir" --steps "$STEPS" 2>&1); then
+  if msg=$("$BIN" reproduce --run "$dir" ${STEPS:+--steps "$STEPS"} 2>&1); then
     echo "$dir,yes,"
   else
     echo "$dir,no,\"${msg//\"/\'}\""

@@ -64,9 +64,19 @@ LogMatch compare_runs(const std::string& run_dir, const std::string& rerun_dir) 
   return compare_logs(run_log, rerun_log, max_rows);
 }
 
+int64_t default_reproduce_steps(const std::string& run_dir) {
+  const LogTable log = read_log(run_dir + "/log.csv");
+  if (log.rows.empty()) throw std::runtime_error(run_dir + "/log.csv has no rows to compare");
+  int64_t last = int64_t(log.rows.front()[0]);
+  for (const auto& row : log.rows)
+    if (int64_t(row[0]) <= kReproduceSteps) last = std::max(last, int64_t(row[0]));
+  return last + 1;
+}
+
 ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
                               const std::string& scratch_dir) {
-  if (steps <= 0) throw std::invalid_argument("reproduce: --steps must be positive");
+  if (steps < 0) throw std::invalid_argument("reproduce: --steps must not be negative");
+  if (steps == 0) steps = default_reproduce_steps(run_dir);
   Td3Config cfg = read_run_config(run_dir);
   cfg.total_steps = std::min<int64_t>(steps, cfg.total_steps);
   TrainOptions opt;

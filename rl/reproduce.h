@@ -31,8 +31,18 @@ struct ReproduceResult {
   LogMatch match;
 };
 
-// Trains `run_dir`'s config.toml for `steps` environment steps (at most the run's budget) in
-// `scratch_dir`, with the run's thread count and seed, and compares the runs (compare_runs).
+// How far a check trains by default: the run's rows within this many steps, and its first row
+// at least (a round of the 25-body tasks alone is some 25,000 steps).
+inline constexpr int64_t kReproduceSteps = 8000;
+
+// The default budget of a check of `run_dir`: one step past the last row of its log at or before
+// kReproduceSteps, or past its first row when that comes later, so that the rerun's round after
+// it is cut at once.
+int64_t default_reproduce_steps(const std::string& run_dir);
+
+// Trains `run_dir`'s config.toml for `steps` environment steps (at most the run's budget; 0: the
+// default above) in `scratch_dir`, with the run's thread count and seed, and compares the runs
+// (compare_runs).
 ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
                               const std::string& scratch_dir);
 

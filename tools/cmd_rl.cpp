@@ -310,14 +310,16 @@ void add_reproduce_command(CLI::App& app) {
       "the same, row for row (timings aside)");
   struct Args {
     std::string run, out, against;
-    int64_t steps = 8000;
+    int64_t steps = 0;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--run", a->run, "run directory (config.toml and log.csv)")->required();
-  auto* steps =
-      cmd->add_option("--steps", a->steps, "environment steps to train again (at most the run's)")
-          ->capture_default_str()
-          ->check(CLI::PositiveNumber);
+  auto* steps = cmd->add_option("--steps", a->steps,
+                                "environment steps to train again, at most the run's (default: "
+                                "the rows of its first " +
+                                    std::to_string(rl::kReproduceSteps) +
+                                    " steps, and its first row at least)")
+                    ->check(CLI::PositiveNumber);
   auto* out = cmd->add_option(
       "--out", a->out, "keep the rerun in this new directory (default: a temporary one, removed)");
   cmd->add_option("--against", a->against,

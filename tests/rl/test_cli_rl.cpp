@@ -191,6 +191,11 @@ TEST_CASE("reproduce retrains a run's first steps and finds where its log depart
   REQUIRE(same.code == 0);
   CHECK_THAT(same.out, Catch::Contains("reproduced"));
   CHECK(fs::exists(dir / "again" / "log.csv"));
+  // By default the check trains the rows of the first 8,000 steps: here the whole run.
+  Run whole = run("reproduce --run " + runp);
+  INFO(whole.out);
+  CHECK(whole.code == 0);
+  CHECK_THAT(whole.out, Catch::Contains("agrees in all 4 rows compared, up to step 400"));
   // A shorter rerun cuts its last round short at the budget; the rounds before it still agree.
   Run shorter = run("reproduce --run " + runp + " --steps 250");
   INFO(shorter.out);
@@ -240,5 +245,23 @@ TEST_CASE("reproduce retrains a run's first steps and finds where its log depart
   CHECK_THROWS_WITH(anymorph::rl::compare_logs(log.string(), (dir / "other" / "log.csv").string()),
                     Catch::Contains("does not have the columns of"));
   CHECK(run("reproduce --run " + (dir / "missing").string()).code != 0);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("reproduce's default budget covers the first 8,000 steps, and the first row at least") {
+  const fs::path dir = anymorph::test::fresh_dir("reproduce_budget");
+  fs::create_directories(dir);
+  auto budget = [&](const std::string& steps) {
+    std::ofstream(dir / "log.csv") << "step,mean_return\n" << steps;
+    return anymorph::rl::default_reproduce_steps(dir.string());
+  };
+  // One step past the last row within 8,000 steps: the round after it is cut at once.
+  CHECK(budget("3000,1\n7000,2\n11000,3\n") == 7001);
+  CHECK(budget("8000,1\n16000,2\n") == 8001);
+  // A first round longer than that (the 25-body tasks): its row and no more.
+  CHECK(budget("24000,1\n48000,2\n") == 24001);
+  std::ofstream(dir / "log.csv") << "step,mean_return\n";
+  CHECK_THROWS_WITH(anymorph::rl::default_reproduce_steps(dir.string()),
+                    Catch::Contains("has no rows to compare"));
   fs::remove_all(dir);
 }

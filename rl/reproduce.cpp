@@ -73,8 +73,7 @@ int64_t default_reproduce_steps(const std::string& run_dir) {
   return last + 1;
 }
 
-ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
-                              const std::string& scratch_dir) {
+LogMatch reproduce_run(const std::string& run_dir, int64_t steps, const std::string& scratch_dir) {
   if (steps < 0) throw std::invalid_argument("reproduce: --steps must not be negative");
   if (steps == 0) steps = default_reproduce_steps(run_dir);
   Td3Config cfg = read_run_config(run_dir);
@@ -82,11 +81,8 @@ ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
   TrainOptions opt;
   opt.out_dir = scratch_dir;
   opt.quiet = true;
-  const TrainSummary s = train(cfg, opt);
-  ReproduceResult r;
-  r.steps = s.env_steps;
-  r.match = compare_runs(run_dir, scratch_dir);
-  return r;
+  train(cfg, opt);
+  return compare_runs(run_dir, scratch_dir);
 }
 
 }  // namespace anymorph::rl

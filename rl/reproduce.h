@@ -26,11 +26,6 @@ LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log, 
 // Lets a rerun made by another build be checked against the run.
 LogMatch compare_runs(const std::string& run_dir, const std::string& rerun_dir);
 
-struct ReproduceResult {
-  int64_t steps = 0;  // environment steps trained again
-  LogMatch match;
-};
-
 // How far a check trains by default: the run's rows within this many steps, and its first row
 // at least (a round of the 25-body tasks alone is some 25,000 steps).
 inline constexpr int64_t kReproduceSteps = 8000;
@@ -43,7 +38,6 @@ int64_t default_reproduce_steps(const std::string& run_dir);
 // Trains `run_dir`'s config.toml for `steps` environment steps (at most the run's budget; 0: the
 // default above) in `scratch_dir`, with the run's thread count and seed, and compares the runs
 // (compare_runs).
-ReproduceResult reproduce_run(const std::string& run_dir, int64_t steps,
-                              const std::string& scratch_dir);
+LogMatch reproduce_run(const std::string& run_dir, int64_t steps, const std::string& scratch_dir);
 
 }  // namespace anymorph::rl

@@ -184,10 +184,9 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
   md +=
       "\n## Every cell\n\nOne row per task x model x seed. A stopped cell continues with its "
       "row's command; only finished cells are evaluated. The build is the commit of the binary "
-      "that "
-      "trained the cell (its sessions.csv; older cells have no record).\n\n| task | model | seed "
-      "| state | wall time (h) | training return | zero-shot return | build |\n"
-      "|---|---|---|---|---|---|---|---|\n";
+      "that trained the cell (its sessions.csv; older cells have no record).\n\n"
+      "| task | model | seed | state | wall time (h) | training return | zero-shot return | "
+      "build |\n|---|---|---|---|---|---|---|---|\n";
   for (const auto& t : tasks)
     for (const auto& m : models_of(t))
       for (const auto& c : t.cells) {

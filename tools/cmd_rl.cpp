@@ -353,7 +353,7 @@ void add_reproduce_command(CLI::App& app) {
           throw std::invalid_argument("reproduce --out " + a->out +
                                       " already holds a log.csv: give a new directory");
       }
-      m = rl::reproduce_run(a->run, a->steps, scratch.path.string()).match;
+      m = rl::reproduce_run(a->run, a->steps, scratch.path.string());
     }
     if (m.rows_compared == 0)
       throw std::runtime_error(a->run + "/log.csv and the rerun have no row in common to compare");

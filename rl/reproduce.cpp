@@ -1,14 +1,19 @@
 #include "rl/reproduce.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <stdexcept>
 
 #include "rl/run_io.h"
 #include "rl/trainer.h"
 
 namespace anymorph::rl {
+
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -61,7 +66,10 @@ LogMatch compare_runs(const std::string& run_dir, const std::string& rerun_dir) 
   int max_rows = -1;
   if (rerun.total_steps < run.total_steps) max_rows = int(read_log(rerun_log).rows.size()) - 1;
   if (run.total_steps < rerun.total_steps) max_rows = int(read_log(run_log).rows.size()) - 1;
-  return compare_logs(run_log, rerun_log, max_rows);
+  const LogMatch m = compare_logs(run_log, rerun_log, max_rows);
+  if (m.rows_compared == 0)
+    throw std::runtime_error(run_log + " and " + rerun_log + " have no row in common to compare");
+  return m;
 }
 
 int64_t default_reproduce_steps(const std::string& run_dir) {
@@ -73,16 +81,35 @@ int64_t default_reproduce_steps(const std::string& run_dir) {
   return last + 1;
 }
 
-LogMatch reproduce_run(const std::string& run_dir, int64_t steps, const std::string& scratch_dir) {
+LogMatch reproduce_run(const std::string& run_dir, int64_t steps, const std::string& keep_dir) {
   if (steps < 0) throw std::invalid_argument("reproduce: --steps must not be negative");
   if (steps == 0) steps = default_reproduce_steps(run_dir);
   Td3Config cfg = read_run_config(run_dir);
   cfg.total_steps = std::min<int64_t>(steps, cfg.total_steps);
+  // The rerun's directory: the caller's, new, or a temporary one that goes however the check ends.
+  struct Scratch {
+    fs::path path;
+    bool owned = false;
+    ~Scratch() {
+      std::error_code ec;
+      if (owned) fs::remove_all(path, ec);
+    }
+  } scratch;
+  if (keep_dir.empty()) {
+    scratch.path = fs::temp_directory_path() / ("anymorph-reproduce-" + std::to_string(::getpid()));
+    fs::remove_all(scratch.path);
+    scratch.owned = true;
+  } else {
+    scratch.path = keep_dir;
+    if (fs::exists(scratch.path / "log.csv"))
+      throw std::invalid_argument("reproduce: " + keep_dir +
+                                  " already holds a log.csv: give a new directory");
+  }
   TrainOptions opt;
-  opt.out_dir = scratch_dir;
+  opt.out_dir = scratch.path.string();
   opt.quiet = true;
   train(cfg, opt);
-  return compare_runs(run_dir, scratch_dir);
+  return compare_runs(run_dir, opt.out_dir);
 }
 
 }  // namespace anymorph::rl

@@ -23,7 +23,7 @@ LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log, 
 
 // Compares the logs of a run and of a rerun of its config (same seed, threads and model) with
 // any budget: the smaller budget cuts its run's last round short, so that row is left out.
-// Lets a rerun made by another build be checked against the run.
+// Lets a rerun made by another build be checked against the run. No row to compare is an error.
 LogMatch compare_runs(const std::string& run_dir, const std::string& rerun_dir);
 
 // How far a check trains by default: the run's rows within this many steps, and its first row
@@ -36,8 +36,8 @@ inline constexpr int64_t kReproduceSteps = 8000;
 int64_t default_reproduce_steps(const std::string& run_dir);
 
 // Trains `run_dir`'s config.toml for `steps` environment steps (at most the run's budget; 0: the
-// default above) in `scratch_dir`, with the run's thread count and seed, and compares the runs
-// (compare_runs).
-LogMatch reproduce_run(const std::string& run_dir, int64_t steps, const std::string& scratch_dir);
+// default above), with the run's thread count and seed, and compares the runs (compare_runs). The
+// rerun goes to `keep_dir`, which must not hold a log yet, or to a temporary directory, removed.
+LogMatch reproduce_run(const std::string& run_dir, int64_t steps, const std::string& keep_dir = "");
 
 }  // namespace anymorph::rl

@@ -1,6 +1,5 @@
 // anymorph train / eval / act: the training run, zero-shot evaluation and inference on any body.
 #include <omp.h>
-#include <unistd.h>
 
 #include <cstdio>
 #include <filesystem>
@@ -328,35 +327,8 @@ void add_reproduce_command(CLI::App& app) {
       ->excludes(steps)
       ->excludes(out);
   cmd->callback([a]() {
-    namespace fs = std::filesystem;
-    // The default scratch directory goes away however the check ends.
-    struct Scratch {
-      fs::path path;
-      bool owned = false;
-      ~Scratch() {
-        std::error_code ec;
-        if (owned) fs::remove_all(path, ec);
-      }
-    } scratch;
-    rl::LogMatch m;
-    if (!a->against.empty()) {
-      m = rl::compare_runs(a->run, a->against);
-    } else {
-      if (a->out.empty()) {
-        scratch.path =
-            fs::temp_directory_path() / ("anymorph-reproduce-" + std::to_string(::getpid()));
-        fs::remove_all(scratch.path);
-        scratch.owned = true;
-      } else {
-        scratch.path = a->out;
-        if (fs::exists(scratch.path / "log.csv"))
-          throw std::invalid_argument("reproduce --out " + a->out +
-                                      " already holds a log.csv: give a new directory");
-      }
-      m = rl::reproduce_run(a->run, a->steps, scratch.path.string());
-    }
-    if (m.rows_compared == 0)
-      throw std::runtime_error(a->run + "/log.csv and the rerun have no row in common to compare");
+    const rl::LogMatch m = a->against.empty() ? rl::reproduce_run(a->run, a->steps, a->out)
+                                              : rl::compare_runs(a->run, a->against);
     if (m.departs_at > 0)
       throw std::runtime_error("the rerun does not reproduce " + a->run +
                                ": log.csv departs at row " + std::to_string(m.departs_at) + " of " +

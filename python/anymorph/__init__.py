@@ -8,7 +8,7 @@
     action = actor.act(env, obs)
 
 Environments (make, make_vec), morphologies (morphologies, morphology, generate, random, lengths),
-policies (load_actor) and training (train, evaluate); python/README.md says where to read on.
+policies (load_actor) and training (train, evaluate, reproduce); python/README.md says where to read on.
 """
 
 from . import _core
@@ -17,12 +17,12 @@ from ._core import (Actor, Morphology, MorphologyError, load_actor, max_threads,
                     train_flags)
 from .envs import Env, VectorEnv, make, make_vec
 from .spaces import Box
-from .training import evaluate, train
+from .training import evaluate, reproduce, train
 from .variants import generate, lengths, random
 
 __all__ = [
     "Actor", "Box", "Env", "Morphology", "MorphologyError", "VectorEnv", "evaluate", "generate",
     "lengths", "load_actor", "make", "make_vec", "max_threads", "morphologies", "morphology",
-    "parse_mjcf", "physics_choices", "random", "set_threads", "tasks", "templates", "train",
-    "train_flags",
+    "parse_mjcf", "physics_choices", "random", "reproduce", "set_threads", "tasks", "templates",
+    "train", "train_flags",
 ]

@@ -1,5 +1,6 @@
-"""Training and evaluation from Python: the C++ trainer and evaluator that `anymorph train` and
-`anymorph eval` run, with Td3Config's fields as keyword arguments, results as dicts."""
+"""Training, evaluation and the reproduction check from Python: the C++ code that
+`anymorph train`, `anymorph eval` and `anymorph reproduce` run, with Td3Config's fields as
+keyword arguments, results as dicts."""
 
 import os
 
@@ -40,3 +41,20 @@ def evaluate(run=None, *, split="test", task=None, morphs=None, policy="actor", 
     morphs = [os.fspath(m) for m in morphs] if morphs else []
     return _core._evaluate(run, task or "", split, morphs, policy, episodes, seed, threads,
                            max_episode_steps, physics or "")
+
+
+def reproduce(run, *, steps=None, out=None, against=None):
+    """Checks that this build gives a run's numbers, as `anymorph reproduce` does.
+
+    Trains the run's config.toml again for its first steps (steps=, by default the log's rows in
+    the first 8,000 steps and its first row at least) into out= (a new directory; by default a
+    temporary one), or takes against=, a rerun made already by any build, and compares the two
+    log.csv files row for row, timings aside. Returns {"reproduced", "rows_compared",
+    "last_step"}, and where the logs differ, the first place: "departs_at" (1-based row), "step",
+    "column", "run_value", "rerun_value".
+    """
+    if against is not None and (steps is not None or out is not None):
+        raise ValueError("reproduce(): against= compares a rerun made already; drop steps= and out=")
+    return _core._reproduce(os.fspath(run), int(steps or 0),
+                            os.fspath(out) if out is not None else "",
+                            os.fspath(against) if against is not None else "")

@@ -1,5 +1,6 @@
-// anymorph.train / anymorph.evaluate: the C++ trainer and evaluator (what `anymorph train` and
-// `anymorph eval` run), with Td3Config's fields as keyword arguments and the results as dicts.
+// anymorph.train / anymorph.evaluate / anymorph.reproduce: the C++ trainer, evaluator and
+// reproduction check (what `anymorph train`, `eval` and `reproduce` run), with Td3Config's fields
+// as keyword arguments and the results as dicts.
 #include <omp.h>
 
 #include <filesystem>
@@ -10,6 +11,7 @@
 #include "common.h"
 #include "morphologies/library.h"
 #include "rl/evaluate.h"
+#include "rl/reproduce.h"
 #include "rl/run_io.h"
 #include "rl/trainer.h"
 
@@ -266,6 +268,29 @@ py::object evaluate(const py::handle& source, const std::string& task, const std
   return policy == "all" ? py::object(all) : py::object(all[py::str(policy)]);
 }
 
+// anymorph.reproduce: a run's first steps trained again (or a rerun made already) against its
+// log, as `anymorph reproduce` checks it, the comparison as a dict.
+py::dict reproduce(const std::string& run, int64_t steps, const std::string& out,
+                   const std::string& against) {
+  rl::LogMatch m;
+  {
+    py::gil_scoped_release nogil;
+    m = against.empty() ? rl::reproduce_run(run, steps, out) : rl::compare_runs(run, against);
+  }
+  py::dict d;
+  d["reproduced"] = m.departs_at == 0;
+  d["rows_compared"] = m.rows_compared;
+  d["last_step"] = m.last_step;
+  if (m.departs_at > 0) {
+    d["departs_at"] = m.departs_at;
+    d["step"] = m.step;
+    d["column"] = m.column;
+    d["run_value"] = m.run_value;
+    d["rerun_value"] = m.rerun_value;
+  }
+  return d;
+}
+
 }  // namespace
 
 void init_train(py::module_& m) {
@@ -275,6 +300,8 @@ void init_train(py::module_& m) {
         py::arg("morphs") = std::vector<std::string>{}, py::arg("policy") = "actor",
         py::arg("episodes") = 10, py::arg("seed") = 1'000'003, py::arg("threads") = 2,
         py::arg("max_episode_steps") = rl::kBenchmarkEpisodeSteps, py::arg("physics") = "");
+  m.def("_reproduce", &reproduce, py::arg("run"), py::arg("steps") = 0, py::arg("out") = "",
+        py::arg("against") = "");
   m.def(
       "train_flags",
       [] {

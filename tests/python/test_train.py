@@ -81,3 +81,25 @@ def test_evaluate_on_another_physics_equals_the_cli(cheetah_actor_path):
         ref["morphs"][0]["returns"], rel=1e-5)
     assert anymorph.evaluate(str(cheetah_actor_path), morphs=["cheetah_2_back"],
                              episodes=1)["physics"] == "bullet"
+
+
+def test_reproduce_retrains_a_run_and_finds_where_its_log_departs(tmp_path):
+    run = tmp_path / "run"
+    anymorph.train(out=run, **TINY)
+    same = anymorph.reproduce(run, out=tmp_path / "again")
+    assert same["reproduced"] and same["rows_compared"] >= 2 and "departs_at" not in same
+    assert anymorph.reproduce(run, against=tmp_path / "again")["reproduced"]
+    # A changed loss in the run's log: the first row and column that differ, both values.
+    lines = (run / "log.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    row = lines[2].split(",")
+    row[header.index("critic_loss")] = "7.5"
+    lines[2] = ",".join(row)
+    (run / "log.csv").write_text("\n".join(lines) + "\n")
+    d = anymorph.reproduce(run, against=tmp_path / "again")
+    assert not d["reproduced"] and d["departs_at"] == 2 and d["column"] == "critic_loss"
+    assert d["run_value"] == "7.5"
+    with pytest.raises(ValueError, match="against="):
+        anymorph.reproduce(run, against=tmp_path / "again", steps=100)
+    with pytest.raises(ValueError, match="already holds a log.csv"):
+        anymorph.reproduce(run, out=tmp_path / "again")

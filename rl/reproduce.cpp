@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <random>
 #include <stdexcept>
 
 #include "rl/run_io.h"
@@ -96,7 +97,9 @@ LogMatch reproduce_run(const std::string& run_dir, int64_t steps, const std::str
     }
   } scratch;
   if (keep_dir.empty()) {
-    scratch.path = fs::temp_directory_path() / ("anymorph-reproduce-" + std::to_string(::getpid()));
+    // Unique to the process and the call: checks may run side by side (processes, Python threads).
+    scratch.path = fs::temp_directory_path() / ("anymorph-reproduce-" + std::to_string(::getpid()) +
+                                                "-" + std::to_string(std::random_device{}()));
     fs::remove_all(scratch.path);
     scratch.owned = true;
   } else {

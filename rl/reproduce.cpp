@@ -31,15 +31,18 @@ std::string as_logged(double v) {
 
 }  // namespace
 
-LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log, int max_rows) {
+LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log, CutShort cut) {
   const LogTable a = read_log(run_log);
   const LogTable b = read_log(rerun_log);
   if (a.header != b.header)
     throw std::runtime_error(rerun_log + " does not have the columns of " + run_log +
                              " (other bodies or another build's log format)");
   LogMatch m;
-  size_t rows = std::min(a.rows.size(), b.rows.size());
-  if (max_rows >= 0) rows = std::min(rows, size_t(max_rows));
+  // The rows each log holds, less the last one of a log cut short.
+  auto usable = [](const LogTable& t, bool cut_here) {
+    return cut_here && !t.rows.empty() ? t.rows.size() - 1 : t.rows.size();
+  };
+  const size_t rows = std::min(usable(a, cut == CutShort::run), usable(b, cut == CutShort::rerun));
   m.rows_compared = int(rows);
   if (rows > 0) m.last_step = int64_t(a.rows[rows - 1][0]);
   for (size_t r = 0; r < rows; ++r) {
@@ -63,11 +66,10 @@ LogMatch compare_runs(const std::string& run_dir, const std::string& rerun_dir) 
     throw std::invalid_argument(rerun_dir + " is not a rerun of " + run_dir +
                                 ": its seed, threads or model differ");
   const std::string run_log = run_dir + "/log.csv", rerun_log = rerun_dir + "/log.csv";
-  // The one with the smaller budget cut its last round short there: compare the rows before it.
-  int max_rows = -1;
-  if (rerun.total_steps < run.total_steps) max_rows = int(read_log(rerun_log).rows.size()) - 1;
-  if (run.total_steps < rerun.total_steps) max_rows = int(read_log(run_log).rows.size()) - 1;
-  const LogMatch m = compare_logs(run_log, rerun_log, max_rows);
+  const CutShort cut = rerun.total_steps < run.total_steps   ? CutShort::rerun
+                       : run.total_steps < rerun.total_steps ? CutShort::run
+                                                             : CutShort::none;
+  const LogMatch m = compare_logs(run_log, rerun_log, cut);
   if (m.rows_compared == 0)
     throw std::runtime_error(run_log + " and " + rerun_log + " have no row in common to compare");
   return m;

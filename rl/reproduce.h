@@ -17,9 +17,13 @@ struct LogMatch {
   std::string column, run_value, rerun_value;
 };
 
-// Compares the rows both logs hold, at most `max_rows` of them (< 0: no limit). Logs of different
+// Which of two logs stopped at a smaller budget, which cut its last round (and row) short.
+enum class CutShort { none, run, rerun };
+
+// Compares the rows both logs hold, the cut-short log's last row left out. Logs of different
 // bodies (different headers) are an error that names both files.
-LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log, int max_rows = -1);
+LogMatch compare_logs(const std::string& run_log, const std::string& rerun_log,
+                      CutShort cut = CutShort::none);
 
 // Compares the logs of a run and of a rerun of its config (same seed, threads and model) with
 // any budget: the smaller budget cuts its run's last round short, so that row is left out.

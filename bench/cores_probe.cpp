@@ -116,9 +116,9 @@ int main(int argc, char** argv) {
   std::vector<float> storage(kRemote + 2 * kShared + 16);
   float* base = storage.data();  // from the next 64-byte line on
   while (reinterpret_cast<std::uintptr_t>(base) % 64) ++base;
-  float* remote = base;                // written by B, read by A
-  float* shared = remote + kRemote;    // written by A, read by B
-  float* priv = shared + kShared;      // A's alone
+  float* remote = base;              // written by B, read by A
+  float* shared = remote + kRemote;  // written by A, read by B
+  float* priv = shared + kShared;    // A's alone
   static std::atomic<int> turn{0};
   std::vector<double> t_remote, t_local, t_shared, t_private;
   volatile float sink = 0;

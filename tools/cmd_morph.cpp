@@ -14,6 +14,7 @@
 #include "morphologies/mjcf.h"
 #include "morphologies/tasks.h"
 #include "morphologies/tokens.h"
+#include "sim/rules.h"
 
 namespace anymorph::tools {
 namespace {
@@ -66,6 +67,52 @@ std::string json_ints(const std::vector<int>& v) {
   return s + "]";
 }
 
+// A limit that may be absent (infinite) as JSON: null when there is none.
+std::string json_limit(double v) {
+  return std::isfinite(v) ? json_num(v) : "null";
+}
+
+// The episode's reward and termination rule, which for a generated walker or hopper are derived
+// from its stand height and so are worth seeing before training on it.
+std::string episode_rules_text(const mo::Morphology& m) {
+  sim::Rules r;
+  try {
+    r = sim::rules_for(m);
+  } catch (const std::exception& e) {
+    return std::string("episode: no rules (") + e.what() + ")\n";
+  }
+  std::string s = "episode: reward = forward speed + " + fmt("%g", r.alive_bonus) + " per step - " +
+                  fmt("%g", r.ctrl_cost) + " |a|^2, dt " + fmt("%g", r.dt()) + " s, at most " +
+                  std::to_string(r.max_steps) + " steps\n";
+  std::string ends;
+  if (std::isfinite(r.z_lo) || std::isfinite(r.z_hi))
+    ends += "root z leaves (" + (std::isfinite(r.z_lo) ? fmt("%.4g", r.z_lo) : "-inf") + ", " +
+            (std::isfinite(r.z_hi) ? fmt("%.4g", r.z_hi) : "inf") + ")";
+  if (std::isfinite(r.max_abs_angle))
+    ends +=
+        (ends.empty() ? "" : " or ") + std::string("|root angle| >= ") + fmt("%g", r.max_abs_angle);
+  if (r.bounded_state) ends += (ends.empty() ? "" : " or ") + std::string("a state entry >= 100");
+  s += "terminates when: " + (ends.empty() ? std::string("never") : ends) +
+       "  (limits: " + r.limits_source + ")\n";
+  return s;
+}
+
+std::string episode_rules_json(const mo::Morphology& m) {
+  sim::Rules r;
+  try {
+    r = sim::rules_for(m);
+  } catch (const std::exception& e) {
+    return "{\"error\": " + json_str(e.what()) + "}";
+  }
+  return "{\"dt\": " + json_num(r.dt()) + ", \"max_steps\": " + std::to_string(r.max_steps) +
+         ", \"alive_bonus\": " + json_num(r.alive_bonus) +
+         ", \"ctrl_cost\": " + json_num(r.ctrl_cost) + ", \"z_lo\": " + json_limit(r.z_lo) +
+         ", \"z_hi\": " + json_limit(r.z_hi) +
+         ", \"max_abs_angle\": " + json_limit(r.max_abs_angle) +
+         ", \"bounded_state\": " + (r.bounded_state ? "true" : "false") +
+         ", \"limits_source\": " + json_str(r.limits_source) + "}";
+}
+
 void write_file(const std::filesystem::path& path, const std::string& text) {
   std::ofstream out(path, std::ios::binary);
   out << text;
@@ -115,7 +162,8 @@ void print_show_text(const mo::Morphology& m) {
   std::printf("source: %s\n", m.source.c_str());
   std::printf("option: timestep %g, integrator %s, dt x4 = %g\n", m.option.timestep,
               m.option.integrator == mo::Integrator::RK4 ? "RK4" : "Euler", 4 * m.option.timestep);
-  std::printf("lowest point: %.4f m\n\nbodies (pre-order):\n", mo::lowest_point(m));
+  std::printf("lowest point: %.4f m\n", mo::lowest_point(m));
+  std::printf("%s\nbodies (pre-order):\n", episode_rules_text(m).c_str());
   std::vector<int> depth(m.bodies.size(), 0);
   for (size_t i = 0; i < m.bodies.size(); ++i) {
     const mo::Body& b = m.bodies[i];
@@ -168,6 +216,7 @@ void print_show_json(const mo::Morphology& m) {
     << ",\n  \"timestep\": " << json_num(m.option.timestep) << ",\n  \"integrator\": "
     << json_str(m.option.integrator == mo::Integrator::RK4 ? "RK4" : "Euler")
     << ",\n  \"total_mass\": " << json_num(mo::total_mass(m))
+    << ",\n  \"episode\": " << episode_rules_json(m)
     << ",\n  \"observation_size\": " << mo::observation_size(m) << ",\n  \"bodies\": [\n";
   for (size_t i = 0; i < m.bodies.size(); ++i) {
     const mo::Body& b = m.bodies[i];

@@ -80,6 +80,12 @@ TEST_CASE("cli: generate then show the produced file", "[cli]") {
   REQUIRE(r.code == 0);
   CHECK(r.out.find("my_hopper_len5_1  (family hopper, 3 bodies, 2 motors") != std::string::npos);
   CHECK(std::filesystem::exists(dir / "walker_2_main_len5_0.xml"));
+  // A variant's episode ends by limits derived from its stand height, and show says so.
+  r = run("morph show " + (dir / "walker_2_main_len5_0.xml").string());
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("(limits: derived from walker_7_main by stand height ratio)") !=
+        std::string::npos);
+  CHECK(r.out.find("(0.54, 1.74)") == std::string::npos);
   r = run("morph lengths --from no_such_body --out " + dir.string());
   CHECK(r.code != 0);
   CHECK(r.out.find("unknown morphology 'no_such_body'") != std::string::npos);
@@ -87,4 +93,23 @@ TEST_CASE("cli: generate then show the produced file", "[cli]") {
   REQUIRE(r.code == 0);
   CHECK(std::filesystem::exists(dir / "hopper_4.xml"));
   std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("cli: morph show gives the episode's reward and termination rule", "[cli]") {
+  Run r = run("morph show walker_4_main");
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("reward = forward speed + 1 per step - 0.001 |a|^2, dt 0.008 s, at most 1000 "
+                   "steps") != std::string::npos);
+  CHECK(r.out.find("terminates when: root z leaves (0.664, 1.864) or |root angle| >= 1  (limits: "
+                   "benchmark table)") != std::string::npos);
+  r = run("morph show hopper_3");
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("root z leaves (0.45, inf) or |root angle| >= 1 or a state entry >= 100") !=
+        std::string::npos);
+  r = run("morph show --json cheetah_7_full");
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("\"alive_bonus\": 0, \"ctrl_cost\": 0.10000000000000001, \"z_lo\": null, "
+                   "\"z_hi\": null, \"max_abs_angle\": null, \"bounded_state\": false, "
+                   "\"limits_source\": \"cheetah: never terminates\"}") != std::string::npos);
 }

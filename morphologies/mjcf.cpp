@@ -36,6 +36,9 @@ struct DefaultClass {
 };
 
 constexpr int kMaxIncludeDepth = 16;
+// <custom><text name=kBaseText data="walker_4_main"/></custom>: Morphology::base, kept in a form
+// MuJoCo also reads (and ignores).
+constexpr const char* kBaseText = "anymorph_base";
 constexpr double kDegree = std::numbers::pi / 180.0;
 
 std::string read_file(const std::string& path) {
@@ -679,6 +682,15 @@ Morphology Parser::parse(const std::string& text) {
   });
   if (!worldbodies) fail(root, "no <worldbody>");
   each("actuator", [&](const XMLElement* c) { parse_actuator(c, m); });
+  each("custom", [&](const XMLElement* c) {
+    for (const XMLElement* t : children(c)) {
+      const char* name = t->Attribute("name");
+      if (std::string(t->Name()) != "text" || !name || std::string(name) != kBaseText) continue;
+      const char* data = t->Attribute("data");
+      if (!data || !*data) fail(t, std::string("<text name=\"") + kBaseText + "\"> without data");
+      m.base = data;
+    }
+  });
   return m;
 }
 
@@ -797,6 +809,9 @@ std::string write_mjcf(const Morphology& m) {
       << num(mo.ctrl_hi) << "\"/>\n";
   }
   o << "  </actuator>\n";
+  if (!m.base.empty())
+    o << "  <custom>\n    <text name=\"" << kBaseText << "\" data=\"" << xml_escape(m.base)
+      << "\"/>\n  </custom>\n";
   o << "</mujoco>\n";
   return o.str();
 }

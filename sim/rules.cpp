@@ -36,6 +36,14 @@ ZLimits derived(const morph::Morphology& m, ZLimits t) {
   return derive_z_limits(t, stand_height(morph::family_template(m.family)), stand_height(m));
 }
 
+// A length variant of a body in `table` ends by that body's limits at its own stand height.
+template <class Limits>
+const Limits* base_limits(const morph::Morphology& m, const std::map<std::string, Limits>& table) {
+  if (m.base.empty()) return nullptr;
+  const auto it = table.find(m.base);
+  return it == table.end() ? nullptr : &it->second;
+}
+
 }  // namespace
 
 ZLimits derive_z_limits(ZLimits template_limits, double template_stand, double variant_stand) {
@@ -108,6 +116,9 @@ Rules rules_for(const morph::Morphology& m) {
     if (auto it = walker_table().find(m.name); it != walker_table().end()) {
       z = it->second;
       r.limits_source = "benchmark table";
+    } else if (const ZLimits* b = base_limits(m, walker_table())) {
+      z = derive_z_limits(*b, stand_height(morph::make_benchmark(m.base)), stand_height(m));
+      r.limits_source = "derived from " + m.base + " (its base) by stand height ratio";
     } else {
       z = derived(m, walker_table().at("walker_7_main"));
       r.limits_source = "derived from walker_7_main by stand height ratio";
@@ -125,6 +136,10 @@ Rules rules_for(const morph::Morphology& m) {
     if (auto it = hopper_table().find(m.name); it != hopper_table().end()) {
       r.z_lo = it->second;
       r.limits_source = "benchmark table";
+    } else if (const double* b = base_limits(m, hopper_table())) {
+      r.z_lo =
+          derive_z_limits({*b, 0}, stand_height(morph::make_benchmark(m.base)), stand_height(m)).lo;
+      r.limits_source = "derived from " + m.base + " (its base) by stand height ratio";
     } else {
       r.z_lo = derived(m, {hopper_table().at("hopper_5"), 0}).lo;
       r.limits_source = "derived from hopper_5 by stand height ratio";

@@ -160,6 +160,7 @@ void print_show_text(const mo::Morphology& m) {
               m.name.c_str(), m.family.c_str(), m.bodies.size(), m.motors.size(),
               mo::observation_size(m), mo::total_mass(m));
   std::printf("source: %s\n", m.source.c_str());
+  if (!m.base.empty()) std::printf("length variant of: %s\n", m.base.c_str());
   std::printf("option: timestep %g, integrator %s, dt x4 = %g\n", m.option.timestep,
               m.option.integrator == mo::Integrator::RK4 ? "RK4" : "Euler", 4 * m.option.timestep);
   std::printf("lowest point: %.4f m\n", mo::lowest_point(m));
@@ -213,6 +214,7 @@ void print_show_json(const mo::Morphology& m) {
   std::ostringstream o;
   o << "{\n  \"name\": " << json_str(m.name) << ",\n  \"family\": " << json_str(m.family)
     << ",\n  \"source\": " << json_str(m.source)
+    << ",\n  \"base\": " << (m.base.empty() ? std::string("null") : json_str(m.base))
     << ",\n  \"timestep\": " << json_num(m.option.timestep) << ",\n  \"integrator\": "
     << json_str(m.option.integrator == mo::Integrator::RK4 ? "RK4" : "Euler")
     << ",\n  \"total_mass\": " << json_num(mo::total_mass(m))

@@ -80,10 +80,12 @@ TEST_CASE("cli: generate then show the produced file", "[cli]") {
   REQUIRE(r.code == 0);
   CHECK(r.out.find("my_hopper_len5_1  (family hopper, 3 bodies, 2 motors") != std::string::npos);
   CHECK(std::filesystem::exists(dir / "walker_2_main_len5_0.xml"));
-  // A variant's episode ends by limits derived from its stand height, and show says so.
+  // A variant's episode ends by its base body's limits scaled to its stand height, and show
+  // says so; the base survives the file.
   r = run("morph show " + (dir / "walker_2_main_len5_0.xml").string());
   REQUIRE(r.code == 0);
-  CHECK(r.out.find("(limits: derived from walker_7_main by stand height ratio)") !=
+  CHECK(r.out.find("length variant of: walker_2_main") != std::string::npos);
+  CHECK(r.out.find("(limits: derived from walker_2_main (its base) by stand height ratio)") !=
         std::string::npos);
   CHECK(r.out.find("(0.54, 1.74)") == std::string::npos);
   r = run("morph lengths --from no_such_body --out " + dir.string());

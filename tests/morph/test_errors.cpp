@@ -117,6 +117,20 @@ TEST_CASE("an empty worldbody", "[errors]") {
   CHECK_THAT(e, Catch::StartsWith("robot.xml:2: <worldbody>: empty worldbody"));
 }
 
+TEST_CASE("a base text without data names its line", "[errors]") {
+  std::string xml = model();
+  xml.replace(xml.find("</mujoco>"), 9,
+              "<custom>\n<text name=\"anymorph_base\"/>\n</custom>\n</mujoco>");
+  // The actuator block ends on line 17, so the text element is on line 19.
+  CHECK_THAT(error_of(xml), Catch::StartsWith("robot.xml:19: <text name=\"anymorph_base\">: <text "
+                                              "name=\"anymorph_base\"> without data"));
+  // Other custom texts are MuJoCo's business and are ignored.
+  xml = model();
+  xml.replace(xml.find("</mujoco>"), 9,
+              "<custom>\n<text name=\"note\" data=\"x\"/>\n</custom>\n</mujoco>");
+  CHECK(parse_mjcf(xml, "robot.xml", "").base.empty());
+}
+
 TEST_CASE("other structural errors name their element", "[errors]") {
   // root with the wrong joints
   std::string xml = model();

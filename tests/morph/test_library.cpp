@@ -303,6 +303,11 @@ TEST_CASE("length variants keep the structure, stay within the spread and are re
     CHECK(scaled == int(m.bodies.size()) - 1);
   }
   CHECK(differ == 20);
+  // Each records the benchmark body it came from, and a variant of a variant keeps it.
+  CHECK(a[0].base == "walker_5_main");
+  CHECK(length_variants(a[0], 1, 9)[0].base == "walker_5_main");
+  CHECK(length_variants(random_variants("walker", 1, 2)[0], 1, 9)[0].base.empty());
+  CHECK(m.base.empty());
   CHECK_THROWS_WITH(length_variants(m, 0, 1), Catch::Contains("count"));
   CHECK_THROWS_WITH(length_variants(m, 1, 1, 0.95), Catch::Contains("spread"));
 }

@@ -344,6 +344,8 @@ TEST_CASE("write_mjcf reads back to the same description", "[mjcf][roundtrip]") 
   std::vector<Morphology> all;
   for (const std::string& n : benchmark_names()) all.push_back(make_benchmark(n));
   for (Morphology& r : random_variants("humanoid", 3, 7)) all.push_back(std::move(r));
+  for (Morphology& r : length_variants(make_benchmark("walker_4_main"), 2, 3))
+    all.push_back(std::move(r));
   all.push_back(parse_mjcf(kMinimal, "mini.xml", ""));
   for (const Morphology& m : all) {
     INFO(m.name);
@@ -351,6 +353,7 @@ TEST_CASE("write_mjcf reads back to the same description", "[mjcf][roundtrip]") 
     Morphology back = parse_mjcf(text, m.name + ".xml", "");
     back.source = m.source;
     require_same(back, m, 1e-9);
+    CHECK(back.base == m.base);
     // and the text is a fixed point
     CHECK(write_mjcf(back) == text);
   }

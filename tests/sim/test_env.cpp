@@ -333,6 +333,42 @@ TEST_CASE("the derivation rule for new variants scales the lower limit with the 
   }
 }
 
+TEST_CASE("a length variant ends by its base body's limits, scaled to its stand height") {
+  const auto stand = [](const morph::Morphology& m) {
+    return m.bodies[0].joints[1].ref - morph::lowest_point(m);
+  };
+  // walker_4_main is the one the template's rule misses (0.79 against its 0.664); hopper_3 too.
+  for (const char* name : {"walker_4_main", "hopper_3", "walker_7_main"}) {
+    const morph::Morphology body = morph::make_benchmark(name);
+    const Rules own = rules_for(body);
+    for (const morph::Morphology& v : morph::length_variants(body, 3, 2, 0.05)) {
+      REQUIRE(v.base == name);
+      const Rules r = rules_for(v);
+      INFO(v.name << ": " << r.z_lo << " (" << r.limits_source << ")");
+      CHECK(r.limits_source ==
+            std::string("derived from ") + name + " (its base) by stand height ratio");
+      CHECK(r.z_lo == Approx(own.z_lo * stand(v) / stand(body)));
+      if (std::isfinite(own.z_hi))
+        CHECK(r.z_hi - r.z_lo == Approx(own.z_hi - own.z_lo));
+      else
+        CHECK(r.z_hi == own.z_hi);
+      // The variant must not end at its own reset pose.
+      Env e(v);
+      e.reset(1);
+      CHECK(termination_reason(e.model().rules, e.q(), e.qdot()).empty());
+    }
+  }
+  // Without a base (a variant written before bases were recorded), the template's rule.
+  morph::Morphology v =
+      morph::length_variants(morph::make_benchmark("walker_4_main"), 1, 2, 0.05)[0];
+  v.base.clear();
+  CHECK(rules_for(v).limits_source == "derived from walker_7_main by stand height ratio");
+  CHECK(rules_for(v).z_lo > 0.75);
+  // A base that is not in the family's table is the template's rule too.
+  v.base = "hopper_3";
+  CHECK(rules_for(v).limits_source == "derived from walker_7_main by stand height ratio");
+}
+
 TEST_CASE("truncation at 1000 steps is not termination") {
   Env c(morph::make_benchmark("cheetah_2_front"));
   c.reset(0);

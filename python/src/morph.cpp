@@ -116,6 +116,14 @@ void init_morph(py::module_& m) {
       .def_property_readonly(
           "source", [](const MorphHandle& h) { return h.m->source; },
           "the file it came from, or the recipe that made it")
+      .def_property_readonly(
+          "base",
+          [](const MorphHandle& h) -> py::object {
+            if (h.m->base.empty()) return py::none();
+            return py::str(h.m->base);
+          },
+          "the benchmark body this is a length variant of (its episode ends by that body's "
+          "limits, scaled), or None")
       .def_property_readonly("obs_size",
                              [](const MorphHandle& h) { return mo::observation_size(*h.m); })
       .def_property_readonly("act_size",

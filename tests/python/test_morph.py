@@ -113,6 +113,8 @@ def test_length_variants_match_the_cli(tmp_path):
         assert open(p).read() == (tmp_path / "cli" / p.split("/")[-1]).read_text()
     body = anymorph.morphology(paths[0])
     assert body.family == "walker"
+    assert body.base == "walker_4_main"
+    assert anymorph.morphology("walker_4_main").base is None
     assert anymorph.lengths(anymorph.morphology("walker_4_main"), 2, 6, 0.1) == \
         [open(p).read() for p in paths]
     with pytest.raises(anymorph.MorphologyError, match="spread"):

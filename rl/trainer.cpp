@@ -33,11 +33,28 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// "left" and "right" swapped in a body name: the planar walkers and humanoids have the same
+// limbs on both sides, so a robot and its mirror image move alike.
+std::string mirrored(std::string name) {
+  for (std::size_t at = 0; at < name.size();) {
+    if (name.compare(at, 4, "left") == 0) {
+      name.replace(at, 4, "right");
+      at += 5;
+    } else if (name.compare(at, 5, "right") == 0) {
+      name.replace(at, 5, "left");
+      at += 4;
+    } else {
+      ++at;
+    }
+  }
+  return name;
+}
+
 // What makes two robots the same structure for the held-out check: the family and the set of
-// body names (limb lengths aside).
-std::string structure_key(const morph::Morphology& m) {
+// body names (limb lengths aside), or of their mirror images.
+std::string structure_key(const morph::Morphology& m, bool mirror = false) {
   std::vector<std::string> names;
-  for (const auto& b : m.bodies) names.push_back(b.name);
+  for (const auto& b : m.bodies) names.push_back(mirror ? mirrored(b.name) : b.name);
   std::sort(names.begin(), names.end());
   std::string key = m.family;
   for (const auto& n : names) key += "/" + n;
@@ -45,18 +62,21 @@ std::string structure_key(const morph::Morphology& m) {
 }
 
 // Refuses bodies given by `flag` (added training bodies, validation bodies) that are, or share the
-// structure of, a held-out body of the task: training or choosing on them would make the zero-shot
-// split no longer zero-shot.
+// structure (or its mirror image) of, a held-out body of the task: training or choosing on them
+// would make the zero-shot split no longer zero-shot.
 void refuse_held_out(const Td3Config& cfg, const std::vector<morph::Morphology>& bodies,
                      const std::vector<std::string>& given, const char* flag) {
   if (bodies.empty() || !cfg.morphs.empty()) return;
   for (const auto& t : morph::find_task(cfg.task).test) {
     const morph::Morphology held_out = morph::resolve_morphology(t);
     for (std::size_t i = 0; i < bodies.size(); ++i) {
-      if (bodies[i].name != held_out.name && structure_key(bodies[i]) != structure_key(held_out))
-        continue;
+      const bool same = structure_key(bodies[i]) == structure_key(held_out);
+      const bool mirror = structure_key(bodies[i]) == structure_key(held_out, true);
+      if (bodies[i].name != held_out.name && !same && !mirror) continue;
       std::string msg = std::string(flag) + " " + given[i] + ": ";
-      msg += bodies[i].name == held_out.name ? "is " : "has the structure of ";
+      msg += bodies[i].name == held_out.name ? "is "
+             : same                          ? "has the structure of "
+                                             : "has the mirrored structure of ";
       msg += t;
       msg += ", a held-out body of task ";
       msg += cfg.task;

@@ -479,6 +479,16 @@ TEST_CASE(
   CHECK_THROWS_WITH(
       rl::training_morphologies(leaked),
       Catch::Contains(leak_path) && Catch::Contains("has the structure of " + held_out));
+  // So is its mirror image: walker_6_main with the left foot missing instead of the right.
+  const morph::Morphology mirror = morph::make_variant(
+      "walker_7_main", {{morph::Operation::Kind::Prune, "left3", 1}}, "walker_6_mirror");
+  const std::string mirror_path = (dir / "walker_6_mirror.xml").string();
+  std::ofstream(mirror_path) << morph::write_mjcf(mirror);
+  rl::Td3Config mirrored = cfg;
+  mirrored.add_morphs = {mirror_path};
+  CHECK_THROWS_WITH(rl::training_morphologies(mirrored),
+                    Catch::Contains(mirror_path) &&
+                        Catch::Contains("has the mirrored structure of walker_6_main"));
   // Choosing a run on a held-out structure is refused the same way.
   rl::Td3Config chosen = cfg;
   chosen.validation = {leak_path};

@@ -326,10 +326,17 @@ std::vector<Morphology> random_variants(const std::string& family, int count, ui
   return out;
 }
 
+void record_base(Morphology& v, const Morphology& from) {
+  bool same = v.bodies.size() == from.bodies.size();
+  for (size_t i = 0; same && i < v.bodies.size(); ++i)
+    same = v.bodies[i].name == from.bodies[i].name;
+  const std::vector<std::string> names = benchmark_names();
+  const bool benchmark_body = std::find(names.begin(), names.end(), from.name) != names.end();
+  v.base = !same ? "" : !from.base.empty() ? from.base : benchmark_body ? from.name : "";
+}
+
 std::vector<Morphology> length_variants(const Morphology& m, int count, uint64_t seed,
                                         double spread) {
-  const std::vector<std::string> names = benchmark_names();
-  const bool benchmark_body = std::find(names.begin(), names.end(), m.name) != names.end();
   if (count < 1 || count > 100000) throw Error("lengths: count must be in 1..100000");
   if (!(spread > 0 && spread < 0.9)) throw Error("lengths: spread must be in (0, 0.9)");
   if (m.bodies.size() < 2) throw Error("lengths: " + m.name + " has no limb to scale");
@@ -347,8 +354,7 @@ std::vector<Morphology> length_variants(const Morphology& m, int count, uint64_t
     Morphology v = place_lowest_point(s, floor_z);
     v.name = m.name + "_len" + std::to_string(seed) + "_" + std::to_string(k);
     v.source = m.name + ": " + describe(ops) + ", then lowest point at " + m.name + "'s";
-    // A variant of a variant keeps the benchmark body both came from.
-    if (v.base.empty() && benchmark_body) v.base = m.name;
+    record_base(v, m);
     out.push_back(std::move(v));
   }
   return out;

@@ -57,6 +57,10 @@ Morphology parse_mjcf(const std::string& xml_text, const std::string& source_nam
 // same variants on every platform (std::mt19937_64 with our own uniform draws).
 std::vector<Morphology> random_variants(const std::string& family, int count, uint64_t seed);
 
+// Sets `v.base` for a variant `v` made from `from`: from's own base, or from's name when it is a
+// benchmark body, as long as the two have the same bodies; none once the structure changed.
+void record_base(Morphology& v, const Morphology& from);
+
 // `count` variants of `m` with its structure kept: every limb's lengths scaled by
 // U(1 - spread, 1 + spread) about its joint, then the robot raised or lowered so its lowest point
 // matches m's. Names are "<m.name>_len<seed>_<k>"; the same seed gives the same variants. For

@@ -4,8 +4,9 @@
 // Read: <compiler angle coordinate inertiafromgeom>, <option timestep integrator gravity>,
 // <default> (nested classes, class= / childclass=) for joint/geom/motor, <include file>, one root
 // body with slide x, slide z, hinge y and a tree of bodies with exactly one hinge each, geoms
-// capsule/sphere (plane only as the floor), <inertial> when inertiafromgeom is false/auto, and
-// <motor>, and <custom><text name="anymorph_base" data=NAME> (Morphology::base). Conventions as MuJoCo 2.2.2 (angle defaults to degree, coordinate to local), except
+// capsule/sphere (plane only as the floor), <inertial> when inertiafromgeom is false/auto,
+// <motor>, and <custom><text name="anymorph_base" data=NAME> (Morphology::base). Conventions as
+// MuJoCo 2.2.2 (angle defaults to degree, coordinate to local), except
 // that a missing `limited`/`ctrllimited` means "auto" (limited iff a range is given), as in
 // current MuJoCo. With coordinate="global" every position, axis and orientation given (or
 // defaulted) is global and converted to the body frame. Unrelated elements are ignored; anything

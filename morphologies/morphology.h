@@ -107,8 +107,8 @@ struct Morphology {
   std::string name;    // e.g. "cheetah_3_balanced"
   std::string family;  // "cheetah", "walker", "humanoid", "hopper" or "custom"
   std::string source;  // file it came from, or the recipe that generated it
-  // The benchmark body this one is a length variant of (its structure), or empty. A variant's
-  // episode ends by that body's limits scaled to its own stand height (sim/rules.h).
+  // The benchmark body this one is a length variant of (same bodies, other lengths), or empty.
+  // Such a variant's episode ends by that body's limits scaled to its stand height (sim/rules.h).
   std::string base;
   Option option;
   Floor floor;

@@ -314,6 +314,7 @@ void write_variant(const GenerateArgs& a, const std::vector<mo::Operation>& ops)
   if (m.motors.empty()) throw mo::Error(a.name + ": the operations leave no motor");
   m.name = a.name;
   m.source = base.name + (ops.empty() ? "" : ": " + mo::describe(ops));
+  mo::record_base(m, base);
   const std::filesystem::path path = prepare_dir(a.out) / (a.name + ".xml");
   write_file(path, mo::write_mjcf(m));
   std::printf("wrote %s (%zu bodies, %zu motors; %s)\n", path.string().c_str(), m.bodies.size(),

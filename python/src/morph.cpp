@@ -244,6 +244,7 @@ void init_morph(py::module_& m) {
         if (v.motors.empty()) throw mo::Error(name + ": the operations leave no motor");
         v.name = name;
         v.source = b.m->name + (o.empty() ? "" : ": " + mo::describe(o));
+        mo::record_base(v, *b.m);
         return MorphHandle{std::make_shared<const mo::Morphology>(std::move(v))};
       },
       py::arg("template"), py::arg("ops"), py::arg("name"));

@@ -88,6 +88,19 @@ TEST_CASE("cli: generate then show the produced file", "[cli]") {
   CHECK(r.out.find("(limits: derived from walker_2_main (its base) by stand height ratio)") !=
         std::string::npos);
   CHECK(r.out.find("(0.54, 1.74)") == std::string::npos);
+  // generate: scaling keeps the base, cutting a limb off drops it.
+  r = run("morph generate --template walker_4_main --scale left1=1.1 --name w4s --out " +
+          dir.string());
+  REQUIRE(r.code == 0);
+  r = run("morph generate --template " + (dir / "w4s.xml").string() +
+          " --prune left2 --name w4s_cut --out " + dir.string());
+  REQUIRE(r.code == 0);
+  CHECK(run("morph show " + (dir / "w4s.xml").string())
+            .out.find("length variant of: walker_4_main") != std::string::npos);
+  r = run("morph show " + (dir / "w4s_cut.xml").string());
+  CHECK(r.out.find("length variant of") == std::string::npos);
+  CHECK(r.out.find("(limits: derived from walker_7_main by stand height ratio)") !=
+        std::string::npos);
   r = run("morph lengths --from no_such_body --out " + dir.string());
   CHECK(r.code != 0);
   CHECK(r.out.find("unknown morphology 'no_such_body'") != std::string::npos);

@@ -307,6 +307,13 @@ TEST_CASE("length variants keep the structure, stay within the spread and are re
   CHECK(a[0].base == "walker_5_main");
   CHECK(length_variants(a[0], 1, 9)[0].base == "walker_5_main");
   CHECK(length_variants(random_variants("walker", 1, 2)[0], 1, 9)[0].base.empty());
+  // Cutting a limb off a variant changes its structure, and the base goes.
+  Morphology cut = apply_operations(a[0], {{Operation::Kind::Prune, "left2", 1}});
+  record_base(cut, a[0]);
+  CHECK(cut.base.empty());
+  Morphology scaled = apply_operations(m, {{Operation::Kind::Scale, "left2", 1.1}});
+  record_base(scaled, m);
+  CHECK(scaled.base == "walker_5_main");
   CHECK(m.base.empty());
   CHECK_THROWS_WITH(length_variants(m, 0, 1), Catch::Contains("count"));
   CHECK_THROWS_WITH(length_variants(m, 1, 1, 0.95), Catch::Contains("spread"));

@@ -8,7 +8,9 @@
 #include "core/build_info.h"
 
 int main(int argc, char** argv) {
-  CLI::App app{"anymorph: agent-agnostic reinforcement learning (AnyMorph) on Bullet"};
+  CLI::App app{
+      "anymorph: agent-agnostic reinforcement learning (AnyMorph) on Bullet, and on MuJoCo where "
+      "the build has it"};
   app.require_subcommand(1);
   app.set_version_flag("--version",
                        std::string("anymorph 0.1.0, commit ") + anymorph::core::source_commit());

@@ -49,8 +49,10 @@ def steps_per_body(path):
 
 def print_lengths(task_dir, cells):
     zero = {}
-    for split in ("train", "test"):
-        zero.update(steps_per_body(os.path.join(task_dir, "baselines", f"eval_{split}_zero.json")))
+    for split in ("train", "test"):  # a task may have no held-out bodies (hoppers)
+        path = os.path.join(task_dir, "baselines", f"eval_{split}_zero.json")
+        if split == "train" or os.path.isfile(path):
+            zero.update(steps_per_body(path))
     bodies = list(zero)
     print("| cell | " + " | ".join(bodies) + " |")
     print("|---|" + "---|" * len(bodies))

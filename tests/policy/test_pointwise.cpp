@@ -1,6 +1,7 @@
 // policy/kernels/pointwise.h: the vectorised tanh against a double reference over the range the
-// layers see and beyond, NaN and infinities, and the same value giving the same result wherever
-// it sits in the array (the tail included).
+// layers see and beyond, NaN and infinities, saturating where the correctly rounded tanh does (so
+// that the backward 1 - y^2 keeps its gradient), and the same value giving the same result
+// wherever it sits in the array (the tail included).
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <limits>
@@ -28,6 +29,31 @@ TEST_CASE("float tanh matches a double reference to a few ulp, with NaN and infi
   CHECK(odd[1] == -1.f);
   CHECK(std::isnan(odd[2]));  // a NaN reaches the loss, where training stops on it
   CHECK(std::signbit(odd[3]));
+}
+
+TEST_CASE(
+    "float tanh near saturation is within an ulp of the rounded tanh and reaches 1 only where it "
+    "does") {
+  std::vector<float> x;
+  for (int i = 0; i <= 110000; ++i) x.push_back(4.f + static_cast<float>(i) * 1e-4f);  // 4 .. 15
+  const std::size_t n = x.size();
+  for (std::size_t i = 0; i < n; ++i) x.push_back(-x[i]);
+  std::vector<float> y(x.size());
+  tanh_array(y.data(), x.data(), x.size());
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    const float want = static_cast<float>(std::tanh(double(x[i])));
+    const float ulp = std::abs(std::nextafter(want, 0.f) - want);
+    INFO("x " << x[i] << " got " << y[i] << " want " << want);
+    REQUIRE(std::abs(y[i] - want) <= ulp);
+    REQUIRE((std::abs(y[i]) == 1.f) == (std::abs(want) == 1.f));
+  }
+  // Between 8 and 9 a saturated unit still has a gradient, as in PyTorch's float tanh.
+  std::vector<float> v{8.f, 8.5f, 9.f, -8.7f}, t(v.size());
+  tanh_array(t.data(), v.data(), v.size());
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    INFO("x " << v[i]);
+    CHECK(1.f - t[i] * t[i] > 0.f);
+  }
 }
 
 TEST_CASE("tanh of a value does not depend on its place in the array") {

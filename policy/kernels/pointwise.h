@@ -2,11 +2,11 @@
 // (a few ulp) on whole packets, the tail padded into one more: std::tanh per element cost a
 // quarter of a training run's time with SMP's critic, whose every layer ends in tanh, and one
 // code path for every element keeps a value's result independent of where it sits in the array.
-// Near saturation the backward, 1 - y^2, is only as good as 1 - y: Eigen's approximation gets
-// 1 - y wrong by 0.25% at |x| = 4 and by 14% at 7, and returns exactly +-1 from |x| = 8 on, where
-// the correctly rounded tanh stays below 1 up to 9.01. A unit there would get no gradient at all,
-// while Adam, which rescales small gradients, could still move it. So from |x| = 4 on the
-// packets take 1 - 2 / (exp(2|x|) + 1), whose 1 - y is as exact as a float near 1 allows.
+// Near saturation the backward, 1 - y^2, is only as good as 1 - y. Eigen's approximation gets
+// 1 - y wrong by up to 0.25% below |x| = 4 and 14% below 7, and returns exactly +-1 from 8 on,
+// where the correctly rounded tanh stays below 1 up to 9.01. A unit there would get no gradient
+// at all, while Adam, which rescales small gradients, could still move it. So from |x| = 4 on
+// the packets take 1 - 2 / (exp(2|x|) + 1), whose 1 - y is as exact as a float near 1 allows.
 #pragma once
 #include <Eigen/Core>
 #include <algorithm>

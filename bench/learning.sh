@@ -36,6 +36,8 @@ if [ "${1:-}" = collect ]; then
     [ -d "$OUT/$task/baselines" ] && cp -r "$OUT/$task/baselines" "$DEST/$task/"
     for cell in "$OUT/$task"/*/seed*; do
       [ -f "$cell/config.toml" ] || continue
+      # FINISHED_ONLY=1 leaves out cells not yet evaluated (a stopped cell's files stay in OUT).
+      [ -n "${FINISHED_ONLY:-}" ] && [ ! -f "$cell/eval_train_actor.json" ] && continue
       d="$DEST/$task/${cell#"$OUT/$task/"}"
       mkdir -p "$d"
       for f in config.toml config.json log.csv sessions.csv eval_train_actor.json \

@@ -127,23 +127,6 @@ void evaluate_baselines(const ExperimentOptions& opt) {
     }
 }
 
-// sessions.csv's commits, each once, shortened as `git log --oneline` does; none without the file.
-std::vector<std::string> read_builds(const std::string& path) {
-  std::vector<std::string> builds;
-  std::ifstream f(path);
-  std::string line;
-  if (!std::getline(f, line)) return builds;  // the header
-  while (std::getline(f, line)) {
-    const size_t a = line.find(','), b = line.find(',', a + 1);
-    if (a == std::string::npos || b == std::string::npos) continue;
-    const std::string commit = line.substr(a + 1, b - a - 1);
-    std::string id = commit.substr(0, std::min<size_t>(7, commit.find(' ')));
-    if (commit.find("uncommitted") != std::string::npos) id += "+";
-    if (std::find(builds.begin(), builds.end(), id) == builds.end()) builds.push_back(id);
-  }
-  return builds;
-}
-
 }  // namespace
 
 EvalSummary read_eval_summary(const std::string& path) {

@@ -363,4 +363,24 @@ LogTable read_log(const std::string& path) {
   return t;
 }
 
+std::string short_build_id(const std::string& commit) {
+  std::string id = commit.substr(0, std::min<size_t>(7, commit.find(' ')));
+  if (commit.find("uncommitted") != std::string::npos) id += "+";
+  return id;
+}
+
+std::vector<std::string> read_builds(const std::string& path) {
+  std::vector<std::string> builds;
+  std::ifstream f(path);
+  std::string line;
+  if (!std::getline(f, line)) return builds;  // the header
+  while (std::getline(f, line)) {
+    const size_t a = line.find(','), b = line.find(',', a + 1);
+    if (a == std::string::npos || b == std::string::npos) continue;
+    const std::string id = short_build_id(line.substr(a + 1, b - a - 1));
+    if (std::find(builds.begin(), builds.end(), id) == builds.end()) builds.push_back(id);
+  }
+  return builds;
+}
+
 }  // namespace anymorph::rl

@@ -87,4 +87,12 @@ struct LogTable {
 };
 LogTable read_log(const std::string& path);
 
+// A commit as core::source_commit() or sessions.csv gives it, shortened as `git log --oneline`
+// does, with "+" when the build had uncommitted changes.
+std::string short_build_id(const std::string& commit);
+// The builds that trained a run, from its sessions.csv (`path`): each commit once, in the order
+// they ran, shortened as `git log --oneline` does, "+" marking uncommitted changes. Empty when the
+// file is missing (runs from before the record).
+std::vector<std::string> read_builds(const std::string& path);
+
 }  // namespace anymorph::rl

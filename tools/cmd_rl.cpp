@@ -10,6 +10,7 @@
 #include <type_traits>
 
 #include "commands.h"
+#include "core/build_info.h"
 #include "morphologies/library.h"
 #include "morphologies/tasks.h"
 #include "policy/io/safetensors.h"
@@ -299,6 +300,29 @@ void add_act_command(CLI::App& app) {
   });
 }
 
+// Which builds a departure points at: floats change in their last bits between builds, so a run is
+// reproduced by the build that trained it (sessions.csv) and usually by no other.
+std::string which_builds(const std::string& run, const std::string& against) {
+  auto join = [](const std::vector<std::string>& ids) {
+    std::string s;
+    for (const std::string& id : ids) s += (s.empty() ? "" : ", ") + id;
+    return s;
+  };
+  const std::vector<std::string> made = rl::read_builds(run + "/sessions.csv");
+  const std::vector<std::string> again =
+      against.empty() ? std::vector<std::string>{rl::short_build_id(core::source_commit())}
+                      : rl::read_builds(against + "/sessions.csv");
+  const std::string rerun_by = against.empty() ? "this build" : "the rerun's build";
+  if (made.empty()) return "the run does not record the build that trained it (no sessions.csv)";
+  if (again.empty()) return "the run was trained by build " + join(made);
+  if (made == again)
+    return rerun_by + " (" + join(again) +
+           ") trained the run too: its log or config changed, or it ran on another CPU (a native "
+           "build's floats depend on the CPU)";
+  return "the run was trained by build " + join(made) + " and " + rerun_by + " is " + join(again) +
+         ": a run is reproduced by the build that made it";
+}
+
 // anymorph reproduce: does this build give a run's log again? Trains its config for the first
 // steps (or takes a rerun made elsewhere) and compares log.csv row for row, timings aside; a
 // departure is a non-zero exit.
@@ -330,11 +354,11 @@ void add_reproduce_command(CLI::App& app) {
     const rl::LogMatch m = a->against.empty() ? rl::reproduce_run(a->run, a->steps, a->out)
                                               : rl::compare_runs(a->run, a->against);
     if (m.departs_at > 0)
-      throw std::runtime_error("the rerun does not reproduce " + a->run +
-                               ": log.csv departs at row " + std::to_string(m.departs_at) + " of " +
-                               std::to_string(m.rows_compared) + " (step " +
-                               std::to_string(m.step) + "), " + m.column + " " + m.rerun_value +
-                               " against the run's " + m.run_value);
+      throw std::runtime_error(
+          "the rerun does not reproduce " + a->run + ": log.csv departs at row " +
+          std::to_string(m.departs_at) + " of " + std::to_string(m.rows_compared) + " (step " +
+          std::to_string(m.step) + "), " + m.column + " " + m.rerun_value + " against the run's " +
+          m.run_value + "; " + which_builds(a->run, a->against));
     std::printf(
         "reproduced %s: log.csv agrees in all %d rows compared, up to step %lld "
         "(timings aside)\n",

@@ -214,6 +214,28 @@ TEST_CASE("reproduce retrains a run's first steps and finds where its log depart
   CHECK_THAT(departs.out, Catch::Contains("departs at row 2"));
   CHECK_THAT(departs.out, Catch::Contains("critic_loss"));
   CHECK_THAT(departs.out, Catch::Contains("against the run's 7.5"));
+  // The departure names the builds: here this build trained the run, so the log changed.
+  CHECK_THAT(departs.out, Catch::Contains("this build ("));
+  CHECK_THAT(departs.out, Catch::Contains("trained the run too"));
+  const fs::path sessions = dir / "run" / "sessions.csv";
+  const std::string record = anymorph::test::slurp(sessions);
+  {
+    std::ofstream f(sessions);
+    f << "start_step,commit,started_utc\n0,0123456789abcdef0123456789abcdef01234567,"
+         "2026-12-24T00:00:00Z\n";
+  }
+  Run other_build = run("reproduce --run " + runp + " --steps 400");
+  INFO(other_build.out);
+  CHECK(other_build.code != 0);
+  CHECK_THAT(other_build.out, Catch::Contains("the run was trained by build 0123456 and this "
+                                              "build is"));
+  fs::remove(sessions);
+  Run unrecorded = run("reproduce --run " + runp + " --steps 400");
+  CHECK_THAT(unrecorded.out, Catch::Contains("does not record the build that trained it"));
+  {
+    std::ofstream f(sessions);
+    f << record;
+  }
 
   // A rerun made elsewhere (by any build) is compared as it is, its cut-short last row aside.
   const std::string rerun = (dir / "rerun").string();
@@ -223,6 +245,7 @@ TEST_CASE("reproduce retrains a run's first steps and finds where its log depart
   INFO(against.out);
   CHECK(against.code != 0);  // the run's log still holds the changed loss
   CHECK_THAT(against.out, Catch::Contains("departs at row 2"));
+  CHECK_THAT(against.out, Catch::Contains("the rerun's build ("));
   Run rerun_itself = run("reproduce --run " + rerun + " --against " + (dir / "again").string());
   INFO(rerun_itself.out);
   CHECK(rerun_itself.code == 0);

@@ -32,12 +32,20 @@ EXTRA=${EXTRA:-}              # more flags for every cell's experiment command
 if [ "${1:-}" = collect ]; then
   for task in $TASKS; do
     [ -d "$OUT/$task" ] || continue
-    mkdir -p "$DEST/$task"
-    [ -d "$OUT/$task/baselines" ] && cp -r "$OUT/$task/baselines" "$DEST/$task/"
+    # FINISHED_ONLY=1 leaves out cells not yet evaluated (a stopped cell's files stay in OUT).
+    picked=()
     for cell in "$OUT/$task"/*/seed*; do
       [ -f "$cell/config.toml" ] || continue
-      # FINISHED_ONLY=1 leaves out cells not yet evaluated (a stopped cell's files stay in OUT).
       [ -n "${FINISHED_ONLY:-}" ] && [ ! -f "$cell/eval_train_actor.json" ] && continue
+      picked+=("$cell")
+    done
+    if [ ${#picked[@]} -eq 0 ] && [ ! -d "$DEST/$task" ]; then
+      echo "nothing to collect from $OUT/$task"
+      continue
+    fi
+    mkdir -p "$DEST/$task"
+    [ -d "$OUT/$task/baselines" ] && cp -r "$OUT/$task/baselines" "$DEST/$task/"
+    for cell in "${picked[@]}"; do
       d="$DEST/$task/${cell#"$OUT/$task/"}"
       mkdir -p "$d"
       for f in config.toml config.json log.csv sessions.csv eval_train_actor.json \

@@ -204,8 +204,9 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
   md +=
       "\n## The paper's ordering\n\nZero-shot: AnyMorph's lower 95% bound over seeds above both "
       "the random and the zero policy's mean (needs two finished seeds). Training: AnyMorph's "
-      "mean against the better baseline's; \"level\" when the two intervals overlap. The evidence "
-      "column is the first paragraph of the task's notes.md.\n\n"
+      "mean against the better baseline's: \"ahead\" when it is the higher, \"level\" when it is "
+      "lower but the two intervals overlap, \"behind\" otherwise. The evidence column is the "
+      "first paragraph of the task's notes.md.\n\n"
       "| task | zero-shot above random and zero | training return against the better "
       "baseline | evidence |\n|---|---|---|---|\n";
   for (const auto& t : tasks) {

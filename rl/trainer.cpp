@@ -193,16 +193,41 @@ double seconds_since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
+// Throws, naming the flag and its config.toml key, unless `ok`.
+void need(bool ok, const char* flag, double value, const char* what) {
+  if (ok) return;
+  std::string key = flag + 2;  // "--batch-size" -> "batch_size"
+  std::replace(key.begin(), key.end(), '-', '_');
+  std::ostringstream os;
+  os << flag << " (" << key << " in config.toml) must be " << what << ", not " << value;
+  throw std::invalid_argument(os.str());
+}
+
 // Rejects a config the run cannot start with, naming the flag; returns its resolved settings.
+// A NaN would otherwise pass every comparison below, and a negative lr or clip means the paper's.
 ResolvedTd3 check_config(const Td3Config& cfg, const TrainOptions& opt) {
   ResolvedTd3 td3 = resolve(cfg);
-  if (cfg.total_steps <= 0) throw std::invalid_argument("--steps must be positive");
-  if (cfg.threads < 1) throw std::invalid_argument("--threads must be at least 1");
-  if (cfg.batch_size < 1 || cfg.policy_freq < 1 || cfg.max_episode_steps < 1)
-    throw std::invalid_argument("batch_size, policy_freq and max_episode_steps must be positive");
+  need(cfg.total_steps > 0, "--steps", double(cfg.total_steps), "positive");
+  need(cfg.threads >= 1, "--threads", cfg.threads, "at least 1");
+  need(cfg.batch_size >= 1, "--batch-size", cfg.batch_size, "positive");
+  need(cfg.policy_freq >= 1, "--policy-freq", cfg.policy_freq, "positive");
+  need(cfg.max_episode_steps >= 1, "--max-episode-steps", cfg.max_episode_steps, "positive");
+  need(cfg.checkpoint_every >= 1, "--checkpoint-every", double(cfg.checkpoint_every), "positive");
+  need(cfg.replay_total >= 1, "--replay-total", double(cfg.replay_total), "positive");
+  need(cfg.start_steps >= 0, "--start-steps", double(cfg.start_steps), "0 or more");
+  need(cfg.discount >= 0 && cfg.discount <= 1, "--discount", cfg.discount, "in [0, 1]");
+  need(cfg.tau > 0 && cfg.tau <= 1, "--tau", cfg.tau, "in (0, 1]");
+  need(cfg.policy_noise >= 0 && std::isfinite(cfg.policy_noise), "--policy-noise", cfg.policy_noise,
+       "finite and 0 or more");
+  need(cfg.noise_clip >= 0 && std::isfinite(cfg.noise_clip), "--noise-clip", cfg.noise_clip,
+       "finite and 0 or more");
+  need(cfg.expl_noise >= 0 && std::isfinite(cfg.expl_noise), "--expl-noise", cfg.expl_noise,
+       "finite and 0 or more");
+  need(std::isfinite(cfg.lr), "--lr", cfg.lr, "finite");
+  need(std::isfinite(cfg.grad_clip), "--grad-clip", cfg.grad_clip, "finite");
   if (opt.out_dir.empty()) throw std::invalid_argument("--out is required");
-  if (!cfg.validation.empty() && cfg.validation_every < 1)
-    throw std::invalid_argument("--validation-every must be positive");
+  if (!cfg.validation.empty())
+    need(cfg.validation_every >= 1, "--validation-every", double(cfg.validation_every), "positive");
   return td3;
 }
 

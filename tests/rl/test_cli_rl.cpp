@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "cli_run.h"
@@ -117,6 +118,32 @@ TEST_CASE("eval and resume fail clearly on missing or incomplete run directories
   Run d = run("train --task no_such_task --steps 10 --out " + (dir / "x").string());
   CHECK(d.code != 0);
   CHECK_THAT(d.out, Catch::Contains("no_such_task"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("train rejects non-finite and out-of-range settings, naming the flag, before it starts") {
+  const fs::path dir = anymorph::test::fresh_dir("cli_rl_settings");
+  // A NaN learning rate once passed as "negative: the paper's" and trained at 5e-5.
+  const std::pair<std::string, std::string> bad[] = {
+      {"--lr nan", "--lr (lr in config.toml) must be finite, not nan"},
+      {"--tau 5", "--tau (tau in config.toml) must be in (0, 1], not 5"},
+      {"--discount 1.5", "--discount"},
+      {"--expl-noise -1", "--expl-noise"},
+      {"--policy-noise inf", "--policy-noise"},
+      {"--start-steps -3", "--start-steps (start_steps in config.toml)"},
+      {"--replay-total 0", "--replay-total"},
+      {"--checkpoint-every 0", "--checkpoint-every"},
+      {"--batch-size 0", "--batch-size (batch_size in config.toml) must be positive, not 0"},
+  };
+  for (const auto& [flags, message] : bad) {
+    const fs::path out = dir / "run";
+    Run r = run("train --task cheetahs --steps 20 --threads 1 --quiet " + flags + " --out " +
+                out.string());
+    INFO(flags << ": " << r.out);
+    CHECK(r.code != 0);
+    CHECK_THAT(r.out, Catch::Contains(message));
+    CHECK_FALSE(fs::exists(out / "log.csv"));
+  }
   fs::remove_all(dir);
 }
 

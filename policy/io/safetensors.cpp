@@ -1,6 +1,8 @@
 #include "policy/io/safetensors.h"
 
+#include <algorithm>
 #include <bit>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <limits>
@@ -351,6 +353,12 @@ void load_model(const SafeTensors& st, const std::string& path, Model<T>& model)
                              " model:" + problems);
   for (const TensorSpec& s : model.tensors().specs()) {
     const std::vector<T> v = st.find(s.name)->template values<T>();
+    // A NaN weight would otherwise surface only as a non-finite action, far from its cause.
+    const auto bad = std::find_if(v.begin(), v.end(), [](T x) { return !std::isfinite(x); });
+    if (bad != v.end())
+      throw std::runtime_error(path + ": tensor '" + s.name + "' holds a non-finite value (" +
+                               std::to_string(*bad) + ") at flat index " +
+                               std::to_string(bad - v.begin()));
     std::copy(v.begin(), v.end(), model.params().begin() + static_cast<std::ptrdiff_t>(s.offset));
   }
 }

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 
 #include "policy/io/safetensors.h"
@@ -107,6 +108,27 @@ TEST_CASE("loading names every missing, unexpected and mis-shaped tensor", "[saf
   Model<double> d1(shallow, Kind::Actor);
   CHECK_THROWS_WITH(load_model(p, d1),
                     Catch::Contains("unexpected tensor 'transformer.decoder.layers.1.norm3.bias'"));
+  std::filesystem::remove(p);
+}
+
+TEST_CASE("loading refuses weights that hold a NaN or an infinity, naming the tensor",
+          "[safetensors]") {
+  Model<double> m(kCfg, Kind::Actor);
+  m.init(2);
+  const std::string p = tmp_path("nonfinite.safetensors");
+  const auto& specs = m.tensors().specs();
+  const TensorSpec& last = specs[specs.size() / 2];
+  REQUIRE(last.shape.size() == 2);  // a matrix: it has an element at flat index 1
+  m.params()[last.offset + 1] = std::numeric_limits<double>::quiet_NaN();
+  save_model(p, m, DType::F32);
+  Model<float> back(kCfg, Kind::Actor);
+  CHECK_THROWS_WITH(load_model(p, back),
+                    Catch::Contains(p) && Catch::Contains("'" + last.name + "'") &&
+                        Catch::Contains("non-finite") && Catch::Contains("flat index 1"));
+  m.params()[last.offset + 1] = std::numeric_limits<double>::infinity();
+  save_model(p, m, DType::F64);
+  Model<double> back64(kCfg, Kind::Actor);
+  CHECK_THROWS_WITH(load_model(p, back64), Catch::Contains("non-finite value (inf)"));
   std::filesystem::remove(p);
 }
 

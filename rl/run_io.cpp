@@ -196,9 +196,20 @@ Td3Config parse_config_toml(const std::string& text, const std::string& source) 
   return cfg;
 }
 
+namespace {
+// A weights file given where a run directory belongs is the likely mistake: say so.
+void require_run_directory(const std::string& run_dir) {
+  if (fs::is_directory(run_dir)) return;
+  if (fs::exists(run_dir))
+    throw std::runtime_error("run directory " + run_dir +
+                             " is a file, not a run directory (eval, act and render take a weights "
+                             "file with --weights)");
+  throw std::runtime_error("run directory " + run_dir + " does not exist");
+}
+}  // namespace
+
 Td3Config read_run_config(const std::string& run_dir) {
-  if (!fs::is_directory(run_dir))
-    throw std::runtime_error("run directory " + run_dir + " does not exist");
+  require_run_directory(run_dir);
   const std::string path = run_dir + "/config.toml";
   std::ifstream f(path);
   if (!f) throw std::runtime_error(run_dir + " is not a complete run: " + path + " is missing");
@@ -241,8 +252,7 @@ void save_actor(const std::string& run_dir, const policy::Network<float>& actor,
 
 namespace {
 std::string actor_path(const std::string& run_dir) {
-  if (!fs::is_directory(run_dir))
-    throw std::runtime_error("run directory " + run_dir + " does not exist");
+  require_run_directory(run_dir);
   const std::string path = run_dir + "/actor.safetensors";
   if (!fs::exists(path))
     throw std::runtime_error(run_dir + " is not a complete run: " + path +

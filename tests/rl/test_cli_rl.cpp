@@ -115,6 +115,10 @@ TEST_CASE("eval and resume fail clearly on missing or incomplete run directories
   Run c = run("train --resume --out " + (dir / "empty").string());
   CHECK(c.code != 0);
   CHECK_THAT(c.out, Catch::Contains("config.toml is missing"));
+  std::ofstream(dir / "actor.safetensors") << "weights";
+  Run w = run("eval --run " + (dir / "actor.safetensors").string());
+  CHECK(w.code != 0);
+  CHECK_THAT(w.out, Catch::Contains("is a file, not a run directory"));
   Run d = run("train --task no_such_task --steps 10 --out " + (dir / "x").string());
   CHECK(d.code != 0);
   CHECK_THAT(d.out, Catch::Contains("no_such_task"));

@@ -332,10 +332,11 @@ std::pair<ModelConfig, Kind> checkpoint_config(const SafeTensors& st, const std:
 }
 
 template <class T>
-void load_model(const SafeTensors& st, const std::string& path, Model<T>& model) {
+void load_tensors(const SafeTensors& st, const std::string& path, const TensorList& tensors,
+                  std::span<T> params, const std::string& model_name) {
   std::string problems;
   auto problem = [&](const std::string& p) { problems += "\n  " + p; };
-  for (const TensorSpec& s : model.tensors().specs()) {
+  for (const TensorSpec& s : tensors.specs()) {
     const StTensor* t = st.find(s.name);
     if (!t) {
       problem("missing tensor '" + s.name + "' " + shape_string(s.shape));
@@ -347,11 +348,10 @@ void load_model(const SafeTensors& st, const std::string& path, Model<T>& model)
               shape_string(s.shape));
   }
   for (const StTensor& t : st.tensors)
-    if (!model.tensors().find(t.name)) problem("unexpected tensor '" + t.name + "'");
+    if (!tensors.find(t.name)) problem("unexpected tensor '" + t.name + "'");
   if (!problems.empty())
-    throw std::runtime_error(path + ": does not match the " + kind_name(model.kind()) +
-                             " model:" + problems);
-  for (const TensorSpec& s : model.tensors().specs()) {
+    throw std::runtime_error(path + ": does not match the " + model_name + " model:" + problems);
+  for (const TensorSpec& s : tensors.specs()) {
     const std::vector<T> v = st.find(s.name)->template values<T>();
     // A NaN weight would otherwise surface only as a non-finite action, far from its cause.
     const auto bad = std::find_if(v.begin(), v.end(), [](T x) { return !std::isfinite(x); });
@@ -359,8 +359,17 @@ void load_model(const SafeTensors& st, const std::string& path, Model<T>& model)
       throw std::runtime_error(path + ": tensor '" + s.name + "' holds a non-finite value (" +
                                std::to_string(*bad) + ") at flat index " +
                                std::to_string(bad - v.begin()));
-    std::copy(v.begin(), v.end(), model.params().begin() + static_cast<std::ptrdiff_t>(s.offset));
+    std::copy(v.begin(), v.end(), params.begin() + static_cast<std::ptrdiff_t>(s.offset));
   }
+}
+template void load_tensors<float>(const SafeTensors&, const std::string&, const TensorList&,
+                                  std::span<float>, const std::string&);
+template void load_tensors<double>(const SafeTensors&, const std::string&, const TensorList&,
+                                   std::span<double>, const std::string&);
+
+template <class T>
+void load_model(const SafeTensors& st, const std::string& path, Model<T>& model) {
+  load_tensors(st, path, model.tensors(), model.params(), kind_name(model.kind()));
 }
 template void load_model<float>(const SafeTensors&, const std::string&, Model<float>&);
 template void load_model<double>(const SafeTensors&, const std::string&, Model<double>&);

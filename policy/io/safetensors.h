@@ -5,6 +5,7 @@
 #pragma once
 #include <cstdint>
 #include <map>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -52,8 +53,13 @@ SafeTensors model_safetensors(const Model<T>& model, DType dtype = DType::F32);
 // The config and kind a checkpoint describes: from __metadata__, or inferred from the shapes
 // (heads then defaults to 2, the paper's value).
 std::pair<ModelConfig, Kind> checkpoint_config(const SafeTensors& st, const std::string& path);
-// Copies every tensor into model after checking names, shapes and dtypes (F32 or F64); throws
-// listing every missing, unexpected or mis-shaped tensor.
+// Copies every tensor of `tensors` from st into `params` after checking names, shapes and dtypes
+// (F32 or F64); throws listing every missing, unexpected or mis-shaped tensor ("does not match
+// the <model_name> model"), or naming the first non-finite value.
+template <class T>
+void load_tensors(const SafeTensors& st, const std::string& path, const TensorList& tensors,
+                  std::span<T> params, const std::string& model_name);
+// load_tensors into an AnyMorph model.
 template <class T>
 void load_model(const SafeTensors& st, const std::string& path, Model<T>& model);
 template <class T>

@@ -123,30 +123,6 @@ Kind kind_from_metadata(const std::map<std::string, std::string>& md, const std:
   throw std::runtime_error(path + ": __metadata__ 'kind' = '" + it->second +
                            "' (expected actor or critic)");
 }
-
-// Copies every tensor into net after checking names and shapes; lists every problem.
-void load_params(const SafeTensors& st, const std::string& path, Network<float>& net) {
-  std::string problems;
-  for (const TensorSpec& s : net.tensors().specs()) {
-    const StTensor* t = st.find(s.name);
-    if (!t)
-      problems += "\n  missing tensor '" + s.name + "' " + shape_string(s.shape);
-    else if (t->dtype == DType::I64)
-      problems += "\n  tensor '" + s.name + "' has dtype I64 (need F32 or F64)";
-    else if (t->shape != s.shape)
-      problems += "\n  tensor '" + s.name + "' has shape " + shape_string(t->shape) +
-                  ", the model needs " + shape_string(s.shape);
-  }
-  for (const StTensor& t : st.tensors)
-    if (!net.tensors().find(t.name)) problems += "\n  unexpected tensor '" + t.name + "'";
-  if (!problems.empty())
-    throw std::runtime_error(path + ": does not match the " + net.family() + " " +
-                             kind_name(net.kind()) + " model:" + problems);
-  for (const TensorSpec& s : net.tensors().specs()) {
-    const std::vector<float> v = st.find(s.name)->values<float>();
-    std::copy(v.begin(), v.end(), net.params().begin() + static_cast<std::ptrdiff_t>(s.offset));
-  }
-}
 }  // namespace
 
 std::unique_ptr<Network<float>> load_network(const std::string& path, const Kind* expect) {
@@ -174,7 +150,8 @@ std::unique_ptr<Network<float>> load_network(const std::string& path, const Kind
       else
         spec.smp = Smp<float>::config_from_metadata(st.metadata, path);
       net = make_network<float>(spec, kind);
-      load_params(st, path, *net);
+      load_tensors(st, path, net->tensors(), net->params(),
+                   net->family() + " " + kind_name(net->kind()));
     }
   } catch (const std::invalid_argument& e) {  // a config's validate()
     throw std::runtime_error(path + ": " + e.what());

@@ -5,6 +5,7 @@
 
 #include <catch2/catch.hpp>
 #include <filesystem>
+#include <limits>
 #include <numeric>
 
 #include "fd.h"
@@ -203,6 +204,12 @@ TEST_CASE("baseline weights round-trip through safetensors with PyTorch names", 
     if (family == "smp") CHECK(back->metadata().at("max_children") == "3");
     const Kind critic = Kind::Critic;
     CHECK_THROWS_WITH(load_network(path, &critic), Catch::Contains("not a critic"));
+    // A non-finite weight is refused at load, as for AnyMorph's files.
+    net->params()[net->tensors().specs().front().offset] = std::numeric_limits<float>::infinity();
+    save_network(path, *net);
+    CHECK_THROWS_WITH(load_network(path),
+                      Catch::Contains("'" + net->tensors().specs().front().name +
+                                      "' holds a non-finite value (inf)"));
   }
   auto a = make_network<float>(tiny("amorpheus"), Kind::Critic);
   CHECK(a->tensors().find("encoder.weight") != nullptr);

@@ -48,7 +48,8 @@ void check_options(const ExperimentOptions& opt) {
         throw std::invalid_argument("experiment: seed " + std::to_string(opt.seeds[i]) +
                                     " is listed twice");
   if (opt.eval_episodes < 1) throw std::invalid_argument("experiment: --episodes must be >= 1");
-  if (opt.max_minutes < 0) throw std::invalid_argument("experiment: --max-minutes must be >= 0");
+  if (!(opt.max_minutes >= 0))  // NaN too
+    throw std::invalid_argument("experiment: --max-minutes must be 0 (no limit) or more");
 }
 
 std::string cell_dir(const std::string& out, const std::string& model, uint64_t seed) {

@@ -226,6 +226,11 @@ ResolvedTd3 check_config(const Td3Config& cfg, const TrainOptions& opt) {
   need(std::isfinite(cfg.lr), "--lr", cfg.lr, "finite");
   need(std::isfinite(cfg.grad_clip), "--grad-clip", cfg.grad_clip, "finite");
   if (opt.out_dir.empty()) throw std::invalid_argument("--out is required");
+  if (!(opt.max_minutes >= 0)) {  // NaN too
+    std::ostringstream os;
+    os << "--max-minutes must be 0 (no limit) or more, not " << opt.max_minutes;
+    throw std::invalid_argument(os.str());
+  }
   if (!cfg.validation.empty())
     need(cfg.validation_every >= 1, "--validation-every", double(cfg.validation_every), "positive");
   return td3;

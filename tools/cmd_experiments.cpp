@@ -418,8 +418,7 @@ void add_experiment_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-minutes", a->max_minutes,
                   "wall-time limit of this invocation: the running cell is checkpointed and "
-                  "left unevaluated; the same command continues it")
-      ->check(CLI::NonNegativeNumber);
+                  "left unevaluated; the same command continues it (0: no limit)");
   cmd->add_flag("--no-robustness", a->no_robustness, "skip the corruption experiment");
   cmd->add_option("--fractions", a->fractions, "corruption fractions (default 0,0.1,...,1)");
   cmd->add_flag("--quiet", a->quiet, "no progress lines");

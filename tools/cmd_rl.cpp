@@ -82,7 +82,8 @@ void add_train_command(CLI::App& app) {
   cmd->add_flag("--resume", *resume, "continue the run in --out from its last checkpoint");
   cmd->add_flag("--quiet", *quiet, "no progress line");
   cmd->add_option("--max-minutes", *max_minutes,
-                  "stop with a checkpoint after the first round past this wall time");
+                  "stop with a checkpoint after the first round past this wall time (0: no "
+                  "limit)");
   cmd->callback([=]() {
     rl::Td3Config cfg = flags->resolve();
     if (*resume && !flags->config_file.empty())
@@ -224,7 +225,7 @@ void add_eval_command(CLI::App& app) {
   cmd->add_option("--max-episode-steps", a->max_episode_steps,
                   "episode time limit (the benchmark's, whatever the run trained with)")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(1, 1'000'000'000));  // not PositiveNumber, whose message prints DBL_MAX
   cmd->add_flag("--json", a->json, "print JSON instead of the table");
   cmd->add_option("--out", a->out,
                   "write the JSON to this file instead of beside the run (the run's own "
@@ -342,7 +343,7 @@ void add_reproduce_command(CLI::App& app) {
                                 "the rows of its first " +
                                     std::to_string(rl::kReproduceSteps) +
                                     " steps, and its first row at least)")
-                    ->check(CLI::PositiveNumber);
+                    ->check(CLI::Range(int64_t(1), int64_t(1'000'000'000'000)));
   auto* out = cmd->add_option(
       "--out", a->out, "keep the rerun in this new directory (default: a temporary one, removed)");
   cmd->add_option("--against", a->against,

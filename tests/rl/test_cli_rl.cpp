@@ -138,6 +138,8 @@ TEST_CASE("train rejects non-finite and out-of-range settings, naming the flag, 
       {"--replay-total 0", "--replay-total"},
       {"--checkpoint-every 0", "--checkpoint-every"},
       {"--batch-size 0", "--batch-size (batch_size in config.toml) must be positive, not 0"},
+      {"--max-minutes -1", "--max-minutes must be 0 (no limit) or more, not -1"},
+      {"--max-minutes nan", "--max-minutes must be 0 (no limit) or more, not nan"},
   };
   for (const auto& [flags, message] : bad) {
     const fs::path out = dir / "run";
@@ -148,6 +150,12 @@ TEST_CASE("train rejects non-finite and out-of-range settings, naming the flag, 
     CHECK_THAT(r.out, Catch::Contains(message));
     CHECK_FALSE(fs::exists(out / "log.csv"));
   }
+  Run e =
+      run("experiment --task cheetahs --models anymorph --seeds 0 --steps 20 --max-minutes nan "
+          "--out " +
+          (dir / "exp").string());
+  CHECK(e.code != 0);
+  CHECK_THAT(e.out, Catch::Contains("--max-minutes must be 0 (no limit) or more"));
   fs::remove_all(dir);
 }
 

@@ -1,6 +1,7 @@
 #include "rl/results_page.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -135,6 +136,11 @@ OrderingCheck ordering_check(const TaskCells& t) {
     k.training_known = true;
     k.best_baseline = best->model;
     k.training_gap = a.train.mean - best->train.mean;
+    const double base = best->train.mean;
+    const bool base_learned = base > 0 &&
+                              (!b.train_random.present || base > b.train_random.overall) &&
+                              (!b.train_zero.present || base > b.train_zero.overall);
+    k.training_gap_percent = base_learned ? 100 * k.training_gap / base : std::nan("");
     const bool overlap =
         a.train.mean + a.train.half_width >= best->train.mean - best->train.half_width;
     k.training_verdict = k.training_gap >= 0 ? "ahead" : overlap ? "level" : "behind";
@@ -205,7 +211,8 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
       "\n## The paper's ordering\n\nZero-shot: AnyMorph's lower 95% bound over seeds above both "
       "the random and the zero policy's mean (needs two finished seeds). Training: AnyMorph's "
       "mean against the better baseline's: \"ahead\" when it is the higher, \"level\" when it is "
-      "lower but the two intervals overlap, \"behind\" otherwise. The evidence column is the "
+      "lower but the two intervals overlap, \"behind\" otherwise; the gap in percent only where "
+      "that baseline scores above the random and the zero policy. The evidence column is the "
       "first paragraph of the task's notes.md.\n\n"
       "| task | zero-shot above random and zero | training return against the better "
       "baseline | evidence |\n|---|---|---|---|\n";
@@ -220,12 +227,11 @@ std::string results_page(const std::vector<TaskCells>& tasks, const std::string&
       zs = k.zero_shot_above ? "yes" : "no";
     std::string tr = "not known (AnyMorph or both baselines unfinished)";
     if (k.training_known) {
-      const double base = model_row(t, k.best_baseline).train.mean;
       tr = k.training_verdict + ": " + (k.training_gap >= 0 ? "+" : "") + fixed(k.training_gap) +
            " against " + k.best_baseline;
-      if (base > 0)
+      if (std::isfinite(k.training_gap_percent))
         tr += " (" + std::string(k.training_gap >= 0 ? "+" : "") +
-              fixed(100 * k.training_gap / base, 0) + "%)";
+              fixed(k.training_gap_percent, 0) + "%)";
       if (!k.training_intervals) tr += ", one seed on a side: no interval";
     }
     const std::string evidence =

@@ -45,7 +45,10 @@ struct OrderingCheck {
   bool zero_shot_above = false;  // lower CI bound above both the random and zero means
   bool training_known = false;   // AnyMorph and at least one baseline have finished seeds
   std::string best_baseline;
-  double training_gap = 0;          // AnyMorph minus the better baseline, training return
+  double training_gap = 0;  // AnyMorph minus the better baseline, training return
+  // training_gap as a percentage of the baseline's mean; NaN where that baseline does not score
+  // above the random and the zero policy, since a percentage of a near-zero base says nothing.
+  double training_gap_percent = 0;
   std::string training_verdict;     // "ahead", "level" (intervals overlap) or "behind"
   bool training_intervals = false;  // both sides have >= 2 seeds, so "level" could be told
 };

@@ -1,6 +1,7 @@
 // The learning table across tasks: the ordering checks on hand-made cells, and the page the real
 // binary writes over experiment directories.
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -73,6 +74,13 @@ TEST_CASE("ordering: training return against the better baseline is ahead, level
   CHECK(k.training_gap == Approx(-100));
   CHECK(k.training_verdict == "behind");  // 110 +- 24.8 against 210 +- 24.8
   CHECK(k.training_intervals);
+  CHECK(k.training_gap_percent == Approx(-100.0 / 210 * 100));
+  // No percentage of a baseline that does not beat the zero policy's training return.
+  t.baselines.train_zero.present = true;
+  t.baselines.train_zero.overall = 250;
+  CHECK(std::isnan(anymorph::rl::ordering_check(t).training_gap_percent));
+  t.baselines.train_zero.overall = 0;
+  CHECK(anymorph::rl::ordering_check(t).training_gap_percent == Approx(-100.0 / 210 * 100));
   TaskCells level = with_baselines(-200, 0);
   add_cells(level, "anymorph", {100, 110, 120}, {});
   add_cells(level, "smp", {120, 140, 160}, {});  // 140 +- 49.7 overlaps

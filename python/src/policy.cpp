@@ -1,5 +1,7 @@
 // anymorph.Actor: an exported actor of any family (policy::Network<float>), its batched forward
 // pass on numpy, and its weights as a dict of numpy arrays under the PyTorch names.
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <map>
 #include <mutex>
@@ -76,7 +78,7 @@ class Actor {
     return d;
   }
 
-  // Copies every tensor of `d` in after checking names and shapes; lists every problem.
+  // Copies every tensor of `d` in after checking names, shapes and finiteness; lists every problem.
   void load_state_dict(const py::dict& d, bool strict) {
     std::string problems;
     std::vector<std::pair<const policy::TensorSpec*, py::array_t<float>>> in;
@@ -94,6 +96,13 @@ class Actor {
         problems += "\n  '" + s.name + "' has shape " +
                     (a ? policy::shape_string(shape) : std::string("(not an array)")) +
                     ", expected " + policy::shape_string(s.shape);
+        continue;
+      }
+      const float* v = a.data();
+      const float* bad = std::find_if(v, v + a.size(), [](float x) { return !std::isfinite(x); });
+      if (bad != v + a.size()) {
+        problems += "\n  '" + s.name + "' holds a non-finite value at flat index " +
+                    std::to_string(bad - v);
         continue;
       }
       in.emplace_back(&s, a);

@@ -143,6 +143,10 @@ def test_load_state_dict_lists_every_problem(cheetah_actor_path):
     assert "unexpected 'extra'" in msg
     del sd["extra"]
     sd["head.bias"] = actor.state_dict()["head.bias"]
+    sd["head.weight"] = actor.state_dict()["head.weight"].copy()
+    sd["head.weight"][0, 2] = np.nan
+    with pytest.raises(ValueError, match=r"'head.weight' holds a non-finite value at flat index 2"):
+        actor.load_state_dict(sd)
     sd["head.weight"] = actor.state_dict()["head.weight"]
     actor.load_state_dict(dict(sd, extra=np.zeros(1)), strict=False)
 

@@ -204,7 +204,7 @@ void need(bool ok, const char* flag, double value, const char* what) {
 }
 
 // Rejects a config the run cannot start with, naming the flag; returns its resolved settings.
-// A NaN would otherwise pass every comparison below, and a negative lr or clip means the paper's.
+// Each check fails on NaN; a negative lr or clip means the paper's, so those need only be finite.
 ResolvedTd3 check_config(const Td3Config& cfg, const TrainOptions& opt) {
   ResolvedTd3 td3 = resolve(cfg);
   need(cfg.total_steps > 0, "--steps", double(cfg.total_steps), "positive");

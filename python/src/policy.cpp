@@ -56,6 +56,14 @@ class Actor {
     }
     if (B == 0) return y;
     const float* state = x.data();
+    // A NaN would come back as NaN actions, and the error only at the next env.step.
+    const float* bad =
+        std::find_if(state, state + B * S, [](float v) { return !std::isfinite(v); });
+    if (bad != state + B * S)
+      throw py::value_error(who + ": obs holds a non-finite value (" + std::to_string(*bad) +
+                            ") at " +
+                            (batched ? "row " + std::to_string((bad - state) / S) + ", " : "") +
+                            "index " + std::to_string((bad - state) % S));
     float* action = y.mutable_data();
     {
       py::gil_scoped_release nogil;

@@ -77,6 +77,12 @@ def test_act_errors_name_the_body_and_the_sizes(cheetah_actor_path):
         actor.act("cheetah_7_full", np.zeros(132, np.float32))
     with pytest.raises(ValueError, match=r"hopper_5.*\(133,\).*\(95,\)"):
         actor.act("hopper_5", np.zeros(133, np.float32))
+    obs = np.zeros((3, 133), np.float32)
+    obs[2, 7] = np.inf
+    with pytest.raises(ValueError, match=r"cheetah_7_full.*non-finite value \(inf\) at row 2, index 7"):
+        actor.act("cheetah_7_full", obs)
+    with pytest.raises(ValueError, match=r"non-finite value \(nan\) at index 5"):
+        actor.act("cheetah_7_full", np.where(np.arange(133) == 5, np.nan, 0).astype(np.float32))
 
 
 def test_episode_return_equals_anymorph_act(cheetah_actor_path):

@@ -150,6 +150,10 @@ TEST_CASE("train rejects non-finite and out-of-range settings, naming the flag, 
     CHECK_THAT(r.out, Catch::Contains(message));
     CHECK_FALSE(fs::exists(out / "log.csv"));
   }
+  // Readable bounds, not CLI11's PositiveNumber, whose message spells out DBL_MAX.
+  Run m = run("eval --weights nope.safetensors --morphs cheetah_7_full --max-episode-steps 0");
+  CHECK(m.code != 0);
+  CHECK_THAT(m.out, Catch::Contains("not in range 1 to 1000000000") && !Catch::Contains("17976"));
   Run e =
       run("experiment --task cheetahs --models anymorph --seeds 0 --steps 20 --max-minutes nan "
           "--out " +

@@ -150,6 +150,11 @@ TEST_CASE("train rejects non-finite and out-of-range settings, naming the flag, 
     CHECK_THAT(r.out, Catch::Contains(message));
     CHECK_FALSE(fs::exists(out / "log.csv"));
   }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("eval and experiment reject out-of-range settings, naming the flag and its bounds") {
+  const fs::path dir = anymorph::test::fresh_dir("cli_rl_eval_settings");
   // Readable bounds, not CLI11's PositiveNumber, whose message spells out DBL_MAX.
   Run m = run("eval --weights nope.safetensors --morphs cheetah_7_full --max-episode-steps 0");
   CHECK(m.code != 0);
